@@ -1,0 +1,2 @@
+//! The generated controller crate (placeholder until the emitter lands).
+#![no_std]

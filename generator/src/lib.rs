@@ -1,0 +1,2 @@
+//! hvdc-mpc generator (work in progress).
+pub mod mpc;

@@ -1,0 +1,1 @@
+//! Closed-loop runtime (placeholder until the generated controller lands).
