@@ -1,2 +1,19 @@
-//! hvdc-mpc generator (work in progress).
+//! hvdc-mpc generator: `grid.json` → Kron-reduced classical model → linearised, discretised,
+//! delay-compensated MPC → condensed QP → a `no_std` Rust controller.
+//!
+//! Each stage is a function from one plain, documented struct to the next:
+//! [`grid::Grid`] → [`operating_point::OperatingPoint`] (with [`model::PlantModel`]) →
+//! [`linearise::ContinuousModel`] → … The nonlinear model in [`model`] is also the
+//! runtime's plant.
+
+pub mod error;
+pub mod grid;
+pub mod linearise;
+pub mod model;
 pub mod mpc;
+pub mod network;
+pub mod operating_point;
+pub mod powerflow;
+pub mod report;
+
+pub use error::GenError;

@@ -1,0 +1,720 @@
+//! Stage 0: `grid.json` as typed data, and its validation.
+//!
+//! In: the JSON text. Out: [`Grid`], whose every field has passed [`Grid::validate`]:
+//! unique ids, existing buses, positive reactances, inertias, bases and ratings, finite
+//! numbers, a connected AC network, exactly one slack machine. The format is documented
+//! key by key in `docs/grid-json.md`; every physical quantity carries its unit in its key.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::Deserialize;
+
+use crate::error::GenError;
+
+/// The whole grid description.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    /// Free-form name of the case.
+    #[serde(default)]
+    pub name: String,
+    /// System base and frequency.
+    pub system: System,
+    /// Buses, by id.
+    pub buses: Vec<Bus>,
+    /// π-section lines, in pu on the system base.
+    #[serde(default)]
+    pub lines: Vec<Line>,
+    /// Two-winding transformers, impedance on their own MVA base.
+    #[serde(default)]
+    pub transformers: Vec<Transformer>,
+    /// Loads, constant power in the base-case power flow, constant admittance in the model.
+    #[serde(default)]
+    pub loads: Vec<Load>,
+    /// Fixed shunts (MVAr at 1 pu, capacitive positive).
+    #[serde(default)]
+    pub shunts: Vec<Shunt>,
+    /// Synchronous machines (classical model: EMF behind X'd).
+    pub generators: Vec<Generator>,
+    /// Point-to-point VSC-HVDC links.
+    #[serde(default)]
+    pub hvdc: Vec<HvdcLink>,
+    /// How the operating point (x_ss, u_ss) is found.
+    #[serde(default)]
+    pub operating_point: OperatingPointSpec,
+    /// The MPC design (sample time, horizon, weights, delays, constraints).
+    #[serde(default)]
+    pub controller: ControllerSpec,
+}
+
+/// System base and frequency.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct System {
+    /// S_base, MVA: the one per-unit base of the whole model.
+    pub base_mva: f64,
+    /// f, Hz: nominal frequency; ω_s = 2π f.
+    pub f_hz: f64,
+}
+
+/// A bus.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Bus {
+    /// Unique bus id.
+    pub id: u32,
+    /// Optional name.
+    #[serde(default)]
+    pub name: String,
+    /// Nominal voltage, kV (informative only).
+    #[serde(default)]
+    pub base_kv: Option<f64>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn one_circuit() -> u32 {
+    1
+}
+
+/// A π-section line (per circuit; `circuits` identical circuits in parallel).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Line {
+    /// From bus id.
+    pub from: u32,
+    /// To bus id.
+    pub to: u32,
+    /// Series resistance per circuit, pu on the system base.
+    pub r_pu: f64,
+    /// Series reactance per circuit, pu on the system base (> 0).
+    pub x_pu: f64,
+    /// Total line charging susceptance per circuit, pu on the system base.
+    #[serde(default)]
+    pub b_pu: f64,
+    /// Number of identical parallel circuits (default 1).
+    #[serde(default = "one_circuit")]
+    pub circuits: u32,
+}
+
+/// A two-winding transformer: series impedance on its own base, off-nominal tap on the from side.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Transformer {
+    /// From (tapped) bus id.
+    pub from: u32,
+    /// To bus id.
+    pub to: u32,
+    /// Series resistance, pu on `s_mva`.
+    #[serde(default)]
+    pub r_pu: f64,
+    /// Series reactance, pu on `s_mva` (> 0).
+    pub x_pu: f64,
+    /// Rating and impedance base, MVA.
+    pub s_mva: f64,
+    /// Off-nominal tap ratio t on the from side (default 1): Yff = y/t², Yft = Ytf = −y/t, Ytt = y.
+    #[serde(default = "one")]
+    pub tap_pu: f64,
+}
+
+/// A load: constant P, Q in the base-case power flow; a constant admittance at the
+/// power-flow voltage in the dynamic model.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Load {
+    /// Bus id.
+    pub bus: u32,
+    /// Active power consumed, MW.
+    pub p_mw: f64,
+    /// Reactive power consumed, MVAr.
+    #[serde(default)]
+    pub q_mvar: f64,
+}
+
+/// A fixed shunt: `q_mvar` at 1 pu voltage (capacitive positive), `p_mw` conductance losses at 1 pu.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Shunt {
+    /// Bus id.
+    pub bus: u32,
+    /// Reactive power generated at 1 pu, MVAr (capacitor > 0, reactor < 0).
+    pub q_mvar: f64,
+    /// Active power consumed at 1 pu, MW (default 0).
+    #[serde(default)]
+    pub p_mw: f64,
+}
+
+/// A synchronous machine, classical model: constant EMF E' behind Ra + jX'd.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Generator {
+    /// Unique id, e.g. `"G1"`.
+    pub id: String,
+    /// Terminal bus id.
+    pub bus: u32,
+    /// Rating and impedance base, MVA.
+    pub s_mva: f64,
+    /// Inertia constant H, s on `s_mva`.
+    pub h_s: f64,
+    /// Damping D, pu power per pu speed on `s_mva` (default 0).
+    #[serde(default)]
+    pub d_pu: f64,
+    /// Transient reactance X'd, pu on `s_mva`. X'd = 0 with Ra = 0 is a stiff source.
+    pub xd_prime_pu: f64,
+    /// Armature resistance Ra, pu on `s_mva` (default 0).
+    #[serde(default)]
+    pub ra_pu: f64,
+    /// Dispatched active power, MW (ignored for the slack).
+    #[serde(default)]
+    pub p_mw: f64,
+    /// Terminal voltage set-point, pu.
+    pub v_set_pu: f64,
+    /// The slack (reference) machine: exactly one.
+    #[serde(default)]
+    pub slack: bool,
+    /// Terminal voltage angle of the slack, degrees (default 0; only for the slack).
+    #[serde(default)]
+    pub angle_deg: f64,
+}
+
+impl Generator {
+    /// True when X'd = 0 and Ra = 0: the EMF node is the terminal bus itself.
+    pub fn is_stiff(&self) -> bool {
+        self.xd_prime_pu == 0.0 && self.ra_pu == 0.0
+    }
+}
+
+/// A point-to-point VSC-HVDC link, each converter an ideal controlled current source.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HvdcLink {
+    /// Unique id, e.g. `"HVDC1"`.
+    pub id: String,
+    /// AC bus of the first converter (the rectifier for positive `p_mw`).
+    pub from_bus: u32,
+    /// AC bus of the second converter.
+    pub to_bus: u32,
+    /// I_AC,max, pu on the system base: converter AC current limit (10).
+    pub i_ac_max_pu: f64,
+    /// U_DC, pu: DC voltage, the bound on |V_h + Z I_h| (11).
+    pub u_dc_pu: f64,
+    /// I_DC,max, pu: DC current limit (12), enforced by the plant as a saturation.
+    pub i_dc_max_pu: f64,
+    /// Re Z, pu on the system base: converter series resistance (incl. filter).
+    #[serde(default)]
+    pub z_r_pu: f64,
+    /// Im Z, pu on the system base: converter series reactance (incl. filter).
+    pub z_x_pu: f64,
+    /// Scheduled transfer from `from_bus` to `to_bus` in the base case, MW (default 0, lossless).
+    #[serde(default)]
+    pub p_mw: f64,
+    /// Scheduled reactive injection at `from_bus`, MVAr (default 0).
+    #[serde(default)]
+    pub q_from_mvar: f64,
+    /// Scheduled reactive injection at `to_bus`, MVAr (default 0).
+    #[serde(default)]
+    pub q_to_mvar: f64,
+}
+
+/// How the operating point is determined.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum OperatingPointSpec {
+    /// From the base-case AC power flow (converters at their scheduled P/Q).
+    #[default]
+    PowerFlow,
+    /// Given angles and converter currents (paper (29)–(34)); |E'| and the load
+    /// admittances from the base-case power flow, Pm := Pe(θ_ss, u_ss).
+    Explicit {
+        /// θ_ss, rad, one per generator in file order, relative to the first generator's EMF.
+        theta_rad: Vec<f64>,
+        /// θ̇_ss, rad/s, one per generator (default all 0).
+        #[serde(default)]
+        theta_dot_rad_s: Option<Vec<f64>>,
+        /// Re I_h,ss per converter end, pu on the system base, injected into the network;
+        /// order: for each link in file order, its from end then its to end.
+        i_re_pu: Vec<f64>,
+        /// Im I_h,ss per converter end, same order.
+        i_im_pu: Vec<f64>,
+    },
+}
+
+/// Discretisation method.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Discretisation {
+    /// Exact zero-order hold (matrix exponential). Default.
+    #[default]
+    Zoh,
+    /// Euler forward A = I + ÂT, B = B̂T (paper (20)–(21)), for reproduction only.
+    Euler,
+}
+
+/// Scalar type of the generated controller.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Scalar {
+    /// 64-bit floats.
+    #[default]
+    F64,
+    /// 32-bit floats (native on a Cortex-M4F FPU).
+    F32,
+}
+
+/// The controller design section.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSpec {
+    /// T, s: sample time (default 0.02).
+    pub dt_s: f64,
+    /// N, samples: prediction horizon (default 10).
+    pub horizon: usize,
+    /// Diagonal of Q̄ on the angle deviations, 1/rad² (default 0).
+    pub q_angle: f64,
+    /// Diagonal of Q̄ on the speed deviations, 1/(rad/s)² (default 1).
+    pub q_speed: f64,
+    /// r of R̄ = r·I, 1/pu² (default 0.1).
+    pub r_input: f64,
+    /// `zoh` (default) or `euler`.
+    pub discretisation: Discretisation,
+    /// The delay model.
+    pub delay: DelaySpec,
+    /// The constraint set.
+    pub constraints: ConstraintSpec,
+    /// Solver options of the generated controller.
+    pub solver: SolverSpec,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        ControllerSpec {
+            dt_s: 0.02,
+            horizon: 10,
+            q_angle: 0.0,
+            q_speed: 1.0,
+            r_input: 0.1,
+            discretisation: Discretisation::Zoh,
+            delay: DelaySpec::default(),
+            constraints: ConstraintSpec::default(),
+            solver: SolverSpec::default(),
+        }
+    }
+}
+
+/// Measurement and control-signal delays.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct DelaySpec {
+    /// d_max, samples: the oldest measurement the controller accepts (default 5 = 100 ms at 20 ms).
+    pub max_measurement_delay_samples: usize,
+    /// Control-signal delay, whole samples (default 0).
+    pub control_delay_samples: usize,
+    /// Sub-sample grid for delays that are not whole samples: the age is rounded to
+    /// T / `subsample_steps` (default 4; 1 rounds to whole samples).
+    pub subsample_steps: usize,
+    /// K: consecutive samples without a usable measurement before the fallback (default 5).
+    pub max_lost_samples: usize,
+}
+
+impl Default for DelaySpec {
+    fn default() -> Self {
+        DelaySpec {
+            max_measurement_delay_samples: 5,
+            control_delay_samples: 0,
+            subsample_steps: 4,
+            max_lost_samples: 5,
+        }
+    }
+}
+
+/// The constraint set; each constraint selectable.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConstraintSpec {
+    /// (35): |Re I_h| ≤ limit and |Im I_h| ≤ limit, pu (default 2.9; `null` disables).
+    pub current_box_pu: Option<f64>,
+    /// (36): |θ_i − θ_ss,i| ≤ δ_max over the horizon, rad, soft (default 1.0; `null` disables).
+    pub angle_max_rad: Option<f64>,
+    /// Exact-penalty weight ρ of the angle slack (default `null`: chosen by the generator).
+    pub angle_penalty: Option<f64>,
+    /// (10): |I_h| ≤ I_AC,max as an inscribed polygon with this many facets (default `null`: off).
+    pub current_polygon_facets: Option<usize>,
+    /// (11): |V_h + Z I_h| ≤ U_DC linearised, as a polygon with this many facets, soft (default `null`: off).
+    pub voltage_polygon_facets: Option<usize>,
+    /// Exact-penalty weight of the voltage slack (default `null`: chosen by the generator).
+    pub voltage_penalty: Option<f64>,
+    /// (9): the DC link's linearised active-power balance as an equality (default false).
+    pub dc_power_balance: bool,
+}
+
+impl Default for ConstraintSpec {
+    fn default() -> Self {
+        ConstraintSpec {
+            current_box_pu: Some(2.9),
+            angle_max_rad: Some(1.0),
+            angle_penalty: None,
+            current_polygon_facets: None,
+            voltage_polygon_facets: None,
+            voltage_penalty: None,
+            dc_power_balance: false,
+        }
+    }
+}
+
+/// Options of the generated solver.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSpec {
+    /// Hard iteration cap (default `null`: the worst case seen over a dense sample, with margin).
+    pub max_iterations: Option<usize>,
+}
+
+/// Reactances below this (pu) are rejected as non-physical (they also make Y ill-conditioned).
+pub const MIN_REACTANCE_PU: f64 = 1e-6;
+
+impl Grid {
+    /// Parse and validate `grid.json` text.
+    pub fn from_json(text: &str) -> Result<Grid, GenError> {
+        let grid: Grid = serde_json::from_str(text)?;
+        grid.validate()?;
+        Ok(grid)
+    }
+
+    /// Map from bus id to its index in `buses`.
+    pub fn bus_index(&self) -> BTreeMap<u32, usize> {
+        self.buses
+            .iter()
+            .enumerate()
+            .map(|(k, b)| (b.id, k))
+            .collect()
+    }
+
+    /// ω_s = 2π f, rad/s.
+    pub fn omega_s(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.system.f_hz
+    }
+
+    /// Number of converter ends (2 per link).
+    pub fn n_converters(&self) -> usize {
+        2 * self.hvdc.len()
+    }
+
+    /// The bus id of converter end `m` (link m/2, from end if m even).
+    pub fn converter_bus(&self, m: usize) -> Option<u32> {
+        let link = self.hvdc.get(m / 2)?;
+        Some(if m % 2 == 0 {
+            link.from_bus
+        } else {
+            link.to_bus
+        })
+    }
+
+    /// Check every field; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), GenError> {
+        positive("system", "base_mva", self.system.base_mva)?;
+        positive("system", "f_hz", self.system.f_hz)?;
+        if self.buses.is_empty() {
+            return Err(GenError::invalid(
+                "grid",
+                "buses",
+                "[]",
+                "at least one bus is needed",
+            ));
+        }
+        let mut seen = BTreeSet::new();
+        for (k, b) in self.buses.iter().enumerate() {
+            if !seen.insert(b.id) {
+                return Err(GenError::invalid(
+                    format!("buses[{k}]"),
+                    "id",
+                    b.id,
+                    "duplicate bus id",
+                ));
+            }
+            if let Some(kv) = b.base_kv {
+                positive(&format!("buses[{k}] (bus {})", b.id), "base_kv", kv)?;
+            }
+        }
+        let has = |id: u32| seen.contains(&id);
+        let bus_ref = |el: &str, field: &'static str, id: u32| -> Result<(), GenError> {
+            if has(id) {
+                Ok(())
+            } else {
+                Err(GenError::invalid(el, field, id, "no bus with this id"))
+            }
+        };
+        for (k, l) in self.lines.iter().enumerate() {
+            let el = format!("lines[{k}] ({}-{})", l.from, l.to);
+            bus_ref(&el, "from", l.from)?;
+            bus_ref(&el, "to", l.to)?;
+            if l.from == l.to {
+                return Err(GenError::invalid(
+                    &el,
+                    "to",
+                    l.to,
+                    "a line from a bus to itself",
+                ));
+            }
+            non_negative(&el, "r_pu", l.r_pu)?;
+            reactance(&el, "x_pu", l.x_pu)?;
+            finite(&el, "b_pu", l.b_pu)?;
+            if l.circuits == 0 {
+                return Err(GenError::invalid(&el, "circuits", 0, "must be at least 1"));
+            }
+        }
+        for (k, t) in self.transformers.iter().enumerate() {
+            let el = format!("transformers[{k}] ({}-{})", t.from, t.to);
+            bus_ref(&el, "from", t.from)?;
+            bus_ref(&el, "to", t.to)?;
+            if t.from == t.to {
+                return Err(GenError::invalid(
+                    &el,
+                    "to",
+                    t.to,
+                    "a transformer from a bus to itself",
+                ));
+            }
+            non_negative(&el, "r_pu", t.r_pu)?;
+            reactance(&el, "x_pu", t.x_pu)?;
+            positive(&el, "s_mva", t.s_mva)?;
+            positive(&el, "tap_pu", t.tap_pu)?;
+        }
+        for (k, l) in self.loads.iter().enumerate() {
+            let el = format!("loads[{k}] (bus {})", l.bus);
+            bus_ref(&el, "bus", l.bus)?;
+            finite(&el, "p_mw", l.p_mw)?;
+            finite(&el, "q_mvar", l.q_mvar)?;
+        }
+        for (k, s) in self.shunts.iter().enumerate() {
+            let el = format!("shunts[{k}] (bus {})", s.bus);
+            bus_ref(&el, "bus", s.bus)?;
+            finite(&el, "q_mvar", s.q_mvar)?;
+            non_negative(&el, "p_mw", s.p_mw)?;
+        }
+        if self.generators.is_empty() {
+            return Err(GenError::invalid(
+                "grid",
+                "generators",
+                "[]",
+                "at least one machine is needed",
+            ));
+        }
+        let mut gen_ids = BTreeSet::new();
+        let mut gen_buses = BTreeMap::new();
+        for (k, g) in self.generators.iter().enumerate() {
+            let el = format!("generators[{k}] ({})", g.id);
+            if !gen_ids.insert(g.id.clone()) {
+                return Err(GenError::invalid(&el, "id", &g.id, "duplicate generator id"));
+            }
+            bus_ref(&el, "bus", g.bus)?;
+            if let Some(other) = gen_buses.insert(g.bus, g.id.clone()) {
+                return Err(GenError::invalid(
+                    &el,
+                    "bus",
+                    g.bus,
+                    format!("generator {other} is already at this bus (one machine per bus)"),
+                ));
+            }
+            positive(&el, "s_mva", g.s_mva)?;
+            positive(&el, "h_s", g.h_s)?;
+            non_negative(&el, "d_pu", g.d_pu)?;
+            non_negative(&el, "ra_pu", g.ra_pu)?;
+            if !g.is_stiff() {
+                reactance(&el, "xd_prime_pu", g.xd_prime_pu)?;
+            }
+            finite(&el, "p_mw", g.p_mw)?;
+            positive(&el, "v_set_pu", g.v_set_pu)?;
+            finite(&el, "angle_deg", g.angle_deg)?;
+        }
+        let slacks: Vec<&Generator> = self.generators.iter().filter(|g| g.slack).collect();
+        if slacks.len() != 1 {
+            let ids: Vec<&str> = slacks.iter().map(|g| g.id.as_str()).collect();
+            return Err(GenError::invalid(
+                "generators",
+                "slack",
+                format!("{} slack machines {:?}", slacks.len(), ids),
+                "exactly one generator must have \"slack\": true",
+            ));
+        }
+        let mut link_ids = BTreeSet::new();
+        let mut conv_buses = BTreeMap::new();
+        for (k, h) in self.hvdc.iter().enumerate() {
+            let el = format!("hvdc[{k}] ({})", h.id);
+            if !link_ids.insert(h.id.clone()) {
+                return Err(GenError::invalid(&el, "id", &h.id, "duplicate link id"));
+            }
+            bus_ref(&el, "from_bus", h.from_bus)?;
+            bus_ref(&el, "to_bus", h.to_bus)?;
+            if h.from_bus == h.to_bus {
+                return Err(GenError::invalid(
+                    &el,
+                    "to_bus",
+                    h.to_bus,
+                    "both converters at the same bus",
+                ));
+            }
+            for (field, bus) in [("from_bus", h.from_bus), ("to_bus", h.to_bus)] {
+                if let Some(other) = conv_buses.insert(bus, h.id.clone()) {
+                    return Err(GenError::invalid(
+                        &el,
+                        field,
+                        bus,
+                        format!("link {other} already has a converter at this bus"),
+                    ));
+                }
+                if let Some(g) = self.generators.iter().find(|g| g.bus == bus && g.is_stiff()) {
+                    return Err(GenError::invalid(
+                        &el,
+                        field,
+                        bus,
+                        format!("bus is the EMF node of stiff source {}; put the converter on a network bus", g.id),
+                    ));
+                }
+            }
+            positive(&el, "i_ac_max_pu", h.i_ac_max_pu)?;
+            positive(&el, "u_dc_pu", h.u_dc_pu)?;
+            positive(&el, "i_dc_max_pu", h.i_dc_max_pu)?;
+            non_negative(&el, "z_r_pu", h.z_r_pu)?;
+            non_negative(&el, "z_x_pu", h.z_x_pu)?;
+            finite(&el, "p_mw", h.p_mw)?;
+            finite(&el, "q_from_mvar", h.q_from_mvar)?;
+            finite(&el, "q_to_mvar", h.q_to_mvar)?;
+        }
+        if let OperatingPointSpec::Explicit {
+            theta_rad,
+            theta_dot_rad_s,
+            i_re_pu,
+            i_im_pu,
+        } = &self.operating_point
+        {
+            let el = "operating_point (explicit)";
+            let ng = self.generators.len();
+            let nh = self.n_converters();
+            len_check(el, "theta_rad", theta_rad, ng, "one per generator")?;
+            if let Some(td) = theta_dot_rad_s {
+                len_check(el, "theta_dot_rad_s", td, ng, "one per generator")?;
+            }
+            len_check(el, "i_re_pu", i_re_pu, nh, "one per converter end")?;
+            len_check(el, "i_im_pu", i_im_pu, nh, "one per converter end")?;
+        }
+        self.check_connected()?;
+        Ok(())
+    }
+
+    /// Union-find over lines and transformers; an error listing the islands if there is more than one.
+    fn check_connected(&self) -> Result<(), GenError> {
+        let index = self.bus_index();
+        let mut parent: Vec<usize> = (0..self.buses.len()).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while let Some(&p) = parent.get(i) {
+                if p == i {
+                    break;
+                }
+                let gp = parent.get(p).copied().unwrap_or(p);
+                if let Some(slot) = parent.get_mut(i) {
+                    *slot = gp;
+                }
+                i = p;
+            }
+            i
+        }
+        let branches = self
+            .lines
+            .iter()
+            .map(|l| (l.from, l.to))
+            .chain(self.transformers.iter().map(|t| (t.from, t.to)));
+        for (a, b) in branches {
+            if let (Some(&ia), Some(&ib)) = (index.get(&a), index.get(&b)) {
+                let (ra, rb) = (root(&mut parent, ia), root(&mut parent, ib));
+                if let Some(slot) = parent.get_mut(ra) {
+                    *slot = rb;
+                }
+            }
+        }
+        let mut islands: BTreeMap<usize, Vec<u32>> = BTreeMap::new();
+        for (k, b) in self.buses.iter().enumerate() {
+            let r = root(&mut parent, k);
+            islands.entry(r).or_default().push(b.id);
+        }
+        if islands.len() > 1 {
+            let mut list: Vec<Vec<u32>> = islands.into_values().collect();
+            list.sort();
+            return Err(GenError::Islands { islands: list });
+        }
+        Ok(())
+    }
+}
+
+fn finite(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(GenError::invalid(el, field, v, "must be a finite number"))
+    }
+}
+
+fn positive(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
+    finite(el, field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(GenError::invalid(
+            el,
+            field,
+            v,
+            "must be positive (a value that underflows to 0, e.g. 1e-400, is 0)",
+        ))
+    }
+}
+
+fn non_negative(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
+    finite(el, field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(GenError::invalid(el, field, v, "must not be negative"))
+    }
+}
+
+fn reactance(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
+    finite(el, field, v)?;
+    if v >= MIN_REACTANCE_PU {
+        Ok(())
+    } else {
+        Err(GenError::invalid(
+            el,
+            field,
+            v,
+            format!("reactance must be at least {MIN_REACTANCE_PU:e} pu"),
+        ))
+    }
+}
+
+fn len_check(
+    el: &str,
+    field: &'static str,
+    v: &[f64],
+    n: usize,
+    what: &str,
+) -> Result<(), GenError> {
+    if v.len() != n {
+        return Err(GenError::invalid(
+            el,
+            field,
+            format!("{} values", v.len()),
+            format!("expected {n} ({what})"),
+        ));
+    }
+    for (k, x) in v.iter().enumerate() {
+        if !x.is_finite() {
+            return Err(GenError::invalid(
+                el,
+                field,
+                format!("[{k}] = {x}"),
+                "must be finite",
+            ));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,226 @@
+//! Stage 2a: the base-case AC power flow (Newton–Raphson, polar coordinates).
+//!
+//! In: a validated [`Grid`] and its bus admittance matrix (lines, transformers, shunts).
+//! Out: [`PowerFlow`], the complex bus voltages and the machines' P and Q. The slack machine
+//! fixes |V| and ∠V of its bus, the other machines fix P and |V| (PV), loads are constant
+//! P + jQ, and each converter end is a PQ injection at its scheduled transfer (lossless:
+//! the from end absorbs P, the to end injects it).
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::GenError;
+use crate::grid::Grid;
+use crate::network::C64;
+
+/// Newton–Raphson stops when the largest mismatch is below this, pu on the system base.
+pub const PF_TOLERANCE_PU: f64 = 1e-10;
+/// Newton–Raphson gives up after this many iterations.
+pub const PF_MAX_ITERATIONS: usize = 30;
+
+/// The power-flow solution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PowerFlow {
+    /// Complex bus voltages, pu, in `grid.buses` order, in the slack's angle frame.
+    pub v: Vec<C64>,
+    /// Generated active power per machine, pu on the system base.
+    pub gen_p_pu: Vec<f64>,
+    /// Generated reactive power per machine, pu on the system base.
+    pub gen_q_pu: Vec<f64>,
+    /// Complex power injected by each converter end, pu (order of [`Grid::converter_bus`]).
+    pub converter_s_pu: Vec<C64>,
+    /// Iterations used.
+    pub iterations: usize,
+    /// Largest mismatch left, pu.
+    pub mismatch_pu: f64,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum BusKind {
+    Slack,
+    Pv,
+    Pq,
+}
+
+/// Scheduled complex injection of each converter end, pu.
+pub fn scheduled_converter_power(grid: &Grid) -> Vec<C64> {
+    let base = grid.system.base_mva;
+    grid.hvdc
+        .iter()
+        .flat_map(|h| {
+            [
+                C64::new(-h.p_mw / base, h.q_from_mvar / base),
+                C64::new(h.p_mw / base, h.q_to_mvar / base),
+            ]
+        })
+        .collect()
+}
+
+/// Solve the base-case power flow.
+pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
+    let nb = grid.buses.len();
+    let base = grid.system.base_mva;
+    let index = grid.bus_index();
+    let mut kind = vec![BusKind::Pq; nb];
+    let mut v_mag = vec![1.0; nb];
+    let mut v_ang = vec![0.0; nb];
+    let mut s_spec = vec![C64::new(0.0, 0.0); nb];
+    let mut s_load = vec![C64::new(0.0, 0.0); nb];
+    for g in &grid.generators {
+        let Some(&i) = index.get(&g.bus) else {
+            continue;
+        };
+        kind[i] = if g.slack { BusKind::Slack } else { BusKind::Pv };
+        v_mag[i] = g.v_set_pu;
+        if g.slack {
+            v_ang[i] = g.angle_deg.to_radians();
+        } else {
+            s_spec[i] += C64::new(g.p_mw / base, 0.0);
+        }
+    }
+    for l in &grid.loads {
+        if let Some(&i) = index.get(&l.bus) {
+            let s = C64::new(l.p_mw / base, l.q_mvar / base);
+            s_spec[i] -= s;
+            s_load[i] += s;
+        }
+    }
+    let s_conv = scheduled_converter_power(grid);
+    for (m, s) in s_conv.iter().enumerate() {
+        if let Some(i) = grid.converter_bus(m).and_then(|b| index.get(&b).copied()) {
+            s_spec[i] += *s;
+        }
+    }
+    let pvpq: Vec<usize> = (0..nb).filter(|&i| kind[i] != BusKind::Slack).collect();
+    let pq: Vec<usize> = (0..nb).filter(|&i| kind[i] == BusKind::Pq).collect();
+    let n_ang = pvpq.len();
+    let n_unknown = n_ang + pq.len();
+
+    let voltages = |mag: &[f64], ang: &[f64]| -> DVector<C64> {
+        DVector::from_iterator(
+            nb,
+            mag.iter()
+                .zip(ang.iter())
+                .map(|(&m, &a)| C64::from_polar(m, a)),
+        )
+    };
+    let mut iterations = 0;
+    let mut worst: (f64, usize);
+    loop {
+        let v = voltages(&v_mag, &v_ang);
+        let i_bus = ybus * &v;
+        let s_calc: Vec<C64> = (0..nb).map(|i| v[i] * i_bus[i].conj()).collect();
+        let mut f = DVector::<f64>::zeros(n_unknown);
+        for (r, &i) in pvpq.iter().enumerate() {
+            f[r] = s_calc[i].re - s_spec[i].re;
+        }
+        for (r, &i) in pq.iter().enumerate() {
+            f[n_ang + r] = s_calc[i].im - s_spec[i].im;
+        }
+        worst = (0.0, 0);
+        for (r, x) in f.iter().enumerate() {
+            if !x.is_finite() {
+                worst = (f64::INFINITY, r);
+                break;
+            }
+            if x.abs() > worst.0 {
+                worst = (x.abs(), r);
+            }
+        }
+        if worst.0 < PF_TOLERANCE_PU {
+            break;
+        }
+        if iterations >= PF_MAX_ITERATIONS || !worst.0.is_finite() {
+            let r = worst.1;
+            let bus_idx = if r < n_ang {
+                pvpq.get(r)
+            } else {
+                pq.get(r - n_ang)
+            };
+            let bus = bus_idx
+                .and_then(|&i| grid.buses.get(i))
+                .map(|b| b.id)
+                .unwrap_or(0);
+            return Err(GenError::PowerFlowDiverged {
+                iterations,
+                mismatch_pu: worst.0,
+                bus,
+            });
+        }
+        // MATPOWER's dSbus_dV in polar form.
+        let v_norm: Vec<C64> = (0..nb).map(|i| v[i] / v[i].norm()).collect();
+        let mut ds_dva = DMatrix::<C64>::zeros(nb, nb);
+        let mut ds_dvm = DMatrix::<C64>::zeros(nb, nb);
+        for i in 0..nb {
+            for k in 0..nb {
+                let yik = ybus[(i, k)];
+                let diag_i = if i == k { i_bus[i] } else { C64::new(0.0, 0.0) };
+                ds_dva[(i, k)] = C64::new(0.0, 1.0) * v[i] * (diag_i - yik * v[k]).conj();
+                let mut dm = v[i] * (yik * v_norm[k]).conj();
+                if i == k {
+                    dm += i_bus[i].conj() * v_norm[i];
+                }
+                ds_dvm[(i, k)] = dm;
+            }
+        }
+        let mut jac = DMatrix::<f64>::zeros(n_unknown, n_unknown);
+        for (r, &i) in pvpq.iter().enumerate() {
+            for (c, &k) in pvpq.iter().enumerate() {
+                jac[(r, c)] = ds_dva[(i, k)].re;
+            }
+            for (c, &k) in pq.iter().enumerate() {
+                jac[(r, n_ang + c)] = ds_dvm[(i, k)].re;
+            }
+        }
+        for (r, &i) in pq.iter().enumerate() {
+            for (c, &k) in pvpq.iter().enumerate() {
+                jac[(n_ang + r, c)] = ds_dva[(i, k)].im;
+            }
+            for (c, &k) in pq.iter().enumerate() {
+                jac[(n_ang + r, n_ang + c)] = ds_dvm[(i, k)].im;
+            }
+        }
+        let Some(dx) = jac.lu().solve(&f) else {
+            let bus = pvpq
+                .first()
+                .and_then(|&i| grid.buses.get(i))
+                .map(|b| b.id)
+                .unwrap_or(0);
+            return Err(GenError::PowerFlowDiverged {
+                iterations,
+                mismatch_pu: worst.0,
+                bus,
+            });
+        };
+        for (r, &i) in pvpq.iter().enumerate() {
+            v_ang[i] -= dx[r];
+        }
+        for (r, &i) in pq.iter().enumerate() {
+            v_mag[i] -= dx[n_ang + r];
+        }
+        iterations += 1;
+    }
+    let v = voltages(&v_mag, &v_ang);
+    let i_bus = ybus * &v;
+    let mut gen_p_pu = Vec::with_capacity(grid.generators.len());
+    let mut gen_q_pu = Vec::with_capacity(grid.generators.len());
+    for g in &grid.generators {
+        let i = index.get(&g.bus).copied().unwrap_or(0);
+        // Generation = network injection + load − converter injection at the bus.
+        let mut s = v[i] * i_bus[i].conj() + s_load[i];
+        for (m, sc) in s_conv.iter().enumerate() {
+            if grid.converter_bus(m) == Some(g.bus) {
+                s -= *sc;
+            }
+        }
+        gen_p_pu.push(s.re);
+        gen_q_pu.push(s.im);
+    }
+    Ok(PowerFlow {
+        v: v.iter().copied().collect(),
+        gen_p_pu,
+        gen_q_pu,
+        converter_s_pu: s_conv,
+        iterations,
+        mismatch_pu: worst.0,
+    })
+}
