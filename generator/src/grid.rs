@@ -362,12 +362,28 @@ impl Default for ConstraintSpec {
     }
 }
 
-/// Options of the generated solver.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+/// Options of the generated solver, and of the sampled operating region the generator
+/// uses to choose the exact-penalty weights and the iteration cap.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSpec {
     /// Hard iteration cap (default `null`: the worst case seen over a dense sample, with margin).
     pub max_iterations: Option<usize>,
+    /// Speed-deviation half-width of the sampled region, rad/s (default 1.0). Angle
+    /// deviations are sampled within ±`angle_max_rad` (±0.5 rad when that is off).
+    pub region_speed_rad_s: f64,
+    /// Number of sampled states (default 300).
+    pub region_samples: usize,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            max_iterations: None,
+            region_speed_rad_s: 1.0,
+            region_samples: 300,
+        }
+    }
 }
 
 /// Reactances below this (pu) are rejected as non-physical (they also make Y ill-conditioned).
@@ -505,7 +521,12 @@ impl Grid {
         for (k, g) in self.generators.iter().enumerate() {
             let el = format!("generators[{k}] ({})", g.id);
             if !gen_ids.insert(g.id.clone()) {
-                return Err(GenError::invalid(&el, "id", &g.id, "duplicate generator id"));
+                return Err(GenError::invalid(
+                    &el,
+                    "id",
+                    &g.id,
+                    "duplicate generator id",
+                ));
             }
             bus_ref(&el, "bus", g.bus)?;
             if let Some(other) = gen_buses.insert(g.bus, g.id.clone()) {
@@ -563,12 +584,19 @@ impl Grid {
                         format!("link {other} already has a converter at this bus"),
                     ));
                 }
-                if let Some(g) = self.generators.iter().find(|g| g.bus == bus && g.is_stiff()) {
+                if let Some(g) = self
+                    .generators
+                    .iter()
+                    .find(|g| g.bus == bus && g.is_stiff())
+                {
                     return Err(GenError::invalid(
                         &el,
                         field,
                         bus,
-                        format!("bus is the EMF node of stiff source {}; put the converter on a network bus", g.id),
+                        format!(
+                            "bus is the EMF node of stiff source {}; put the converter on a network bus",
+                            g.id
+                        ),
                     ));
                 }
             }

@@ -6,9 +6,16 @@
 //! [`linearise::ContinuousModel`] → … The nonlinear model in [`model`] is also the
 //! runtime's plant.
 
+pub mod condense;
+pub mod constraints;
+pub mod dense_qp;
+pub mod design;
+pub mod discretise;
 pub mod error;
 pub mod grid;
+pub mod linalg;
 pub mod linearise;
+pub mod lqr;
 pub mod model;
 pub mod mpc;
 pub mod network;

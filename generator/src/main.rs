@@ -4,7 +4,7 @@
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
-use generator::{grid::Grid, linearise, operating_point, report};
+use generator::{design, grid::Grid, linearise, operating_point, report};
 
 fn usage() -> &'static str {
     "usage: generator GRID.json\n       generator inspect GRID.json [--json]"
@@ -20,10 +20,20 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     let op = operating_point::compute(&grid)?;
     let model = linearise::linearise(&op);
     let rep = report::model_report(&grid, &op, &model);
+    let design = if grid.hvdc.is_empty() {
+        None
+    } else {
+        Some(report::design_report(&design::design(grid)?))
+    };
     if json {
-        println!("{}", serde_json::to_string_pretty(&rep)?);
+        let value = serde_json::json!({ "model": rep, "design": design });
+        println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         print!("{}", rep.to_text());
+        match &design {
+            Some(d) => print!("{}", d.to_text()),
+            None => println!("No VSC-HVDC link: modal analysis only, no controller."),
+        }
     }
     Ok(())
 }

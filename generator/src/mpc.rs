@@ -114,3 +114,7 @@ impl MpcProblem {
         self.horizon * self.nu() + self.n_slack()
     }
 }
+
+/// A bound at or beyond ±`NO_BOUND` means "no bound" (the QP batch format's convention:
+/// JSON has no infinity, and the generated constants must be finite).
+pub const NO_BOUND: f64 = 1e20;

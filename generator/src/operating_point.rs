@@ -162,16 +162,20 @@ pub fn compute(grid: &Grid) -> Result<OperatingPoint, GenError> {
     let mut plant = plant_for(grid, &y_net, e_mag, vec![0.0; ng])?;
     plant.pm_pu = plant.electrical_power(&x_ss, &u).iter().copied().collect();
     let fx = plant.f(&x_ss, &u);
-    let (worst_k, residual) = fx
-        .iter()
-        .enumerate()
-        .fold((0, 0.0f64), |(wk, w), (k, v)| {
-            if !v.is_finite() || v.abs() > w {
-                (k, if v.is_finite() { v.abs() } else { f64::INFINITY })
-            } else {
-                (wk, w)
-            }
-        });
+    let (worst_k, residual) = fx.iter().enumerate().fold((0, 0.0f64), |(wk, w), (k, v)| {
+        if !v.is_finite() || v.abs() > w {
+            (
+                k,
+                if v.is_finite() {
+                    v.abs()
+                } else {
+                    f64::INFINITY
+                },
+            )
+        } else {
+            (wk, w)
+        }
+    });
     if residual > EQUILIBRIUM_TOLERANCE || !residual.is_finite() {
         let name = grid
             .generators

@@ -137,7 +137,11 @@ pub fn model_report(grid: &Grid, op: &OperatingPoint, model: &ContinuousModel) -
     let sh = op.converter_power();
     let converters = (0..nh)
         .map(|m| {
-            let link = grid.hvdc.get(m / 2).map(|h| h.id.clone()).unwrap_or_default();
+            let link = grid
+                .hvdc
+                .get(m / 2)
+                .map(|h| h.id.clone())
+                .unwrap_or_default();
             ConverterReport {
                 name: format!("{link} {}", if m % 2 == 0 { "from" } else { "to" }),
                 bus: grid.converter_bus(m).unwrap_or(0),
@@ -232,8 +236,167 @@ impl ModelReport {
                 m.re, m.im, m.freq_hz, m.damping_ratio
             ));
         }
-        matrix_text(&mut s, "A_hat (x = theta rad, theta_dot rad/s)", &self.a_continuous);
+        matrix_text(
+            &mut s,
+            "A_hat (x = theta rad, theta_dot rad/s)",
+            &self.a_continuous,
+        );
         matrix_text(&mut s, "B_hat (u = Re I_h, Im I_h pu)", &self.b_continuous);
+        s
+    }
+}
+
+/// The MPC-design part of the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct DesignReport {
+    /// T, s.
+    pub dt_s: f64,
+    /// N.
+    pub horizon: usize,
+    /// `zoh` or `euler`: the method the controller uses.
+    pub discretisation: String,
+    /// |λ(A)| by ZOH, descending.
+    pub discrete_eigenvalue_magnitudes_zoh: Vec<f64>,
+    /// |λ(A)| by Euler forward, descending.
+    pub discrete_eigenvalue_magnitudes_euler: Vec<f64>,
+    /// ρ(A − BK) of the LQR terminal controller.
+    pub lqr_closed_loop_spectral_radius: f64,
+    /// Relative Riccati residual.
+    pub dare_residual: f64,
+    /// NZ, decision variables.
+    pub qp_variables: usize,
+    /// Inequality rows of G.
+    pub qp_inequality_rows: usize,
+    /// Equality rows of G.
+    pub qp_equality_rows: usize,
+    /// Finite simple bounds (lower and upper counted separately).
+    pub qp_simple_bounds: usize,
+    /// Slack variables.
+    pub qp_slacks: usize,
+    /// cond(H).
+    pub hessian_condition_number: f64,
+    /// The soft-constraint penalties and how they were chosen.
+    pub penalties: Vec<PenaltyReport>,
+}
+
+/// One soft family's penalty.
+#[derive(Clone, Debug, Serialize)]
+pub struct PenaltyReport {
+    /// Family name.
+    pub family: String,
+    /// ρ.
+    pub rho: f64,
+    /// Largest Σλ of the hard problem over the sampled region.
+    pub max_multiplier_sum: f64,
+    /// Sampled states whose hard problem was feasible.
+    pub feasible_samples: usize,
+    /// Sampled states.
+    pub samples: usize,
+    /// How ρ was chosen.
+    pub rule: String,
+}
+
+fn magnitudes(a: &nalgebra::DMatrix<f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = a.complex_eigenvalues().iter().map(|l| l.norm()).collect();
+    v.sort_by(|x, y| y.total_cmp(x));
+    v
+}
+
+/// Assemble the design report.
+pub fn design_report(d: &crate::design::Design) -> DesignReport {
+    use crate::grid::Discretisation;
+    let (zoh, euler) = match d.discrete.method {
+        Discretisation::Zoh => (&d.discrete.a, &d.other_discretisation.1),
+        Discretisation::Euler => (&d.other_discretisation.1, &d.discrete.a),
+    };
+    let qp = &d.qp;
+    let bounds = qp
+        .z_lower
+        .iter()
+        .filter(|v| **v > -crate::mpc::NO_BOUND)
+        .count()
+        + qp.z_upper
+            .iter()
+            .filter(|v| **v < crate::mpc::NO_BOUND)
+            .count();
+    DesignReport {
+        dt_s: d.discrete.dt_s,
+        horizon: qp.horizon,
+        discretisation: match d.discrete.method {
+            Discretisation::Zoh => "zoh".into(),
+            Discretisation::Euler => "euler".into(),
+        },
+        discrete_eigenvalue_magnitudes_zoh: magnitudes(zoh),
+        discrete_eigenvalue_magnitudes_euler: magnitudes(euler),
+        lqr_closed_loop_spectral_radius: d.terminal.closed_loop_spectral_radius,
+        dare_residual: d.terminal.residual,
+        qp_variables: qp.nz,
+        qp_inequality_rows: qp.nc() - qp.n_eq,
+        qp_equality_rows: qp.n_eq,
+        qp_simple_bounds: bounds,
+        qp_slacks: qp.n_slack,
+        hessian_condition_number: qp.condition_number,
+        penalties: d
+            .penalties
+            .iter()
+            .map(|p| PenaltyReport {
+                family: p.family.clone(),
+                rho: p.rho,
+                max_multiplier_sum: p.max_multiplier_sum,
+                feasible_samples: p.feasible_samples,
+                samples: p.samples,
+                rule: if p.user_given {
+                    "given in grid.json, checked to exceed the bound".into()
+                } else {
+                    format!(
+                        "max({} x largest multiplier sum of the hard problem, {})",
+                        crate::design::PENALTY_MARGIN,
+                        crate::design::PENALTY_FLOOR
+                    )
+                },
+            })
+            .collect(),
+    }
+}
+
+impl DesignReport {
+    /// Human-readable text.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        s.push_str(&format!(
+            "MPC design: T = {} s, N = {}, discretisation {}\n",
+            self.dt_s, self.horizon, self.discretisation
+        ));
+        let fmt = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.6}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        s.push_str(&format!(
+            "  |eig(A)| zoh:   {}\n  |eig(A)| euler: {}\n",
+            fmt(&self.discrete_eigenvalue_magnitudes_zoh),
+            fmt(&self.discrete_eigenvalue_magnitudes_euler)
+        ));
+        s.push_str(&format!(
+            "  LQR closed-loop spectral radius {:.6} (DARE residual {:.1e})\n",
+            self.lqr_closed_loop_spectral_radius, self.dare_residual
+        ));
+        s.push_str(&format!(
+            "  QP: {} variables ({} slacks), {} inequality rows, {} equality rows, {} simple bounds, cond(H) = {:.3e}\n",
+            self.qp_variables,
+            self.qp_slacks,
+            self.qp_inequality_rows,
+            self.qp_equality_rows,
+            self.qp_simple_bounds,
+            self.hessian_condition_number
+        ));
+        for p in &self.penalties {
+            s.push_str(&format!(
+                "  soft {}: rho = {:.4} (hard-problem multiplier sum up to {:.4} over {}/{} feasible samples; {})\n",
+                p.family, p.rho, p.max_multiplier_sum, p.feasible_samples, p.samples, p.rule
+            ));
+        }
         s
     }
 }
