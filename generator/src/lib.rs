@@ -6,12 +6,15 @@
 //! [`linearise::ContinuousModel`] → … The nonlinear model in [`model`] is also the
 //! runtime's plant.
 
+pub mod cap;
 pub mod condense;
 pub mod constraints;
 pub mod dense_qp;
 pub mod design;
 pub mod discretise;
+pub mod emit;
 pub mod error;
+pub mod export;
 pub mod grid;
 pub mod linalg;
 pub mod linearise;
@@ -20,7 +23,13 @@ pub mod model;
 pub mod mpc;
 pub mod network;
 pub mod operating_point;
+pub mod pipeline;
 pub mod powerflow;
+/// The embedded QP solver, compiled from `generated/src/qp.rs` so the generator measures
+/// the very code the controller runs.
+#[path = "../../generated/src/qp.rs"]
+pub mod qp;
+pub mod reference;
 pub mod report;
 
 pub use error::GenError;

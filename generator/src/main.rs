@@ -1,18 +1,42 @@
-//! `generator` CLI: `generator GRID` runs the pipeline; `generator inspect GRID [--json]`
-//! prints the model report.
+//! `generator` CLI.
+//!
+//! - `generator GRID [--export-qp PATH]`: run the pipeline on GRID and print a summary;
+//!   with `--export-qp`, also write the QP batch.
+//! - `generator inspect GRID [--json]`: the model and design report.
+//!
+//! Files are written only after everything succeeded, through a temporary file renamed
+//! into place, so a failure never leaves a half-written or overwritten output.
 
+use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
-use generator::{design, grid::Grid, linearise, operating_point, report};
+use generator::grid::{Grid, Scalar};
+use generator::{design, export, linearise, operating_point, pipeline, report};
 
-fn usage() -> &'static str {
-    "usage: generator GRID.json\n       generator inspect GRID.json [--json]"
-}
+const USAGE: &str =
+    "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]";
 
 fn load(path: &str) -> Result<Grid> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
     Grid::from_json(&text).with_context(|| format!("{path} is not a usable grid"))
+}
+
+/// Write `text` to `path` atomically (temporary file in the same folder, then rename).
+fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(dir) = dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("cannot move {} into place", tmp.display()))?;
+    Ok(())
 }
 
 fn inspect(path: &str, json: bool) -> Result<()> {
@@ -38,25 +62,176 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     Ok(())
 }
 
-fn run(args: &[String]) -> Result<()> {
+struct GenerateArgs {
+    grid: String,
+    scalar: Option<Scalar>,
+    out: Option<String>,
+    check: bool,
+    export_qp: Option<String>,
+}
+
+fn parse_generate(args: &[String]) -> Result<GenerateArgs> {
+    let mut g = GenerateArgs {
+        grid: String::new(),
+        scalar: None,
+        out: None,
+        check: false,
+        export_qp: None,
+    };
+    let mut grid = None;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--export-qp" => {
+                g.export_qp = Some(it.next().context("--export-qp needs a PATH")?.clone())
+            }
+            "--out" => g.out = Some(it.next().context("--out needs a PATH")?.clone()),
+            "--check" => g.check = true,
+            "--scalar" => {
+                g.scalar = Some(match it.next().map(String::as_str) {
+                    Some("f64") => Scalar::F64,
+                    Some("f32") => Scalar::F32,
+                    other => bail!("--scalar takes f64 or f32, not {other:?}"),
+                })
+            }
+            s if s.starts_with('-') => bail!("unknown option {s}\n{USAGE}"),
+            s => {
+                if grid.replace(s.to_string()).is_some() {
+                    bail!("more than one grid file given\n{USAGE}");
+                }
+            }
+        }
+    }
+    g.grid = grid.context(USAGE)?;
+    if g.out.is_some() && g.scalar.is_none() {
+        bail!("--out writes one module: say which with --scalar f64 or --scalar f32");
+    }
+    Ok(g)
+}
+
+fn scalar_name(s: Scalar) -> &'static str {
+    match s {
+        Scalar::F64 => "f64",
+        Scalar::F32 => "f32",
+    }
+}
+
+fn generate(args: &GenerateArgs) -> Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.grid)
+        .with_context(|| format!("cannot read {}", args.grid))?;
+    let designed =
+        pipeline::design(&text).with_context(|| format!("{} is not a usable grid", args.grid))?;
+    let d = &designed.design;
+    print!("{}", report::design_report(d).to_text());
+    // The preamble names the input as given, but never an absolute path.
+    let source_name = if Path::new(&args.grid).is_absolute() {
+        Path::new(&args.grid)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    } else {
+        args.grid.clone()
+    };
+    let scalars = match args.scalar {
+        Some(s) => vec![s],
+        None => vec![Scalar::F64, Scalar::F32],
+    };
+    let mut command = format!("cargo run -p generator -- {source_name}");
+    if let Some(s) = args.scalar {
+        command.push_str(&format!(" --scalar {}", scalar_name(s)));
+    }
+    if let Some(out) = &args.out {
+        command.push_str(&format!(" --out {out}"));
+    }
+    let cap = &designed.cap;
+    println!(
+        "Solver: iteration cap {} (worst seen {} over {} host solves, median {}, {} not solved)",
+        cap.cap,
+        cap.worst_seen
+            .map(|w| w.to_string())
+            .unwrap_or_else(|| "not measured".into()),
+        cap.solves,
+        cap.median_seen
+            .map(|w| w.to_string())
+            .unwrap_or_else(|| "-".into()),
+        cap.unsolved
+    );
+    let mut stale = false;
+    let mut outputs = Vec::new();
+    for scalar in scalars {
+        let options = pipeline::Options {
+            scalar,
+            source_name: source_name.clone(),
+            command: command.clone(),
+        };
+        let g = pipeline::emit(&designed, &text, &options)?;
+        let path = args
+            .out
+            .clone()
+            .unwrap_or_else(|| format!("generated/src/controller_{}.rs", scalar_name(scalar)));
+        println!(
+            "{}: NX = {}, NU = {}, N = {}, NZ = {}, NC = {}; constants {} bytes, state {} bytes -> {path}",
+            scalar_name(scalar),
+            d.qp.nx,
+            d.qp.nu,
+            d.qp.horizon,
+            d.qp.nz,
+            d.qp.nc(),
+            g.constant_bytes(),
+            pipeline::state_bytes(&designed, scalar)
+        );
+        outputs.push((path, g.text));
+    }
+    if args.check {
+        for (path, text) in &outputs {
+            let old = std::fs::read_to_string(path)
+                .unwrap_or_default()
+                .replace("\r\n", "\n");
+            if &old != text {
+                eprintln!("{path} is stale: run `{command}` and commit the result");
+                stale = true;
+            } else {
+                println!("{path} is up to date");
+            }
+        }
+    } else {
+        for (path, text) in &outputs {
+            write_atomic(Path::new(path), text)?;
+        }
+    }
+    if let Some(path) = &args.export_qp {
+        let params = export::export_parameters(d, 1000, 250, 0.1)?;
+        let batch = export::export_batch(d, &params)?;
+        write_atomic(Path::new(path), &serde_json::to_string(&batch)?)?;
+        println!("QP batch: {} instances written to {path}", params.len());
+    }
+    Ok(if stale {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn run(args: &[String]) -> Result<ExitCode> {
     match args {
         [cmd, path, rest @ ..] if cmd == "inspect" => {
             let json = match rest {
                 [] => false,
                 [flag] if flag == "--json" => true,
-                _ => bail!("{}", usage()),
+                _ => bail!("{USAGE}"),
             };
-            inspect(path, json)
+            inspect(path, json)?;
+            Ok(ExitCode::SUCCESS)
         }
-        [path] if !path.starts_with('-') => inspect(path, false),
-        _ => bail!("{}", usage()),
+        [] => bail!("{USAGE}"),
+        _ => return generate(&parse_generate(args)?),
     }
 }
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -1,0 +1,196 @@
+//! Stage 8: the iteration cap, from the worst case observed with the embedded solver itself.
+//!
+//! In: the [`CondensedQp`] and the sampled operating region. Out: [`IterationCap`]. The
+//! very solver the controller runs (`generated/src/qp.rs`, compiled into the generator
+//! with `#[path]`) is run on the host, on the QP padded to a fixed size class (extra
+//! variables unbounded with zero cost, extra rows disabled: the active-set path is the
+//! same), over (a) cold starts at every sampled state, (b) warm starts from one sampled
+//! state to the next (a harsh warm start), and (c) closed-loop sequences of the linear
+//! model from angle perturbations at half the angle bound. The cap is
+//! `CAP_FACTOR · worst + CAP_MARGIN`.
+
+use nalgebra::DVector;
+
+use crate::condense::CondensedQp;
+use crate::mpc::NO_BOUND;
+use crate::qp::{self, QpData, Settings, Workspace};
+
+/// Cap = CAP_FACTOR · worst + CAP_MARGIN.
+pub const CAP_FACTOR: u32 = 2;
+/// See [`CAP_FACTOR`].
+pub const CAP_MARGIN: u32 = 10;
+/// The cap used when the problem is too large to measure on the host.
+pub const UNMEASURED_CAP_PER_CONSTRAINT: u32 = 4;
+
+/// The chosen cap and the evidence.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IterationCap {
+    /// The cap emitted into the controller.
+    pub cap: u32,
+    /// The worst iteration count seen (None if not measured).
+    pub worst_seen: Option<u32>,
+    /// Median over all solves.
+    pub median_seen: Option<u32>,
+    /// Number of QPs solved for the measurement.
+    pub solves: usize,
+    /// Solves that did not end `Solved` (they should not exist in the sampled region).
+    pub unsolved: usize,
+}
+
+/// Iteration statistics of one run of the padded host solver.
+struct Counts {
+    iterations: Vec<u32>,
+    unsolved: usize,
+}
+
+fn run<const N: usize, const M: usize>(
+    qp_data: &CondensedQp,
+    cold: &[DVector<f64>],
+    sequences: &[DVector<f64>],
+    a: &nalgebra::DMatrix<f64>,
+    b: &nalgebra::DMatrix<f64>,
+    steps: usize,
+) -> Counts {
+    let (nz, nc) = (qp_data.nz, qp_data.nc());
+    let mut r_inv: Box<[[f64; N]; N]> = Box::new([[0.0; N]; N]);
+    for (i, row) in r_inv.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = if i < nz && j < nz {
+                qp_data.r_inv[(i, j)]
+            } else if i == j {
+                1.0
+            } else {
+                0.0
+            };
+        }
+    }
+    let rows: Vec<[f64; N]> = (0..M)
+        .map(|i| {
+            let mut row = [0.0; N];
+            if i < nc {
+                for (j, v) in row.iter_mut().enumerate().take(nz) {
+                    *v = qp_data.m[(i, j)];
+                }
+            }
+            row
+        })
+        .collect();
+    let Ok(m_rows) = <Box<[[f64; N]; M]>>::try_from(rows.into_boxed_slice()) else {
+        return Counts {
+            iterations: Vec::new(),
+            unsolved: 0,
+        };
+    };
+    let data = QpData {
+        r_inv: &r_inv,
+        m: &m_rows,
+        n_eq: qp_data.n_eq,
+    };
+    let settings = Settings {
+        inf_bound: NO_BOUND,
+        max_iter: 100_000,
+        ..Settings::<f64>::new()
+    };
+    let mut lb = [-2.0 * NO_BOUND; N];
+    let mut ub = [2.0 * NO_BOUND; N];
+    for i in 0..nz {
+        lb[i] = qp_data.z_lower[i];
+        ub[i] = qp_data.z_upper[i];
+    }
+    let mut ws: Box<Workspace<f64, N, M>> = Box::new(Workspace::new());
+    let mut counts = Counts {
+        iterations: Vec::new(),
+        unsolved: 0,
+    };
+    let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
+        let fv = qp_data.linear_term(p);
+        let wv = qp_data.rhs(p);
+        let mut f = [0.0; N];
+        let mut w = [2.0 * NO_BOUND; M];
+        for i in 0..nz {
+            f[i] = fv[i];
+        }
+        for i in 0..nc {
+            w[i] = wv[i];
+        }
+        let info = qp::solve(&data, &f, &w, &lb, &ub, &settings, ws);
+        counts.iterations.push(info.iterations);
+        if info.status != qp::Status::Solved {
+            counts.unsolved += 1;
+        }
+        let z = ws.z();
+        DVector::from_fn(qp_data.nu, |k, _| z[k])
+    };
+    for p in cold {
+        ws.reset();
+        solve(p, &mut ws, &mut counts);
+    }
+    ws.reset();
+    for p in cold {
+        solve(p, &mut ws, &mut counts);
+    }
+    for x0 in sequences {
+        ws.reset();
+        let mut x = x0.clone();
+        for _ in 0..steps {
+            let u = solve(&x, &mut ws, &mut counts);
+            x = a * &x + b * u;
+        }
+    }
+    counts
+}
+
+/// Measure the worst case and choose the cap (or take the user's).
+pub fn choose_cap(
+    qp_data: &CondensedQp,
+    samples: &[DVector<f64>],
+    a: &nalgebra::DMatrix<f64>,
+    b: &nalgebra::DMatrix<f64>,
+    angle_bound_rad: f64,
+    user_cap: Option<usize>,
+) -> IterationCap {
+    let ng = qp_data.nx / 2;
+    let mut sequences = Vec::new();
+    for i in 0..ng {
+        for sign in [1.0, -1.0] {
+            let mut x = DVector::zeros(qp_data.nx);
+            x[i] = sign * 0.5 * angle_bound_rad;
+            sequences.push(x);
+        }
+    }
+    let steps = 100;
+    let (nz, nc) = (qp_data.nz, qp_data.nc());
+    let counts = if nz <= 64 && nc <= 256 {
+        Some(run::<64, 256>(qp_data, samples, &sequences, a, b, steps))
+    } else if nz <= 128 && nc <= 512 {
+        Some(run::<128, 512>(qp_data, samples, &sequences, a, b, steps))
+    } else if nz <= 256 && nc <= 1024 {
+        Some(run::<256, 1024>(qp_data, samples, &sequences, a, b, steps))
+    } else {
+        None
+    };
+    let (worst, median, solves, unsolved) = match &counts {
+        Some(c) if !c.iterations.is_empty() => {
+            let mut v = c.iterations.clone();
+            v.sort_unstable();
+            (
+                v.last().copied(),
+                v.get(v.len() / 2).copied(),
+                v.len(),
+                c.unsolved,
+            )
+        }
+        _ => (None, None, 0, 0),
+    };
+    let measured_cap = match worst {
+        Some(w) => CAP_FACTOR.saturating_mul(w).saturating_add(CAP_MARGIN),
+        None => UNMEASURED_CAP_PER_CONSTRAINT.saturating_mul((nz + nc) as u32),
+    };
+    IterationCap {
+        cap: user_cap.map(|c| c as u32).unwrap_or(measured_cap),
+        worst_seen: worst,
+        median_seen: median,
+        solves,
+        unsolved,
+    }
+}

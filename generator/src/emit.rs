@@ -1,0 +1,402 @@
+//! Stage 9: the emitter. It formats, it computes nothing.
+//!
+//! In: an [`EmitInput`] (the design's plain data, the iteration cap already chosen, the
+//! scalar type, the input's name and hash). Out: the text of a `controller_*.rs` module:
+//! a preamble, the dimensions with compile-time checks, the sampling and delay constants,
+//! the plant model, the weights, the condensed QP, the bounds, the solver constants, and a
+//! thin `step` that calls the hand-written [`generated::mpc::step`]-style code. Built with
+//! `quote!`, formatted by prettyplease, deterministic byte for byte. Every float is written
+//! in its shortest round-trip form (`{:?}`); a non-finite value is an error naming the
+//! matrix and the index.
+
+use nalgebra::{DMatrix, DVector};
+use proc_macro2::{Literal, TokenStream};
+use quote::{format_ident, quote};
+
+use crate::error::GenError;
+use crate::grid::Scalar;
+
+/// Everything the emitter prints; produced by [`crate::pipeline`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct EmitInput {
+    /// The command that regenerates the file (for the preamble).
+    pub command: String,
+    /// The input file name as given (relative, no absolute path).
+    pub source_name: String,
+    /// FNV-1a 64 hash of the input bytes.
+    pub source_hash: u64,
+    /// Case name.
+    pub case_name: String,
+    /// Scalar type.
+    pub scalar: Scalar,
+    /// Named matrices and vectors, in emission order.
+    pub items: Vec<Item>,
+    /// Dimension constants (name, value, doc).
+    pub dims: Vec<(String, usize, String)>,
+    /// Compile-time checks on the dimensions, as `(lhs, rhs)` constant expressions.
+    pub dim_checks: Vec<(String, String)>,
+    /// Scalar constants (name, value, doc).
+    pub scalars: Vec<(String, f64, String)>,
+    /// Integer (u32) constants (name, value, doc).
+    pub counts: Vec<(String, u32, String)>,
+    /// Solver tolerances (primal, dual, zero) and the no-bound sentinel.
+    pub solver_tolerances: (f64, f64, f64, f64),
+}
+
+/// The shape of an emitted array.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Shape {
+    /// `[Real; LEN]` where LEN is the named dimension.
+    Vector(String),
+    /// `[[Real; COLS]; ROWS]`.
+    Matrix(String, String),
+    /// `[[[Real; COLS]; ROWS]; COUNT]`.
+    Stack(String, String, String),
+}
+
+/// One emitted constant array.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Item {
+    /// SCREAMING_SNAKE name.
+    pub name: String,
+    /// Doc comment: symbol, shape, units, stage.
+    pub doc: String,
+    /// Shape with named dimensions.
+    pub shape: Shape,
+    /// Values, row-major; for a stack, matrices one after the other.
+    pub values: Vec<f64>,
+    /// Row length (columns) for matrices and stacks; the vector length otherwise.
+    pub cols: usize,
+    /// Rows per matrix (stacks) or rows (matrices); 1 for vectors.
+    pub rows: usize,
+}
+
+impl Item {
+    /// A vector item.
+    pub fn vector(name: &str, doc: &str, dim: &str, v: &DVector<f64>) -> Item {
+        Item {
+            name: name.into(),
+            doc: doc.into(),
+            shape: Shape::Vector(dim.into()),
+            values: v.iter().copied().collect(),
+            cols: v.len(),
+            rows: 1,
+        }
+    }
+    /// A matrix item.
+    pub fn matrix(name: &str, doc: &str, rows: &str, cols: &str, m: &DMatrix<f64>) -> Item {
+        Item {
+            name: name.into(),
+            doc: doc.into(),
+            shape: Shape::Matrix(rows.into(), cols.into()),
+            values: m
+                .row_iter()
+                .flat_map(|r| r.iter().copied().collect::<Vec<_>>())
+                .collect(),
+            cols: m.ncols(),
+            rows: m.nrows(),
+        }
+    }
+    /// A stack of equally sized matrices.
+    pub fn stack(
+        name: &str,
+        doc: &str,
+        count: &str,
+        rows: &str,
+        cols: &str,
+        ms: &[DMatrix<f64>],
+    ) -> Item {
+        let (r, c) = ms.first().map(|m| m.shape()).unwrap_or((0, 0));
+        Item {
+            name: name.into(),
+            doc: doc.into(),
+            shape: Shape::Stack(count.into(), rows.into(), cols.into()),
+            values: ms
+                .iter()
+                .flat_map(|m| {
+                    m.row_iter()
+                        .flat_map(|row| row.iter().copied().collect::<Vec<_>>())
+                        .collect::<Vec<_>>()
+                })
+                .collect(),
+            cols: c,
+            rows: r,
+        }
+    }
+}
+
+/// Round a value to the emitted scalar type (f32 rounds to nearest).
+pub fn to_scalar(x: f64, scalar: Scalar) -> f64 {
+    match scalar {
+        Scalar::F64 => x,
+        Scalar::F32 => f64::from(x as f32),
+    }
+}
+
+/// One float literal in shortest round-trip form, negative as `-lit`.
+pub fn float_tokens(
+    x: f64,
+    scalar: Scalar,
+    what: &str,
+    row: usize,
+    col: usize,
+) -> Result<TokenStream, GenError> {
+    let non_finite = || GenError::NonFinite {
+        matrix: what.to_string(),
+        row,
+        col,
+    };
+    if !x.is_finite() {
+        return Err(non_finite());
+    }
+    let text = match scalar {
+        Scalar::F64 => format!("{:?}", x.abs()),
+        Scalar::F32 => {
+            let y = x as f32;
+            if !y.is_finite() {
+                return Err(non_finite());
+            }
+            format!("{:?}", y.abs())
+        }
+    };
+    let lit: Literal = text.parse().map_err(|_| GenError::Numerical {
+        stage: "emit",
+        message: format!("cannot write {x} of {what}[{row}][{col}] as a literal"),
+    })?;
+    let negative = x.is_sign_negative();
+    Ok(if negative {
+        quote!(-#lit)
+    } else {
+        quote!(#lit)
+    })
+}
+
+fn row_tokens(
+    values: &[f64],
+    scalar: Scalar,
+    what: &str,
+    row: usize,
+) -> Result<TokenStream, GenError> {
+    let lits = values
+        .iter()
+        .enumerate()
+        .map(|(c, v)| float_tokens(*v, scalar, what, row, c))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(quote!([#(#lits),*]))
+}
+
+fn item_tokens(item: &Item, scalar: Scalar) -> Result<TokenStream, GenError> {
+    let name = format_ident!("{}", item.name);
+    let doc = &item.doc;
+    let id = |s: &str| format_ident!("{}", s);
+    let (ty, value) = match &item.shape {
+        Shape::Vector(len) => {
+            let len = id(len);
+            (
+                quote!([Real; #len]),
+                row_tokens(&item.values, scalar, &item.name, 0)?,
+            )
+        }
+        Shape::Matrix(rows, cols) => {
+            let (rows_id, cols_id) = (id(rows), id(cols));
+            let mut out = Vec::new();
+            for (r, chunk) in item.values.chunks(item.cols.max(1)).enumerate() {
+                out.push(row_tokens(chunk, scalar, &item.name, r)?);
+            }
+            if item.cols == 0 {
+                out = (0..item.rows).map(|_| quote!([])).collect();
+            }
+            (quote!([[Real; #cols_id]; #rows_id]), quote!([#(#out),*]))
+        }
+        Shape::Stack(count, rows, cols) => {
+            let (count_id, rows_id, cols_id) = (id(count), id(rows), id(cols));
+            let per = item.rows * item.cols;
+            let mut mats = Vec::new();
+            for (k, mat) in item.values.chunks(per.max(1)).enumerate() {
+                let mut out = Vec::new();
+                for (r, chunk) in mat.chunks(item.cols.max(1)).enumerate() {
+                    out.push(row_tokens(
+                        chunk,
+                        scalar,
+                        &format!("{}[{k}]", item.name),
+                        r,
+                    )?);
+                }
+                mats.push(quote!([#(#out),*]));
+            }
+            (
+                quote!([[[Real; #cols_id]; #rows_id]; #count_id]),
+                quote!([#(#mats),*]),
+            )
+        }
+    };
+    Ok(quote! {
+        #[doc = #doc]
+        pub static #name: #ty = #value;
+    })
+}
+
+/// FNV-1a 64-bit hash of the input bytes (for the preamble).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Emit the module text.
+pub fn emit(input: &EmitInput) -> Result<String, GenError> {
+    let scalar = input.scalar;
+    let real = match scalar {
+        Scalar::F64 => quote!(f64),
+        Scalar::F32 => quote!(f32),
+    };
+    let scalar_name = match scalar {
+        Scalar::F64 => "f64",
+        Scalar::F32 => "f32",
+    };
+    let pre1 = format!(
+        " Generated by `{}` (generator {}) from `{}` (FNV-1a 64: {:#018x}). Do not edit by hand.",
+        input.command,
+        env!("CARGO_PKG_VERSION"),
+        input.source_name,
+        input.source_hash
+    );
+    let pre2 =
+        " Checked by `tests/tests/generated_is_fresh.rs`; regenerate with the command above."
+            .to_string();
+    let pre3 = format!(" Case: {}. Scalar type: `{scalar_name}`.", input.case_name);
+    let pre4 = " All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.".to_string();
+    let dims = input
+        .dims
+        .iter()
+        .map(|(name, v, doc)| {
+            let n = format_ident!("{}", name);
+            let v = Literal::usize_unsuffixed(*v);
+            quote! { #[doc = #doc] pub const #n: usize = #v; }
+        })
+        .collect::<Vec<_>>();
+    let checks = input
+        .dim_checks
+        .iter()
+        .map(|(lhs, rhs)| {
+            let l: TokenStream = lhs.parse().map_err(|_| GenError::Numerical {
+                stage: "emit",
+                message: format!("bad dimension expression {lhs}"),
+            })?;
+            let r: TokenStream = rhs.parse().map_err(|_| GenError::Numerical {
+                stage: "emit",
+                message: format!("bad dimension expression {rhs}"),
+            })?;
+            Ok(quote! { const _: () = assert!(#l == #r); })
+        })
+        .collect::<Result<Vec<_>, GenError>>()?;
+    let scalars = input
+        .scalars
+        .iter()
+        .map(|(name, v, doc)| {
+            let n = format_ident!("{}", name);
+            let lit = float_tokens(*v, scalar, name, 0, 0)?;
+            Ok(quote! { #[doc = #doc] pub const #n: Real = #lit; })
+        })
+        .collect::<Result<Vec<_>, GenError>>()?;
+    let counts = input
+        .counts
+        .iter()
+        .map(|(name, v, doc)| {
+            let n = format_ident!("{}", name);
+            let v = Literal::u32_unsuffixed(*v);
+            quote! { #[doc = #doc] pub const #n: u32 = #v; }
+        })
+        .collect::<Vec<_>>();
+    let items = input
+        .items
+        .iter()
+        .map(|it| item_tokens(it, scalar))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (tp, td, tz, tinf) = input.solver_tolerances;
+    let tp = float_tokens(tp, scalar, "primal_tol", 0, 0)?;
+    let td = float_tokens(td, scalar, "dual_tol", 0, 0)?;
+    let tz = float_tokens(tz, scalar, "zero_tol", 0, 0)?;
+    let tinf = float_tokens(tinf, scalar, "inf_bound", 0, 0)?;
+    let file = quote! {
+        #![doc = #pre1]
+        #![doc = ""]
+        #![doc = #pre2]
+        #![doc = ""]
+        #![doc = #pre3]
+        #![doc = #pre4]
+
+        use crate::mpc::{self, ControllerData, Output};
+        use crate::qp::{QpData, Settings};
+
+        #[doc = " The scalar type of this controller."]
+        pub type Real = #real;
+
+        #(#dims)*
+        #(#checks)*
+        #(#scalars)*
+        #(#counts)*
+        #(#items)*
+
+        #[doc = " Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent)."]
+        pub const SETTINGS: Settings<Real> = Settings {
+            primal_tol: #tp,
+            dual_tol: #td,
+            zero_tol: #tz,
+            inf_bound: #tinf,
+            max_iter: MAX_ITERATIONS,
+        };
+
+        #[doc = " All constants, as the hand-written `mpc::step` takes them."]
+        pub static DATA: ControllerData<'static, Real, NX, NU, NZ, NC, NP, NS> = ControllerData {
+            dt_s: DT_S,
+            horizon: N_HORIZON,
+            max_delay_samples: MAX_DELAY_SAMPLES,
+            control_delay_samples: CONTROL_DELAY_SAMPLES,
+            max_lost_samples: MAX_LOST_SAMPLES,
+            x_ss: &X_SS,
+            u_ss: &U_SS,
+            du_lower: &DU_LOWER,
+            du_upper: &DU_UPPER,
+            angle_plausible_rad: ANGLE_PLAUSIBLE_RAD,
+            speed_plausible_rad_s: SPEED_PLAUSIBLE_RAD_S,
+            a: &A_DISCRETE,
+            b: &B_DISCRETE,
+            a_pow: &DELAY_A_POW,
+            a_pow_b: &DELAY_A_POW_B,
+            frac_a: &DELAY_FRAC_A,
+            frac_b: &DELAY_FRAC_B,
+            f: &LINEAR_TERM_FROM_STATE,
+            f0: &LINEAR_TERM_CONSTANT,
+            w0: &CONSTRAINT_BOUND,
+            s: &CONSTRAINT_FROM_STATE,
+            z_lower: &Z_LOWER,
+            z_upper: &Z_UPPER,
+            qp: QpData {
+                r_inv: &HESSIAN_CHOL_INV,
+                m: &CONSTRAINT_MATRIX_SCALED,
+                n_eq: N_EQ,
+            },
+            settings: SETTINGS,
+        };
+
+        #[doc = " The controller state the firmware owns (warm start, state estimate, input record, last plan)."]
+        #[doc = " `Controller::new()` is a `const fn`: `static mut`-free firmware can keep it in a `static` cell or on the stack of the control task."]
+        pub type Controller = mpc::Controller<Real, NX, NU, NZ, NC, NP>;
+
+        #[doc = " One sample: `measurement` = (θ rad, θ̇ rad/s) measured `age_s` seconds ago (in the frame of `X_SS`);"]
+        #[doc = " `arrived = false` for a lost sample. Returns the command (Re I_h…, Im I_h… in pu), always finite and inside"]
+        #[doc = " `[U_MIN, U_MAX]`, with its status."]
+        pub fn step(controller: &mut Controller, measurement: &[Real; NX], age_s: Real, arrived: bool) -> Output<Real, NU> {
+            mpc::step(&DATA, controller, measurement, age_s, arrived)
+        }
+    };
+    let parsed: syn::File = syn::parse2(file).map_err(|e| GenError::Numerical {
+        stage: "emit",
+        message: format!("the emitted tokens do not parse: {e}"),
+    })?;
+    Ok(prettyplease::unparse(&parsed))
+}

@@ -1,0 +1,471 @@
+//! `grid.json` text → generated controller text: the stages in order, and the summary.
+//!
+//! Pure and deterministic: no I/O, no clock, no hash-map order. The CLI and the freshness
+//! test call [`generate`] with the same options and compare bytes.
+
+use nalgebra::DMatrix;
+
+use crate::cap::{self, IterationCap};
+use crate::design::{self, Design};
+use crate::emit::{self, EmitInput, Item};
+use crate::error::GenError;
+use crate::grid::{Grid, Scalar};
+use crate::mpc::NO_BOUND;
+
+/// Options of one generation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// Scalar type of the emitted controller.
+    pub scalar: Scalar,
+    /// The input's name as it should appear in the preamble (relative, e.g. `grid.json`).
+    pub source_name: String,
+    /// The command that regenerates the file, for the preamble.
+    pub command: String,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            scalar: Scalar::F64,
+            source_name: "grid.json".into(),
+            command: "cargo run -p generator -- grid.json".into(),
+        }
+    }
+}
+
+/// Largest plausible speed deviation, as a fraction of ω_s (0.1 pu).
+pub const SPEED_PLAUSIBLE_PU: f64 = 0.1;
+/// Largest plausible angle deviation, rad.
+pub const ANGLE_PLAUSIBLE_RAD: f64 = std::f64::consts::PI;
+
+/// The design and its iteration cap: everything but the text.
+#[derive(Clone, Debug)]
+pub struct Designed {
+    /// Every stage's output.
+    pub design: Design,
+    /// The iteration cap and its evidence.
+    pub cap: IterationCap,
+}
+
+/// One emitted module.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    /// The module text.
+    pub text: String,
+    /// What the emitter printed, as data (for the bit round-trip test).
+    pub emitted: EmitInput,
+}
+
+impl Generated {
+    /// Bytes of the constants that the controller's `step` links (flash).
+    pub fn constant_bytes(&self) -> usize {
+        let per = match self.emitted.scalar {
+            Scalar::F64 => 8,
+            Scalar::F32 => 4,
+        };
+        self.emitted
+            .items
+            .iter()
+            .filter(|i| USED_ONLINE.contains(&i.name.as_str()))
+            .map(|i| i.values.len() * per)
+            .sum()
+    }
+}
+
+/// Bytes of the `Controller` state (RAM) for this design and scalar: the sum of its
+/// fields rounded up to the largest alignment (Rust packs fields by decreasing alignment).
+/// Checked against `size_of` of the shipped controllers by a test.
+pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
+    let t = match scalar {
+        Scalar::F64 => 8,
+        Scalar::F32 => 4,
+    };
+    let us = std::mem::size_of::<usize>();
+    let qp = &designed.design.qp;
+    let (nz, nc, nx, nu) = (qp.nz, qp.nc(), qp.nx, qp.nu);
+    let np = designed.design.discrete.a_pow.len();
+    let round = |bytes: usize, align: usize| bytes.div_ceil(align) * align;
+    let align = t.max(us);
+    let workspace = round(us + nz * us + 3 * nz + nc + nz * nz * t + 9 * nz * t, align);
+    let controller = workspace + nx * t + 1 + np * nu * t + nz * t + us + 4 + 2 * us + 4;
+    round(controller, align)
+}
+
+/// The emitted arrays that `step` reads (the others are for review and tests).
+pub const USED_ONLINE: [&str; 18] = [
+    "X_SS",
+    "U_SS",
+    "DU_LOWER",
+    "DU_UPPER",
+    "A_DISCRETE",
+    "B_DISCRETE",
+    "DELAY_A_POW",
+    "DELAY_A_POW_B",
+    "DELAY_FRAC_A",
+    "DELAY_FRAC_B",
+    "LINEAR_TERM_FROM_STATE",
+    "LINEAR_TERM_CONSTANT",
+    "CONSTRAINT_BOUND",
+    "CONSTRAINT_FROM_STATE",
+    "Z_LOWER",
+    "Z_UPPER",
+    "HESSIAN_CHOL_INV",
+    "CONSTRAINT_MATRIX_SCALED",
+];
+
+fn first_rows(m: &DMatrix<f64>, rows: usize) -> DMatrix<f64> {
+    m.rows(0, rows.min(m.nrows())).into_owned()
+}
+
+/// Run every stage on `grid_text` up to the iteration cap.
+pub fn design(grid_text: &str) -> Result<Designed, GenError> {
+    let grid = Grid::from_json(grid_text)?;
+    let d = design::design(grid)?;
+    let qp = &d.qp;
+    let spec = &d.grid.controller;
+    let samples = design::sample_region(&d.grid, qp.nx, spec.solver.region_samples, 0x5EED_0003);
+    let angle_bound = spec.constraints.angle_max_rad.unwrap_or(0.5);
+    let cap = cap::choose_cap(
+        qp,
+        &samples,
+        &d.discrete.a,
+        &d.discrete.b,
+        angle_bound,
+        spec.solver.max_iterations,
+    );
+    Ok(Designed { design: d, cap })
+}
+
+/// Emit the controller module of a design for `options.scalar`.
+pub fn emit(
+    designed: &Designed,
+    grid_text: &str,
+    options: &Options,
+) -> Result<Generated, GenError> {
+    let emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    let text = emit::emit(&emitted)?;
+    Ok(Generated { text, emitted })
+}
+
+/// Design and emit in one call.
+pub fn generate(grid_text: &str, options: &Options) -> Result<Generated, GenError> {
+    emit(&design(grid_text)?, grid_text, options)
+}
+
+fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options) -> EmitInput {
+    let qp = &d.qp;
+    let disc = &d.discrete;
+    let (nx, nu) = (qp.nx, qp.nu);
+    let np = disc.a_pow.len();
+    let u_min = &d.op.u_ss + &d.problem.u_lower;
+    let u_max = &d.op.u_ss + &d.problem.u_upper;
+    let clamp_nb = |v: nalgebra::DVector<f64>| v.map(|x| x.clamp(-NO_BOUND, NO_BOUND));
+    let stage = |s: &str| format!(" Stage: {s}.");
+    let method = match disc.method {
+        crate::grid::Discretisation::Zoh => "zero-order hold (matrix exponential)",
+        crate::grid::Discretisation::Euler => "Euler forward (A = I + ÂT, B = B̂T)",
+    };
+    let mut a_pow_b = disc.a_pow_b.clone();
+    // NP entries: A^j B for j = 0 … NP−1 (the last one is never needed beyond d_max + c − 1).
+    if let Some(last) = disc.a_pow.last() {
+        a_pow_b.push(last * &disc.b);
+    }
+    let items = vec![
+        Item::vector(
+            "X_SS",
+            &format!(
+                " x_ss (NX): the operating point, rad and rad/s.{}",
+                stage("operating_point.rs")
+            ),
+            "NX",
+            &d.op.x_ss,
+        ),
+        Item::vector(
+            "U_SS",
+            &format!(
+                " u_ss (NU): the steady-state converter currents (Re…, Im…), pu.{}",
+                stage("operating_point.rs")
+            ),
+            "NU",
+            &d.op.u_ss,
+        ),
+        Item::vector(
+            "U_MIN",
+            &format!(
+                " Lower bound of the command u (NU), pu: u_ss + DU_LOWER (box (35)); ±1e20 means none.{}",
+                stage("constraints.rs")
+            ),
+            "NU",
+            &clamp_nb(u_min),
+        ),
+        Item::vector(
+            "U_MAX",
+            &format!(
+                " Upper bound of the command u (NU), pu: u_ss + DU_UPPER.{}",
+                stage("constraints.rs")
+            ),
+            "NU",
+            &clamp_nb(u_max),
+        ),
+        Item::vector(
+            "DU_LOWER",
+            &format!(
+                " Lower bound of ũ = u − u_ss (NU), pu.{}",
+                stage("constraints.rs")
+            ),
+            "NU",
+            &d.problem.u_lower,
+        ),
+        Item::vector(
+            "DU_UPPER",
+            &format!(" Upper bound of ũ (NU), pu.{}", stage("constraints.rs")),
+            "NU",
+            &d.problem.u_upper,
+        ),
+        Item::matrix(
+            "A_DISCRETE",
+            &format!(
+                " A (NX × NX): x̃_(k+1) = A x̃_k + B ũ_k, by {method}, T = DT_S.{}",
+                stage("discretise.rs")
+            ),
+            "NX",
+            "NX",
+            &disc.a,
+        ),
+        Item::matrix(
+            "B_DISCRETE",
+            &format!(
+                " B (NX × NU): rad/pu (angle rows), rad/(s·pu) (speed rows).{}",
+                stage("discretise.rs")
+            ),
+            "NX",
+            "NU",
+            &disc.b,
+        ),
+        Item::matrix(
+            "Q_WEIGHT",
+            &format!(
+                " Q̄ (NX × NX): stage state weight (not used online).{}",
+                stage("constraints.rs")
+            ),
+            "NX",
+            "NX",
+            &d.problem.q,
+        ),
+        Item::matrix(
+            "R_WEIGHT",
+            &format!(
+                " R̄ (NU × NU): stage input weight (not used online).{}",
+                stage("constraints.rs")
+            ),
+            "NU",
+            "NU",
+            &d.problem.r,
+        ),
+        Item::matrix(
+            "TERMINAL_WEIGHT",
+            &format!(
+                " P̄ (NX × NX): DARE solution, the LQR terminal weight (not used online).{}",
+                stage("lqr.rs")
+            ),
+            "NX",
+            "NX",
+            &d.terminal.p,
+        ),
+        Item::matrix(
+            "LQR_GAIN",
+            &format!(
+                " K (NU × NX): the LQR law ũ = −K x̃ of the terminal weight (not used online).{}",
+                stage("lqr.rs")
+            ),
+            "NU",
+            "NX",
+            &d.terminal.k,
+        ),
+        Item::stack(
+            "DELAY_A_POW",
+            &format!(
+                " A^j (NP × NX × NX), j = 0 … NP−1: whole-sample delay compensation.{}",
+                stage("discretise.rs")
+            ),
+            "NP",
+            "NX",
+            "NX",
+            &disc.a_pow,
+        ),
+        Item::stack(
+            "DELAY_A_POW_B",
+            &format!(
+                " A^j B (NP × NX × NU), j = 0 … NP−1: input-to-state terms of the delay compensation.{}",
+                stage("discretise.rs")
+            ),
+            "NP",
+            "NX",
+            "NU",
+            &a_pow_b,
+        ),
+        Item::stack(
+            "DELAY_FRAC_A",
+            &format!(
+                " Φ_q (NS × NX × NX) = e^(Â·qT/NS): the fractional part of a measurement's age.{}",
+                stage("discretise.rs")
+            ),
+            "NS",
+            "NX",
+            "NX",
+            &disc.frac_a,
+        ),
+        Item::stack(
+            "DELAY_FRAC_B",
+            &format!(
+                " Γ_q (NS × NX × NU) = ∫₀^(qT/NS) e^(Âs) ds B̂.{}",
+                stage("discretise.rs")
+            ),
+            "NS",
+            "NX",
+            "NU",
+            &disc.frac_b,
+        ),
+        Item::matrix(
+            "HESSIAN",
+            &format!(
+                " H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (not used online; its factor is).{}",
+                stage("condense.rs")
+            ),
+            "NZ",
+            "NZ",
+            &qp.h,
+        ),
+        Item::matrix(
+            "LINEAR_TERM_FROM_STATE",
+            &format!(
+                " F (NZ × NX): f = F p + f₀, p = x̃ at the time the command acts.{}",
+                stage("condense.rs")
+            ),
+            "NZ",
+            "NX",
+            &qp.f,
+        ),
+        Item::vector(
+            "LINEAR_TERM_CONSTANT",
+            &format!(
+                " f₀ (NZ): the exact-penalty weights ρ on the slacks, 0 elsewhere.{}",
+                stage("condense.rs")
+            ),
+            "NZ",
+            &qp.f0,
+        ),
+        Item::matrix(
+            "CONSTRAINT_MATRIX",
+            &format!(
+                " G (NC × NZ): constraint rows, N_EQ equalities first (not used online; M is).{}",
+                stage("condense.rs")
+            ),
+            "NC",
+            "NZ",
+            &qp.g,
+        ),
+        Item::vector(
+            "CONSTRAINT_BOUND",
+            &format!(" w₀ (NC): G z ≤ w₀ + S p.{}", stage("condense.rs")),
+            "NC",
+            &qp.w0,
+        ),
+        Item::matrix(
+            "CONSTRAINT_FROM_STATE",
+            &format!(" S (NC × NX).{}", stage("condense.rs")),
+            "NC",
+            "NX",
+            &qp.s,
+        ),
+        Item::vector(
+            "Z_LOWER",
+            &format!(
+                " z_lo (NZ): ũ box, then slack ≥ 0; −1e20 means none.{}",
+                stage("condense.rs")
+            ),
+            "NZ",
+            &qp.z_lower,
+        ),
+        Item::vector(
+            "Z_UPPER",
+            &format!(" z_hi (NZ); 1e20 means none.{}", stage("condense.rs")),
+            "NZ",
+            &qp.z_upper,
+        ),
+        Item::matrix(
+            "HESSIAN_CHOL_INV",
+            &format!(
+                " R⁻¹ (NZ × NZ, upper triangular), H = RᵀR.{}",
+                stage("condense.rs")
+            ),
+            "NZ",
+            "NZ",
+            &qp.r_inv,
+        ),
+        Item::matrix(
+            "CONSTRAINT_MATRIX_SCALED",
+            &format!(
+                " M = G R⁻¹ (NC × NZ): the rows in the solver's transformed space.{}",
+                stage("condense.rs")
+            ),
+            "NC",
+            "NZ",
+            &qp.m,
+        ),
+        Item::matrix(
+            "GAIN_UNCONSTRAINED",
+            &format!(
+                " K_unc (NU × NX): ũ₀ = K_unc p when no constraint is active (not used online; for tests and review).{}",
+                stage("condense.rs")
+            ),
+            "NU",
+            "NX",
+            &first_rows(&qp.gain_unconstrained, nu),
+        ),
+    ];
+    let spec = &d.grid.controller;
+    let (tp, td, tz) = match options.scalar {
+        Scalar::F64 => (1e-9, 1e-12, 1e-11),
+        Scalar::F32 => (1e-5, 1e-6, 1e-5),
+    };
+    EmitInput {
+        command: options.command.clone(),
+        source_name: options.source_name.clone(),
+        source_hash: emit::fnv1a64(grid_text.as_bytes()),
+        case_name: d.grid.name.clone(),
+        scalar: options.scalar,
+        items,
+        dims: vec![
+            ("NG".into(), nx / 2, " NG: machines.".into()),
+            ("NX".into(), nx, " NX = 2·NG: states (θ then θ̇ per machine).".into()),
+            ("NH".into(), nu / 2, " NH: converter ends (2 per link).".into()),
+            ("NU".into(), nu, " NU = 2·NH: inputs (Re I_h then Im I_h per converter end).".into()),
+            ("N_HORIZON".into(), qp.horizon, " N: prediction horizon, samples.".into()),
+            ("N_SLACK".into(), qp.n_slack, " Slack variables (one per soft constraint family).".into()),
+            ("NZ".into(), qp.nz, " NZ = N·NU + N_SLACK: decision variables.".into()),
+            ("NC".into(), qp.nc(), " NC: general constraint rows of G.".into()),
+            ("N_EQ".into(), qp.n_eq, " Leading equality rows of G.".into()),
+            ("MAX_DELAY_SAMPLES".into(), disc.max_delay_samples, " d_max: oldest measurement compensated, samples.".into()),
+            ("CONTROL_DELAY_SAMPLES".into(), disc.control_delay_samples, " c: control-signal delay, samples.".into()),
+            ("NP".into(), np, " NP = d_max + c + 1: delay-table entries and input-record length.".into()),
+            ("NS".into(), disc.subsample_steps, " NS: sub-sample steps per sample for fractional ages.".into()),
+        ],
+        dim_checks: vec![
+            ("NX".into(), "2 * NG".into()),
+            ("NU".into(), "2 * NH".into()),
+            ("NZ".into(), "N_HORIZON * NU + N_SLACK".into()),
+            ("NP".into(), "MAX_DELAY_SAMPLES + CONTROL_DELAY_SAMPLES + 1".into()),
+        ],
+        scalars: vec![
+            ("DT_S".into(), disc.dt_s, " T: sample time, s.".into()),
+            ("ANGLE_PLAUSIBLE_RAD".into(), ANGLE_PLAUSIBLE_RAD, " Largest plausible |θ − θ_ss| of a measurement, rad.".into()),
+            ("SPEED_PLAUSIBLE_RAD_S".into(), SPEED_PLAUSIBLE_PU * d.grid.omega_s(), " Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).".into()),
+        ],
+        counts: vec![
+            ("MAX_LOST_SAMPLES".into(), spec.delay.max_lost_samples as u32, " K: samples without a usable measurement (or QP) before the command falls back to u_ss.".into()),
+            ("MAX_ITERATIONS".into(), cap.cap, format!(" Iteration cap of the QP solver: {} × the worst case seen on the host ({}) + {}.", cap::CAP_FACTOR, cap.worst_seen.map(|w| w.to_string()).unwrap_or_else(|| "not measured".into()), cap::CAP_MARGIN)),
+        ],
+        solver_tolerances: (tp, td, tz, NO_BOUND),
+    }
+}
