@@ -8,6 +8,8 @@ use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
 pub type Real = f32;
+/// FNV-1a 64 hash of the grid file this controller was generated from.
+pub const SOURCE_FNV1A64: u64 = 16286839500768926202;
 /// NG: machines.
 pub const NG: usize = 4;
 /// NX = 2·NG: states (θ then θ̇ per machine).
@@ -12986,6 +12988,8 @@ pub static DATA: ControllerData<'static, Real, NX, NU, NZ, NC, NP, NS> = Control
     max_lost_samples: MAX_LOST_SAMPLES,
     x_ss: &X_SS,
     u_ss: &U_SS,
+    u_min: &U_MIN,
+    u_max: &U_MAX,
     du_lower: &DU_LOWER,
     du_upper: &DU_UPPER,
     angle_plausible_rad: ANGLE_PLAUSIBLE_RAD,

@@ -8,6 +8,8 @@ use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
 pub type Real = f64;
+/// FNV-1a 64 hash of the grid file this controller was generated from.
+pub const SOURCE_FNV1A64: u64 = 16286839500768926202;
 /// NG: machines.
 pub const NG: usize = 4;
 /// NX = 2·NG: states (θ then θ̇ per machine).
@@ -53,7 +55,7 @@ pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.
 pub static U_SS: [Real; NU] = [2.4017, -1.7471, -0.2561, 1.5707];
 /// Lower bound of the command u (NU), pu: u_ss + DU_LOWER (box (35)); ±1e20 means none. Stage: constraints.rs.
-pub static U_MIN: [Real; NU] = [-2.9000000000000004, -2.9, -2.9, -2.9];
+pub static U_MIN: [Real; NU] = [-2.9, -2.9, -2.9, -2.9];
 /// Upper bound of the command u (NU), pu: u_ss + DU_UPPER. Stage: constraints.rs.
 pub static U_MAX: [Real; NU] = [2.9, 2.9, 2.9, 2.9];
 /// Lower bound of ũ = u − u_ss (NU), pu. Stage: constraints.rs.
@@ -13386,6 +13388,8 @@ pub static DATA: ControllerData<'static, Real, NX, NU, NZ, NC, NP, NS> = Control
     max_lost_samples: MAX_LOST_SAMPLES,
     x_ss: &X_SS,
     u_ss: &U_SS,
+    u_min: &U_MIN,
+    u_max: &U_MAX,
     du_lower: &DU_LOWER,
     du_upper: &DU_UPPER,
     angle_plausible_rad: ANGLE_PLAUSIBLE_RAD,

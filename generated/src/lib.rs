@@ -15,14 +15,22 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+// Negative controls for `.ci/nostd-check.sh` only (see `Cargo.toml`); never enable.
+#[cfg(feature = "negative-control-alloc")]
+extern crate alloc;
+#[cfg(feature = "negative-control-std")]
+extern crate std;
+
 pub mod mpc;
 pub mod qp;
 
 /// The controller generated from the shipped `grid.json`, in `f64`.
 #[rustfmt::skip]
+#[allow(clippy::approx_constant)]
 pub mod controller_f64;
 /// The same controller in `f32` (the Cortex-M4F's native precision).
 #[rustfmt::skip]
+#[allow(clippy::approx_constant)]
 pub mod controller_f32;
 
 pub use qp::{ActiveConstraint, QpData, Real, Settings, SolveInfo, Status, Workspace, solve};

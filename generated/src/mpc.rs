@@ -55,6 +55,10 @@ pub struct ControllerData<
     pub x_ss: &'a [T; NX],
     /// u_ss, NU: pu.
     pub u_ss: &'a [T; NU],
+    /// Lower bound of the command u, NU (pu): the box (35) itself.
+    pub u_min: &'a [T; NU],
+    /// Upper bound of the command u, NU (pu).
+    pub u_max: &'a [T; NU],
     /// Lower input bound on ũ, NU (pu deviation).
     pub du_lower: &'a [T; NU],
     /// Upper input bound on ũ, NU (pu deviation).
@@ -274,14 +278,15 @@ fn age_steps<T: Real>(age_s: T, dt_s: T, ns: usize, max_delay: usize) -> Option<
     if !(age_s.is_finite() && dt_s.is_finite()) || age_s < T::ZERO || dt_s <= T::ZERO {
         return None;
     }
-    let ns_t = T::from_f64(ns as f64);
+    let ns_t = T::from_usize(ns);
     let steps = age_s / dt_s * ns_t + T::HALF;
-    let limit = T::from_f64(((max_delay * ns) as f64) + 0.5);
+    // Accept every age that rounds to at most d_max·NS sub-samples.
+    let limit = T::from_usize(max_delay.saturating_mul(ns)) + T::ONE;
     if !(steps < limit) {
         return None;
     }
     // 0 ≤ steps < limit, a small number: `as` truncates exactly (and saturates, never panics).
-    Some(steps.to_f64() as usize)
+    Some(steps.to_usize())
 }
 
 /// One controller sample.
@@ -504,6 +509,16 @@ pub fn step<
     }
     // 5. Always finite and inside the box.
     clip(&mut du, data.du_lower, data.du_upper);
+    // Negative controls for `.ci/nostd-check.sh` only (see `Cargo.toml`); never enable.
+    // In bounds at run time (index 0), but the optimiser cannot see through `black_box`.
+    #[cfg(feature = "negative-control-panic")]
+    {
+        du[core::hint::black_box(0)] += T::ZERO;
+    }
+    #[cfg(feature = "negative-control-alloc")]
+    {
+        out.iterations = *alloc::boxed::Box::new(core::hint::black_box(out.iterations));
+    }
     // Record the issued command (newest first).
     let mut j = NP;
     while j > 1 {
@@ -517,8 +532,18 @@ pub fn step<
     if let Some(first) = ctrl.record.get_mut(0) {
         *first = du;
     }
-    for ((cmd, d), uss) in out.command.iter_mut().zip(du.iter()).zip(data.u_ss.iter()) {
-        *cmd = *uss + *d;
+    // The absolute command, clipped once more to the box itself (u_ss + ũ may round past it).
+    for ((((cmd, d), uss), lo), hi) in out
+        .command
+        .iter_mut()
+        .zip(du.iter())
+        .zip(data.u_ss.iter())
+        .zip(data.u_min.iter())
+        .zip(data.u_max.iter())
+    {
+        let u = *uss + *d;
+        let u = if u.is_finite() { u } else { *uss };
+        *cmd = u.max(*lo).min(*hi);
     }
     out
 }

@@ -123,6 +123,10 @@ pub trait Real:
     fn from_f64(x: f64) -> Self;
     /// Conversion to `f64` (exact).
     fn to_f64(self) -> f64;
+    /// Truncating conversion to `usize` (saturating; NaN gives 0), without passing through `f64`.
+    fn to_usize(self) -> usize;
+    /// Conversion from `usize` (rounding), without passing through `f64`.
+    fn from_usize(n: usize) -> Self;
 }
 
 impl Real for f64 {
@@ -160,6 +164,14 @@ impl Real for f64 {
     fn to_f64(self) -> f64 {
         self
     }
+    #[inline]
+    fn to_usize(self) -> usize {
+        self as usize
+    }
+    #[inline]
+    fn from_usize(n: usize) -> Self {
+        n as f64
+    }
 }
 
 impl Real for f32 {
@@ -196,6 +208,14 @@ impl Real for f32 {
     #[inline]
     fn to_f64(self) -> f64 {
         f64::from(self)
+    }
+    #[inline]
+    fn to_usize(self) -> usize {
+        self as usize
+    }
+    #[inline]
+    fn from_usize(n: usize) -> Self {
+        n as f32
     }
 }
 

@@ -321,6 +321,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
     let td = float_tokens(td, scalar, "dual_tol", 0, 0)?;
     let tz = float_tokens(tz, scalar, "zero_tol", 0, 0)?;
     let tinf = float_tokens(tinf, scalar, "inf_bound", 0, 0)?;
+    let hash = Literal::u64_unsuffixed(input.source_hash);
     let file = quote! {
         #![doc = #pre1]
         #![doc = ""]
@@ -334,6 +335,9 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
 
         #[doc = " The scalar type of this controller."]
         pub type Real = #real;
+
+        #[doc = " FNV-1a 64 hash of the grid file this controller was generated from."]
+        pub const SOURCE_FNV1A64: u64 = #hash;
 
         #(#dims)*
         #(#checks)*
@@ -359,6 +363,8 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             max_lost_samples: MAX_LOST_SAMPLES,
             x_ss: &X_SS,
             u_ss: &U_SS,
+            u_min: &U_MIN,
+            u_max: &U_MAX,
             du_lower: &DU_LOWER,
             du_upper: &DU_UPPER,
             angle_plausible_rad: ANGLE_PLAUSIBLE_RAD,

@@ -218,8 +218,12 @@ pub struct HvdcLink {
 }
 
 /// How the operating point is determined.
+///
+/// Read through `RawOperatingPoint`: an internally tagged unit variant would silently
+/// ignore extra keys (`{"kind": "power_flow", "theta_rad": [...]}`), so the keys of each
+/// kind are checked explicitly.
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(try_from = "RawOperatingPoint")]
 pub enum OperatingPointSpec {
     /// From the base-case AC power flow (converters at their scheduled P/Q).
     #[default]
@@ -238,6 +242,62 @@ pub enum OperatingPointSpec {
         /// Im I_h,ss per converter end, same order.
         i_im_pu: Vec<f64>,
     },
+}
+
+/// `operating_point` as written: every key of every kind, unknown keys rejected.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOperatingPoint {
+    kind: OperatingPointKind,
+    theta_rad: Option<Vec<f64>>,
+    theta_dot_rad_s: Option<Vec<f64>>,
+    i_re_pu: Option<Vec<f64>>,
+    i_im_pu: Option<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum OperatingPointKind {
+    PowerFlow,
+    Explicit,
+}
+
+impl TryFrom<RawOperatingPoint> for OperatingPointSpec {
+    type Error = String;
+    fn try_from(r: RawOperatingPoint) -> Result<Self, String> {
+        match r.kind {
+            OperatingPointKind::PowerFlow => {
+                let extra: Vec<&str> = [
+                    ("theta_rad", r.theta_rad.is_some()),
+                    ("theta_dot_rad_s", r.theta_dot_rad_s.is_some()),
+                    ("i_re_pu", r.i_re_pu.is_some()),
+                    ("i_im_pu", r.i_im_pu.is_some()),
+                ]
+                .into_iter()
+                .filter_map(|(k, given)| given.then_some(k))
+                .collect();
+                if extra.is_empty() {
+                    Ok(OperatingPointSpec::PowerFlow)
+                } else {
+                    Err(format!(
+                        "operating_point: kind `power_flow` takes no other key, found `{}` (use kind `explicit` or remove it)",
+                        extra.join("`, `")
+                    ))
+                }
+            }
+            OperatingPointKind::Explicit => {
+                let need = |v: Option<Vec<f64>>, k: &str| {
+                    v.ok_or_else(|| format!("operating_point (explicit): missing field `{k}`"))
+                };
+                Ok(OperatingPointSpec::Explicit {
+                    theta_rad: need(r.theta_rad, "theta_rad")?,
+                    theta_dot_rad_s: r.theta_dot_rad_s,
+                    i_re_pu: need(r.i_re_pu, "i_re_pu")?,
+                    i_im_pu: need(r.i_im_pu, "i_im_pu")?,
+                })
+            }
+        }
+    }
 }
 
 /// Discretisation method.

@@ -92,9 +92,11 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 18] = [
+pub const USED_ONLINE: [&str; 20] = [
     "X_SS",
     "U_SS",
+    "U_MIN",
+    "U_MAX",
     "DU_LOWER",
     "DU_UPPER",
     "A_DISCRETE",
@@ -112,6 +114,34 @@ pub const USED_ONLINE: [&str; 18] = [
     "HESSIAN_CHOL_INV",
     "CONSTRAINT_MATRIX_SCALED",
 ];
+
+/// The solver tolerances (primal, dual, zero pivot) emitted for a scalar type: those of
+/// `qp::Settings::new()` for that type.
+pub fn solver_tolerances(scalar: Scalar) -> (f64, f64, f64) {
+    match scalar {
+        Scalar::F64 => {
+            let s = crate::qp::Settings::<f64>::new();
+            (s.primal_tol, s.dual_tol, s.zero_tol)
+        }
+        Scalar::F32 => {
+            let s = crate::qp::Settings::<f32>::new();
+            (
+                f64::from(s.primal_tol),
+                f64::from(s.dual_tol),
+                f64::from(s.zero_tol),
+            )
+        }
+    }
+}
+
+/// The box limit (35) in pu, or NO_BOUND when the box is off.
+fn spec_box(d: &Design) -> f64 {
+    d.grid
+        .controller
+        .constraints
+        .current_box_pu
+        .unwrap_or(NO_BOUND)
+}
 
 fn first_rows(m: &DMatrix<f64>, rows: usize) -> DMatrix<f64> {
     m.rows(0, rows.min(m.nrows())).into_owned()
@@ -157,8 +187,9 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
     let disc = &d.discrete;
     let (nx, nu) = (qp.nx, qp.nu);
     let np = disc.a_pow.len();
-    let u_min = &d.op.u_ss + &d.problem.u_lower;
-    let u_max = &d.op.u_ss + &d.problem.u_upper;
+    let limit = spec_box(d);
+    let u_min = nalgebra::DVector::from_element(nu, -limit);
+    let u_max = nalgebra::DVector::from_element(nu, limit);
     let clamp_nb = |v: nalgebra::DVector<f64>| v.map(|x| x.clamp(-NO_BOUND, NO_BOUND));
     let stage = |s: &str| format!(" Stage: {s}.");
     let method = match disc.method {
@@ -425,10 +456,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         ),
     ];
     let spec = &d.grid.controller;
-    let (tp, td, tz) = match options.scalar {
-        Scalar::F64 => (1e-9, 1e-12, 1e-11),
-        Scalar::F32 => (1e-5, 1e-6, 1e-5),
-    };
+    let (tp, td, tz) = solver_tolerances(options.scalar);
     EmitInput {
         command: options.command.clone(),
         source_name: options.source_name.clone(),

@@ -91,13 +91,16 @@ pub struct ModelReport {
     pub equilibrium_residual: f64,
     /// Eigenvalues of Â, by descending real part.
     pub eigenvalues: Vec<ModeReport>,
-    /// Number of eigenvalues with positive real part (> 1e-9).
+    /// Number of eigenvalues with positive real part (Re λ > 1e-6·(1 + max|λ|)).
     pub unstable_eigenvalues: usize,
     /// Â, rows.
     pub a_continuous: Vec<Vec<f64>>,
     /// B̂, rows.
     pub b_continuous: Vec<Vec<f64>>,
 }
+
+/// Re λ above this times (1 + max |λ|) counts as unstable in the report.
+pub const UNSTABLE_RELATIVE_THRESHOLD: f64 = 1e-6;
 
 fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
     m.row_iter().map(|r| r.iter().copied().collect()).collect()
@@ -154,7 +157,13 @@ pub fn model_report(grid: &Grid, op: &OperatingPoint, model: &ContinuousModel) -
         })
         .collect();
     let modes = linearise::modes(&model.a);
-    let unstable = modes.iter().filter(|m| m.re > 1e-9).count();
+    // A real part counts as positive above a threshold relative to the spectrum's scale
+    // (the rigid-rotation pair of a grid without converters comes out as ±1e-7 numerically).
+    let scale = modes.iter().map(|m| m.re.hypot(m.im)).fold(0.0, f64::max);
+    let unstable = modes
+        .iter()
+        .filter(|m| m.re > UNSTABLE_RELATIVE_THRESHOLD * (1.0 + scale))
+        .count();
     ModelReport {
         name: grid.name.clone(),
         operating_point_kind: match grid.operating_point {

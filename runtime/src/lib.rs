@@ -1,1 +1,92 @@
-//! Closed-loop runtime (placeholder until the generated controller lands).
+//! The runtime: the generated controller in closed loop against the nonlinear grid.
+//!
+//! The plant is the generator's own model ([`generator::model::PlantModel`], eqs. (2)–(7)),
+//! integrated with RK4 at 1 ms; converters are ideal current sources with the DC-current
+//! limit (12) as a saturation; faults re-solve the network, while the controller's model
+//! stays as generated. Measurements arrive every T, delayed by a known τ_k (8), possibly
+//! lost or disturbed.
+
+pub mod controllers;
+pub mod metrics;
+pub mod paper;
+pub mod plot;
+pub mod scenario;
+pub mod sim;
+
+use thiserror::Error;
+
+/// Runtime errors (bad scenarios, plant failures).
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    /// The scenario file is invalid.
+    #[error("scenario: {0}")]
+    Scenario(String),
+    /// The plant could not be built or integrated.
+    #[error("plant: {0}")]
+    Plant(String),
+    /// The design does not match the generated controller's dimensions.
+    #[error("dimensions: {0}")]
+    Dimensions(String),
+    /// The generator failed.
+    #[error(transparent)]
+    Generator(#[from] generator::GenError),
+    /// A figure could not be drawn.
+    #[error("plot: {0}")]
+    Plot(String),
+    /// File output failed.
+    #[error("io: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Build the controller a scenario asks for, with the design it asks for.
+pub fn run_scenario(
+    grid_text: &str,
+    scenario: &scenario::Scenario,
+) -> Result<(sim::Trace, metrics::Metrics), RuntimeError> {
+    let (designed, overridden) = design_for(grid_text, &scenario.design)?;
+    let d = &designed.design;
+    let mut ctrl: Box<dyn controllers::LoopController> = match scenario.controller {
+        scenario::ControllerChoice::Mpc | scenario::ControllerChoice::MpcIgnoringDelay => {
+            let ignore = scenario.controller == scenario::ControllerChoice::MpcIgnoringDelay;
+            let shipped = generator::emit::fnv1a64(grid_text.as_bytes())
+                == generated::controller_f64::SOURCE_FNV1A64;
+            if overridden || !shipped {
+                Box::new(controllers::GeneratedMpc::from_design(&designed, ignore)?)
+            } else {
+                Box::new(controllers::GeneratedMpc::shipped(ignore))
+            }
+        }
+        scenario::ControllerChoice::OpenLoop => Box::new(controllers::OpenLoop {
+            u_ss: d.op.u_ss.iter().copied().collect(),
+        }),
+        scenario::ControllerChoice::Clarabel => Box::new(controllers::ClarabelMpc::new(d)),
+    };
+    let trace = sim::simulate(d, scenario, ctrl.as_mut())?;
+    let m = metrics::metrics(&trace);
+    Ok((trace, m))
+}
+
+/// The design for a scenario: the shipped grid's, or one with the overrides applied
+/// (`true` if anything was overridden).
+pub fn design_for(
+    grid_text: &str,
+    overrides: &scenario::DesignOverrides,
+) -> Result<(generator::pipeline::Designed, bool), RuntimeError> {
+    let mut value: serde_json::Value = serde_json::from_str(grid_text)
+        .map_err(|e| RuntimeError::Scenario(format!("grid.json: {e}")))?;
+    let mut changed = false;
+    if let Some(a) = overrides.angle_max_rad {
+        value["controller"]["constraints"]["angle_max_rad"] = serde_json::json!(a);
+        changed = true;
+    }
+    if let Some(c) = overrides.control_delay_samples {
+        value["controller"]["delay"]["control_delay_samples"] = serde_json::json!(c);
+        changed = true;
+    }
+    let text = if changed {
+        value.to_string()
+    } else {
+        grid_text.to_string()
+    };
+    Ok((generator::pipeline::design(&text)?, changed))
+}

@@ -1,0 +1,363 @@
+//! The controllers the loop can run: the generated MPC (linked from the `generated`
+//! crate), the same ignoring delays, constant injections, and the online clarabel MPC.
+
+use nalgebra::{DMatrix, DVector};
+
+use generated::controller_f64 as shipped;
+use generated::mpc::{self, Controller, ControllerData, SampleStatus, Status};
+use generated::qp::{QpData, Settings};
+use generator::design::Design;
+use generator::mpc::NO_BOUND;
+use generator::pipeline::Designed;
+use generator::reference::{self, ReferenceSettings};
+
+use crate::RuntimeError;
+use crate::sim::Measurement;
+
+/// What a controller returns each sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepOut {
+    /// The command u, pu.
+    pub command: Vec<f64>,
+    /// Status name.
+    pub status: &'static str,
+    /// Sample status name.
+    pub sample: &'static str,
+    /// QP iterations (0 if none).
+    pub iterations: u32,
+}
+
+/// A controller in the loop.
+pub trait LoopController {
+    /// One sample.
+    fn step(&mut self, m: &Measurement) -> StepOut;
+}
+
+/// The shipped controller's data type (its dimensions are those of the shipped grid).
+pub type Data = ControllerData<
+    'static,
+    f64,
+    { shipped::NX },
+    { shipped::NU },
+    { shipped::NZ },
+    { shipped::NC },
+    { shipped::NP },
+    { shipped::NS },
+>;
+
+/// Name of a controller status.
+pub fn status_name(s: Status) -> &'static str {
+    match s {
+        Status::Solved => "solved",
+        Status::Predicted => "predicted",
+        Status::IterationLimit => "iteration_limit",
+        Status::FallbackPlan => "fallback_plan",
+        Status::FallbackSteady => "fallback_steady",
+    }
+}
+
+/// Name of a sample status.
+pub fn sample_name(s: SampleStatus) -> &'static str {
+    match s {
+        SampleStatus::Fresh => "fresh",
+        SampleStatus::Lost => "lost",
+        SampleStatus::Stale => "stale",
+        SampleStatus::Invalid => "invalid",
+        SampleStatus::OutOfOrder => "out_of_order",
+    }
+}
+
+/// The generated MPC: `generated::mpc::step` on generated constants.
+pub struct GeneratedMpc {
+    data: &'static Data,
+    controller: Box<
+        Controller<
+            f64,
+            { shipped::NX },
+            { shipped::NU },
+            { shipped::NZ },
+            { shipped::NC },
+            { shipped::NP },
+        >,
+    >,
+    ignore_delay: bool,
+}
+
+impl GeneratedMpc {
+    /// The checked-in controller generated from the shipped grid.json.
+    pub fn shipped(ignore_delay: bool) -> Self {
+        GeneratedMpc {
+            data: &shipped::DATA,
+            controller: Box::new(Controller::new()),
+            ignore_delay,
+        }
+    }
+    /// The same generated code on constants of another design of the same dimensions
+    /// (e.g. another δ_max), produced in-process by the generator's pipeline.
+    pub fn from_design(designed: &Designed, ignore_delay: bool) -> Result<Self, RuntimeError> {
+        Ok(GeneratedMpc {
+            data: leak_data(designed)?,
+            controller: Box::new(Controller::new()),
+            ignore_delay,
+        })
+    }
+}
+
+impl LoopController for GeneratedMpc {
+    fn step(&mut self, m: &Measurement) -> StepOut {
+        let mut x = [f64::NAN; shipped::NX];
+        for (a, b) in x.iter_mut().zip(m.x.iter()) {
+            *a = *b;
+        }
+        let age = if self.ignore_delay { 0.0 } else { m.age_s };
+        let out = mpc::step(self.data, &mut self.controller, &x, age, m.arrived);
+        StepOut {
+            command: out.command.to_vec(),
+            status: status_name(out.status),
+            sample: sample_name(out.sample),
+            iterations: out.iterations,
+        }
+    }
+}
+
+/// Constant injections u_ss.
+pub struct OpenLoop {
+    /// u_ss.
+    pub u_ss: Vec<f64>,
+}
+
+impl LoopController for OpenLoop {
+    fn step(&mut self, _m: &Measurement) -> StepOut {
+        StepOut {
+            command: self.u_ss.clone(),
+            status: "open_loop",
+            sample: "ignored",
+            iterations: 0,
+        }
+    }
+}
+
+/// The online MPC on clarabel: the sparse reference QP of `generator::reference` solved
+/// every sample, with the same delay compensation written with nalgebra.
+pub struct ClarabelMpc {
+    design: Design,
+    estimate: Option<DVector<f64>>,
+    /// Issued command deviations, newest first.
+    record: Vec<DVector<f64>>,
+    lost_in_row: usize,
+}
+
+impl ClarabelMpc {
+    /// A clarabel MPC for a design.
+    pub fn new(design: &Design) -> Self {
+        let nu = design.qp.nu;
+        let np = design.discrete.a_pow.len();
+        ClarabelMpc {
+            design: design.clone(),
+            estimate: None,
+            record: vec![DVector::zeros(nu); np],
+            lost_in_row: 0,
+        }
+    }
+}
+
+impl LoopController for ClarabelMpc {
+    fn step(&mut self, m: &Measurement) -> StepOut {
+        let d = &self.design;
+        let disc = &d.discrete;
+        let c = disc.control_delay_samples;
+        let ns = disc.subsample_steps;
+        let applied = |rec: &Vec<DVector<f64>>, j: usize| {
+            rec.get(j + c)
+                .cloned()
+                .unwrap_or_else(|| DVector::zeros(d.qp.nu))
+        };
+        let steps = (m.age_s / disc.dt_s * ns as f64).round();
+        let usable = m.arrived
+            && m.x.iter().all(|v| v.is_finite())
+            && steps >= 0.0
+            && steps <= (disc.max_delay_samples * ns) as f64;
+        let mut sample = "fresh";
+        if usable {
+            let n = steps as usize;
+            let (dd, q) = (n / ns, n % ns);
+            let xm = DVector::from_vec(m.x.clone()) - &d.op.x_ss;
+            let mut x = &disc.frac_a[q] * xm + &disc.frac_b[q] * applied(&self.record, dd);
+            x = &disc.a_pow[dd] * x;
+            for j in 0..dd {
+                x += &disc.a_pow_b[j] * applied(&self.record, j);
+            }
+            self.estimate = Some(x);
+            self.lost_in_row = 0;
+        } else {
+            sample = if m.arrived { "stale" } else { "lost" };
+            if let Some(e) = &self.estimate {
+                self.estimate = Some(&disc.a * e + &disc.b * applied(&self.record, 0));
+            }
+            self.lost_in_row += 1;
+        }
+        let mut du = DVector::zeros(d.qp.nu);
+        let mut status = "fallback_steady";
+        let mut iterations = 0;
+        if let Some(e) = &self.estimate {
+            if self.lost_in_row <= d.grid.controller.delay.max_lost_samples {
+                let mut p = &disc.a_pow[c] * e;
+                for j in 0..c {
+                    p += &disc.a_pow_b[j] * &self.record[j];
+                }
+                let settings = ReferenceSettings {
+                    tol: 1e-10,
+                    ..ReferenceSettings::default()
+                };
+                if let Ok(sol) = reference::solve_reference(&d.problem, &p, &settings) {
+                    if let Some(u0) = sol.u.first() {
+                        du = u0.clone();
+                        status = if sample == "fresh" {
+                            "solved"
+                        } else {
+                            "predicted"
+                        };
+                        iterations = sol.iterations;
+                    }
+                }
+            }
+        }
+        for k in 0..du.len() {
+            du[k] = du[k].clamp(d.problem.u_lower[k], d.problem.u_upper[k]);
+        }
+        self.record.rotate_right(1);
+        if let Some(first) = self.record.first_mut() {
+            *first = du.clone();
+        }
+        let limit = d
+            .grid
+            .controller
+            .constraints
+            .current_box_pu
+            .unwrap_or(NO_BOUND);
+        StepOut {
+            command: (&d.op.u_ss + du)
+                .iter()
+                .map(|v| v.clamp(-limit, limit))
+                .collect(),
+            status,
+            sample,
+            iterations,
+        }
+    }
+}
+
+fn leak<T: 'static>(v: T) -> &'static T {
+    Box::leak(Box::new(v))
+}
+
+fn matrix<const R: usize, const C: usize>(
+    m: &DMatrix<f64>,
+    what: &str,
+) -> Result<[[f64; C]; R], RuntimeError> {
+    if m.shape() != (R, C) {
+        return Err(RuntimeError::Dimensions(format!(
+            "{what} is {}×{}, the generated controller has {R}×{C}",
+            m.nrows(),
+            m.ncols()
+        )));
+    }
+    let mut out = [[0.0; C]; R];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m[(i, j)];
+        }
+    }
+    Ok(out)
+}
+
+fn vector<const N: usize>(v: &DVector<f64>, what: &str) -> Result<[f64; N], RuntimeError> {
+    if v.len() != N {
+        return Err(RuntimeError::Dimensions(format!(
+            "{what} has {} entries, the generated controller has {N}",
+            v.len()
+        )));
+    }
+    let mut out = [0.0; N];
+    for (o, x) in out.iter_mut().zip(v.iter()) {
+        *o = *x;
+    }
+    Ok(out)
+}
+
+fn stack<const K: usize, const R: usize, const C: usize>(
+    ms: &[DMatrix<f64>],
+    what: &str,
+) -> Result<[[[f64; C]; R]; K], RuntimeError> {
+    if ms.len() < K {
+        return Err(RuntimeError::Dimensions(format!(
+            "{what} has {} matrices, the generated controller has {K}",
+            ms.len()
+        )));
+    }
+    let mut out = [[[0.0; C]; R]; K];
+    for (o, m) in out.iter_mut().zip(ms.iter()) {
+        *o = matrix::<R, C>(m, what)?;
+    }
+    Ok(out)
+}
+
+/// Build (and leak, for the life of the process) the controller data of a design with the
+/// shipped controller's dimensions, exactly as the emitter would print it.
+pub fn leak_data(designed: &Designed) -> Result<&'static Data, RuntimeError> {
+    use shipped::{NC, NP, NS, NU, NX, NZ};
+    let d = &designed.design;
+    let disc = &d.discrete;
+    let qp = &d.qp;
+    let mut a_pow_b = disc.a_pow_b.clone();
+    if let Some(last) = disc.a_pow.last() {
+        a_pow_b.push(last * &disc.b);
+    }
+    let limit = d
+        .grid
+        .controller
+        .constraints
+        .current_box_pu
+        .unwrap_or(NO_BOUND);
+    let tol = generator::pipeline::solver_tolerances(generator::grid::Scalar::F64);
+    let data = Data {
+        dt_s: disc.dt_s,
+        horizon: qp.horizon,
+        max_delay_samples: disc.max_delay_samples,
+        control_delay_samples: disc.control_delay_samples,
+        max_lost_samples: d.grid.controller.delay.max_lost_samples as u32,
+        x_ss: leak(vector::<NX>(&d.op.x_ss, "x_ss")?),
+        u_ss: leak(vector::<NU>(&d.op.u_ss, "u_ss")?),
+        u_min: leak([-limit; NU]),
+        u_max: leak([limit; NU]),
+        du_lower: leak(vector::<NU>(&d.problem.u_lower, "u_lower")?),
+        du_upper: leak(vector::<NU>(&d.problem.u_upper, "u_upper")?),
+        angle_plausible_rad: generator::pipeline::ANGLE_PLAUSIBLE_RAD,
+        speed_plausible_rad_s: generator::pipeline::SPEED_PLAUSIBLE_PU * d.grid.omega_s(),
+        a: leak(matrix::<NX, NX>(&disc.a, "A")?),
+        b: leak(matrix::<NX, NU>(&disc.b, "B")?),
+        a_pow: leak(stack::<NP, NX, NX>(&disc.a_pow, "A^j")?),
+        a_pow_b: leak(stack::<NP, NX, NU>(&a_pow_b, "A^j B")?),
+        frac_a: leak(stack::<NS, NX, NX>(&disc.frac_a, "Phi_q")?),
+        frac_b: leak(stack::<NS, NX, NU>(&disc.frac_b, "Gamma_q")?),
+        f: leak(matrix::<NZ, NX>(&qp.f, "F")?),
+        f0: leak(vector::<NZ>(&qp.f0, "f0")?),
+        w0: leak(vector::<NC>(&qp.w0, "w0")?),
+        s: leak(matrix::<NC, NX>(&qp.s, "S")?),
+        z_lower: leak(vector::<NZ>(&qp.z_lower, "z_lower")?),
+        z_upper: leak(vector::<NZ>(&qp.z_upper, "z_upper")?),
+        qp: QpData {
+            r_inv: leak(matrix::<NZ, NZ>(&qp.r_inv, "R^-1")?),
+            m: leak(matrix::<NC, NZ>(&qp.m, "M")?),
+            n_eq: qp.n_eq,
+        },
+        settings: Settings {
+            primal_tol: tol.0,
+            dual_tol: tol.1,
+            zero_tol: tol.2,
+            inf_bound: NO_BOUND,
+            max_iter: designed.cap.cap,
+        },
+    };
+    Ok(leak(data))
+}

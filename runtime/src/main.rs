@@ -1,0 +1,109 @@
+//! `runtime` CLI.
+//!
+//! - `runtime simulate SCENARIO.json --out DIR [--grid grid.json]`: one closed-loop run,
+//!   writing `trace.csv` and `metrics.json`.
+//! - `runtime paper --out DIR [--grid grid.json]`: the paper's study (figures, metrics, summary).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use runtime::{metrics, paper, run_scenario, scenario::Scenario};
+
+const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]";
+
+struct Args {
+    command: String,
+    scenario: Option<String>,
+    out: PathBuf,
+    grid: String,
+}
+
+fn parse(args: &[String]) -> Result<Args> {
+    let mut it = args.iter();
+    let command = it.next().context(USAGE)?.clone();
+    let mut scenario = None;
+    let mut out = None;
+    let mut grid = "grid.json".to_string();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--out" => out = Some(PathBuf::from(it.next().context("--out needs a DIR")?)),
+            "--grid" => grid = it.next().context("--grid needs a FILE")?.clone(),
+            s if s.starts_with('-') => bail!("unknown option {s}\n{USAGE}"),
+            s => {
+                if scenario.replace(s.to_string()).is_some() {
+                    bail!("more than one scenario given\n{USAGE}");
+                }
+            }
+        }
+    }
+    Ok(Args {
+        command,
+        scenario,
+        out: out.context(USAGE)?,
+        grid,
+    })
+}
+
+fn run(args: &[String]) -> Result<()> {
+    let a = parse(args)?;
+    let grid_text =
+        std::fs::read_to_string(&a.grid).with_context(|| format!("cannot read {}", a.grid))?;
+    match a.command.as_str() {
+        "simulate" => {
+            let path = a.scenario.context(USAGE)?;
+            let text =
+                std::fs::read_to_string(&path).with_context(|| format!("cannot read {path}"))?;
+            let scenario: Scenario = serde_json::from_str(&text)
+                .with_context(|| format!("{path} is not a valid scenario"))?;
+            let start = Instant::now();
+            let (trace, m) = run_scenario(&grid_text, &scenario)?;
+            let elapsed = start.elapsed();
+            std::fs::create_dir_all(&a.out)?;
+            std::fs::write(a.out.join("trace.csv"), metrics::csv(&trace))?;
+            std::fs::write(
+                a.out.join("metrics.json"),
+                serde_json::to_string_pretty(&m)? + "\n",
+            )?;
+            println!(
+                "{}: {} samples; closed loop (plant + controller) {:.1} ms, with the design {:.1} ms; max |θ−θss| {:.4} rad, final ‖x−xss‖ {:.2e}; statuses {:?}",
+                scenario.name,
+                trace.rows.len(),
+                trace.loop_time_s * 1e3,
+                elapsed.as_secs_f64() * 1e3,
+                m.max_angle_deviation_rad,
+                m.final_state_error,
+                m.status_counts
+            );
+            println!(
+                "wrote {}/trace.csv and {}/metrics.json",
+                a.out.display(),
+                a.out.display()
+            );
+        }
+        "paper" => {
+            let start = Instant::now();
+            let all = paper::run(&grid_text, &a.out)?;
+            println!(
+                "{} runs in {:.1} s; figures, metrics.json and summary.md in {}",
+                all.len(),
+                start.elapsed().as_secs_f64(),
+                a.out.display()
+            );
+        }
+        other => bail!("unknown command {other}\n{USAGE}"),
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
