@@ -54,7 +54,7 @@ fn soft_equals_hard_where_hard_is_feasible() {
     let d = shipped_design();
     let soft = &d.qp;
     assert_eq!(soft.n_slack, 1);
-    let hard_pr = hard_problem(&d);
+    let hard_pr = hard_problem(d);
     assert_eq!(hard_pr.n_slack(), 0);
     let hard = condense::condense(&hard_pr).expect("hard problem condenses");
     let nuz = soft.horizon * soft.nu;
@@ -164,7 +164,7 @@ fn soft_equals_hard_where_hard_is_feasible() {
 #[test]
 fn soft_problem_uses_its_slack_where_hard_is_infeasible() {
     let d = shipped_design();
-    let hard = condense::condense(&hard_problem(&d)).expect("hard problem condenses");
+    let hard = condense::condense(&hard_problem(d)).expect("hard problem condenses");
     let soft = &d.qp;
     let delta = d
         .grid

@@ -215,10 +215,8 @@ fn check_batch(d: &Design) -> (f64, f64) {
                 "instance {k}: row {i} violated by {:e}",
                 gz[i] - w[i]
             );
-            if let Some(wl) = &wl {
-                if wl[i] > -1e20 {
-                    assert!(gz[i] >= wl[i] - 1e-7, "instance {k}: row {i} below wl");
-                }
+            if let Some(wl) = wl.as_ref().filter(|wl| wl[i] > -1e20) {
+                assert!(gz[i] >= wl[i] - 1e-7, "instance {k}: row {i} below wl");
             }
         }
         // z_ref optimal: its cost equals the test's own clarabel solve.

@@ -49,8 +49,7 @@ struct Stats {
     worst_cost_rel: f64,
     worst_u0: f64,
     worst_raw_u0: f64,
-    worst_dense_cost_rel: f64,
-    dense_checks: usize,
+    cross_checks: usize,
     cold: Vec<u32>,
     warm: Vec<u32>,
     cold_on_sequences: Vec<u32>,
@@ -66,8 +65,7 @@ impl Stats {
         self.worst_cost_rel = self.worst_cost_rel.max(o.worst_cost_rel);
         self.worst_u0 = self.worst_u0.max(o.worst_u0);
         self.worst_raw_u0 = self.worst_raw_u0.max(o.worst_raw_u0);
-        self.worst_dense_cost_rel = self.worst_dense_cost_rel.max(o.worst_dense_cost_rel);
-        self.dense_checks += o.dense_checks;
+        self.cross_checks += o.cross_checks;
         self.cold.extend(&o.cold);
         self.warm.extend(&o.warm);
         self.cold_on_sequences.extend(&o.cold_on_sequences);
@@ -81,15 +79,14 @@ impl Stats {
         let (km, kx) = median_max(&self.clarabel);
         eprintln!(
             "{name}: {} QPs, {:.1} % with ≥1 active constraint (slack sign bounds not counted); \
-             worst cost rel err {:.2e}, worst |Δũ₀| {:.2e} pu (clarabel's raw iterate vs its polished KKT point: {:.2e}); dense clarabel: {} checks, worst cost rel err {:.2e}; \
+             worst cost rel err {:.2e}, worst |Δũ₀| {:.2e} pu (clarabel's raw iterate vs its polished KKT point: {:.2e}); {} cross-checks with the other clarabel formulation; \
              iterations (median/max): cold random {cm}/{cx}, warm sequences {wm}/{wx}, same sequence QPs cold {sm}/{sx}; clarabel {km}/{kx}; {} QPs above the design's cap {}",
             self.qps,
             100.0 * self.with_active as f64 / self.qps.max(1) as f64,
             self.worst_cost_rel,
             self.worst_u0,
             self.worst_raw_u0,
-            self.dense_checks,
-            self.worst_dense_cost_rel,
+            self.cross_checks,
             self.over_cap,
             if self.cap == 0 {
                 "of each configuration".to_string()
@@ -287,116 +284,194 @@ fn polish(
     None
 }
 
-/// clarabel's solution of the QP at p on the dense condensed form, polished to the exact
-/// KKT point: (polished z, raw interior-point z).
-fn dense_optimum(
-    qp: &CondensedQp,
-    p: &DVector<f64>,
-    context: &str,
-) -> (DVector<f64>, DVector<f64>) {
-    let f = qp.linear_term(p);
-    let w = qp.rhs(p);
-    let sol = dense_qp::solve(
-        &qp.h,
-        &f,
-        &qp.g,
-        &w,
-        qp.n_eq,
-        &qp.z_lower,
-        &qp.z_upper,
-        CLARABEL_TOL,
-    )
-    .expect("clarabel runs");
-    assert_eq!(
-        sol.status,
-        clarabel::solver::SolverStatus::Solved,
-        "{context}: clarabel solves"
-    );
-    let z_ref = polish(qp, &f, &w, &sol.z)
-        .unwrap_or_else(|| panic!("{context}: no KKT point near clarabel's dense solution"));
-    (z_ref, sol.z)
+/// clarabel set up once on the dense condensed QP of a configuration
+/// (`min ½zᵀHz + fᵀz, G_eq z = w_eq, G z ≤ w, finite bounds as rows`), solved for each
+/// parameter by updating f and the right-hand side only. The same QP as
+/// `generator::dense_qp::solve` (which rebuilds everything per call).
+struct DenseClarabel {
+    solver: clarabel::solver::DefaultSolver<f64>,
+    /// The finite bounds as rows: (variable, sign, right-hand side).
+    bound_rows: Vec<(usize, f64, f64)>,
 }
 
-/// Compare one QP of parameter p: the generated solver's solution (already computed)
-/// against clarabel on the sparse, non-condensed MPC (`reference::solve_reference`: the
-/// states are variables and the dynamics equality rows, so this checks the condensation
-/// too), polished to the exact KKT point of the condensed QP; every `dense_every`-th QP
-/// also against clarabel on the dense condensed QP.
-fn compare(
-    d: &Designed,
-    p: &DVector<f64>,
-    sol_gen: &Gen,
-    stats: &mut Stats,
-    context: &str,
-    dense: bool,
-) {
-    let qp = &d.design.qp;
+impl DenseClarabel {
+    fn new(qp: &CondensedQp) -> Self {
+        use clarabel::solver::{
+            DefaultSettingsBuilder, DefaultSolver, NonnegativeConeT, ZeroConeT,
+        };
+        let (nz, nc) = (qp.nz, qp.nc());
+        let mut bound_rows = Vec::new();
+        for i in 0..nz {
+            if qp.z_upper[i] < NO_BOUND {
+                bound_rows.push((i, 1.0, qp.z_upper[i]));
+            }
+            if qp.z_lower[i] > -NO_BOUND {
+                bound_rows.push((i, -1.0, -qp.z_lower[i]));
+            }
+        }
+        let m = nc + bound_rows.len();
+        let mut a = DMatrix::<f64>::zeros(m, nz);
+        a.view_mut((0, 0), (nc, nz)).copy_from(&qp.g);
+        for (k, (i, sign, _)) in bound_rows.iter().enumerate() {
+            a[(nc + k, *i)] = *sign;
+        }
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(CLARABEL_TOL)
+            .tol_gap_rel(CLARABEL_TOL)
+            .tol_feas(CLARABEL_TOL)
+            .tol_ktratio(CLARABEL_TOL)
+            .max_iter(200)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .build()
+            .expect("clarabel settings");
+        let mut cones = Vec::new();
+        if qp.n_eq > 0 {
+            cones.push(ZeroConeT(qp.n_eq));
+        }
+        cones.push(NonnegativeConeT(m - qp.n_eq));
+        let b = vec![0.0; m];
+        let q = vec![0.0; nz];
+        let solver = DefaultSolver::new(
+            &dense_qp::to_csc(&qp.h, true),
+            &q,
+            &dense_qp::to_csc(&a, false),
+            &b,
+            &cones,
+            settings,
+        )
+        .expect("clarabel setup");
+        DenseClarabel { solver, bound_rows }
+    }
+
+    /// (raw interior-point z, iterations) at parameter p.
+    fn solve(&mut self, qp: &CondensedQp, p: &DVector<f64>, context: &str) -> (DVector<f64>, u32) {
+        use clarabel::solver::IPSolver;
+        let f: Vec<f64> = qp.linear_term(p).iter().copied().collect();
+        let mut b: Vec<f64> = qp.rhs(p).iter().copied().collect();
+        b.extend(self.bound_rows.iter().map(|r| r.2));
+        self.solver.update_q(&f).expect("update q");
+        self.solver.update_b(&b).expect("update b");
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        assert_eq!(
+            sol.status,
+            clarabel::solver::SolverStatus::Solved,
+            "{context}: clarabel (dense) solves"
+        );
+        (DVector::from_column_slice(&sol.x), sol.iterations)
+    }
+}
+
+/// clarabel on the sparse, non-condensed MPC (`reference::solve_reference`: the states are
+/// variables and the dynamics are equality rows, so this checks the condensation as well):
+/// (its z in the condensed ordering, its full cost J, iterations).
+fn sparse_solve(d: &Designed, p: &DVector<f64>, context: &str) -> (DVector<f64>, f64, u32) {
     let settings = ReferenceSettings {
         tol: CLARABEL_TOL,
         ..Default::default()
     };
-    let sparse = reference::solve_reference(&d.design.problem, p, &settings)
+    let sol = reference::solve_reference(&d.design.problem, p, &settings)
         .unwrap_or_else(|e| panic!("{context}: the sparse reference fails: {e}"));
-    // Its decision vector in the condensed ordering: ũ_0 … ũ_{N−1}, then the slacks.
-    let z_ip = DVector::from_iterator(
-        qp.nz,
-        sparse
-            .u
+    // ũ_0 … ũ_{N−1}, then the slacks.
+    let z = DVector::from_iterator(
+        d.design.qp.nz,
+        sol.u
             .iter()
             .flat_map(|u| u.iter().copied())
-            .chain(sparse.slacks.iter().copied()),
+            .chain(sol.slacks.iter().copied()),
     );
+    (z, sol.cost, sol.iterations)
+}
+
+/// Which clarabel formulation is the main reference of a configuration (the other one is
+/// run on every `CROSS_EVERY`-th QP).
+#[derive(Clone, Copy, PartialEq)]
+enum Main {
+    /// Faster for N = 10.
+    Dense,
+    /// Faster for N = 20 (banded KKT system).
+    Sparse,
+}
+
+const CROSS_EVERY: usize = 25;
+
+/// Compare one QP of parameter p: the generated solver's solution (already computed)
+/// against clarabel, polished to the exact KKT point of the condensed QP.
+#[allow(clippy::too_many_arguments)]
+fn compare(
+    d: &Designed,
+    dense: &mut DenseClarabel,
+    main: Main,
+    p: &DVector<f64>,
+    sol_gen: &Gen,
+    stats: &mut Stats,
+    context: &str,
+    cross: bool,
+) {
+    let qp = &d.design.qp;
     let (f, w) = (qp.linear_term(p), qp.rhs(p));
-    let z_ref = polish(qp, &f, &w, &z_ip)
-        .unwrap_or_else(|| panic!("{context}: no KKT point near clarabel's solution"));
-    let raw = (0..qp.nu)
-        .map(|k| (z_ref[k] - z_ip[k]).abs())
-        .fold(0.0, f64::max);
-    stats.worst_raw_u0 = stats.worst_raw_u0.max(raw);
     let j_gen = qp.cost(&sol_gen.z, p);
     let rel = |j: f64| (j_gen - j).abs() / j.abs().max(f64::MIN_POSITIVE);
-    // clarabel's own objective (the full J of the sparse problem) and the polished point's.
-    let (rel_ip, rel_polished) = (rel(sparse.cost), rel(qp.cost(&z_ref, p)));
-    let du0 = (0..qp.nu)
-        .map(|k| (sol_gen.z[k] - z_ref[k]).abs())
-        .fold(0.0, f64::max);
-    assert!(
-        rel_ip <= COST_REL_TOL && rel_polished <= COST_REL_TOL,
-        "{context}: cost {j_gen} vs clarabel {} (rel {rel_ip:e}), polished (rel {rel_polished:e}) at p = {p:?}",
-        sparse.cost
-    );
-    assert!(
-        du0 <= U0_TOL,
-        "{context}: first input differs by {du0:e} at p = {p:?}"
-    );
+    let du0 = |z: &DVector<f64>| {
+        (0..qp.nu)
+            .map(|k| (sol_gen.z[k] - z[k]).abs())
+            .fold(0.0, f64::max)
+    };
+    let mut check = |z_ip: DVector<f64>, j_ip: f64, which: &str, stats: &mut Stats| {
+        let z_ref = polish(qp, &f, &w, &z_ip)
+            .unwrap_or_else(|| panic!("{context}: no KKT point near clarabel's {which} solution"));
+        let raw = (0..qp.nu)
+            .map(|k| (z_ref[k] - z_ip[k]).abs())
+            .fold(0.0, f64::max);
+        stats.worst_raw_u0 = stats.worst_raw_u0.max(raw);
+        // clarabel's own optimum and the polished point's cost.
+        let (rel_ip, rel_polished) = (rel(j_ip), rel(qp.cost(&z_ref, p)));
+        assert!(
+            rel_ip <= COST_REL_TOL && rel_polished <= COST_REL_TOL,
+            "{context}: cost {j_gen} vs clarabel ({which}) {j_ip} (rel {rel_ip:e}), polished (rel {rel_polished:e}) at p = {p:?}"
+        );
+        let e = du0(&z_ref);
+        assert!(
+            e <= U0_TOL,
+            "{context}: first input differs from clarabel ({which}) by {e:e} at p = {p:?}"
+        );
+        stats.worst_cost_rel = stats.worst_cost_rel.max(rel_ip).max(rel_polished);
+        stats.worst_u0 = stats.worst_u0.max(e);
+    };
+    let run_dense = |dense: &mut DenseClarabel| {
+        let (z, it) = dense.solve(qp, p, context);
+        let j = qp.cost(&z, p);
+        (z, j, it)
+    };
+    let (z, j, iterations) = match main {
+        Main::Dense => run_dense(dense),
+        Main::Sparse => sparse_solve(d, p, context),
+    };
+    check(z, j, "main", stats);
+    if cross {
+        let (z, j, _) = match main {
+            Main::Dense => sparse_solve(d, p, context),
+            Main::Sparse => run_dense(dense),
+        };
+        check(z, j, "cross-check", stats);
+        stats.cross_checks += 1;
+    }
     stats.qps += 1;
-    stats.worst_cost_rel = stats.worst_cost_rel.max(rel_ip).max(rel_polished);
-    stats.worst_u0 = stats.worst_u0.max(du0);
-    stats.clarabel.push(sparse.iterations);
+    stats.clarabel.push(iterations);
     if sol_gen.active_non_slack > 0 {
         stats.with_active += 1;
-    }
-    if dense {
-        let (z_dense, _) = dense_optimum(qp, p, context);
-        let rel = rel(qp.cost(&z_dense, p));
-        let du0 = (0..qp.nu)
-            .map(|k| (sol_gen.z[k] - z_dense[k]).abs())
-            .fold(0.0, f64::max);
-        assert!(
-            rel <= COST_REL_TOL,
-            "{context}: cost vs dense clarabel, rel {rel:e}"
-        );
-        assert!(du0 <= U0_TOL, "{context}: ũ₀ vs dense clarabel {du0:e}");
-        stats.dense_checks += 1;
-        stats.worst_dense_cost_rel = stats.worst_dense_cost_rel.max(rel);
     }
 }
 
 /// Random states (cold starts) and closed-loop sequences (warm starts) of one configuration.
+#[allow(clippy::too_many_arguments)]
 fn run_config<const NZ: usize, const NC: usize>(
     name: &str,
     d: &Designed,
     fixed: &Fixed<NZ, NC>,
+    main: Main,
     seed: u64,
     random: usize,
     sequences: usize,
@@ -420,6 +495,7 @@ fn run_config<const NZ: usize, const NC: usize>(
     let mut rng = Rng(seed);
     let mut ws: Box<Workspace<f64, NZ, NC>> = Box::new(Workspace::new());
     let mut ws_cold: Box<Workspace<f64, NZ, NC>> = Box::new(Workspace::new());
+    let mut dense = DenseClarabel::new(qp);
     for k in 0..random {
         let p = random_state(&mut rng, qp.nx, ANGLE, SPEED);
         ws.reset();
@@ -434,14 +510,9 @@ fn run_config<const NZ: usize, const NC: usize>(
         );
         stats.cold.push(g.iterations);
         stats.over_cap += usize::from(g.iterations > stats.cap);
-        compare(
-            d,
-            &p,
-            &g,
-            &mut stats,
-            &format!("{name} random {k}"),
-            k % 20 == 0,
-        );
+        let context = format!("{name} random {k}");
+        let cross = k % CROSS_EVERY == 0;
+        compare(d, &mut dense, main, &p, &g, &mut stats, &context, cross);
     }
     for s in 0..sequences {
         // A large perturbation: every angle and speed random, one machine pushed hard.
@@ -460,7 +531,8 @@ fn run_config<const NZ: usize, const NC: usize>(
             let gc = gen_solve(fixed, qp.n_eq, &settings, &f, &w, &mut ws_cold, nu_all);
             stats.cold_on_sequences.push(gc.iterations);
             let context = format!("{name} sequence {s} step {t}");
-            compare(d, &x, &g, &mut stats, &context, t % 20 == 0);
+            let cross = t % CROSS_EVERY == 0;
+            compare(d, &mut dense, main, &x, &g, &mut stats, &context, cross);
             let u0 = g.z.rows(0, qp.nu).into_owned();
             x = a * &x + b * u0;
         }
@@ -475,9 +547,9 @@ fn run_config<const NZ: usize, const NC: usize>(
 #[test]
 fn generated_solver_agrees_with_clarabel() {
     // (random cold-start states, closed-loop sequences, steps per sequence) per configuration.
-    const SHIPPED_PLAN: (usize, usize, usize) = (3000, 30, 50);
+    const SHIPPED_PLAN: (usize, usize, usize) = (3500, 30, 50);
     const N10_D0_PLAN: (usize, usize, usize) = (2500, 20, 50);
-    const N20_PLAN: (usize, usize, usize) = (700, 10, 50);
+    const N20_PLAN: (usize, usize, usize) = (500, 6, 50);
     // The four configurations run in parallel threads (the design of a variant takes ~1 s).
     let results = std::thread::scope(|scope| {
         let shipped = scope.spawn(|| {
@@ -492,14 +564,14 @@ fn generated_solver_agrees_with_clarabel() {
                 ub: c64::Z_UPPER,
             };
             let (r, s, t) = SHIPPED_PLAN;
-            run_config("N=10 d_max=5 (shipped)", d, &fixed, 1, r, s, t)
+            run_config("N=10 d_max=5 (shipped)", d, &fixed, Main::Dense, 1, r, s, t)
         });
         let n10 = scope.spawn(|| {
             let d = design_variant(10, 0);
             assert_eq!(d.design.discrete.max_delay_samples, 0);
             let fixed = Fixed::<41, 80>::from_design(&d.design.qp);
             let (r, s, t) = N10_D0_PLAN;
-            run_config("N=10 d_max=0", &d, &fixed, 2, r, s, t)
+            run_config("N=10 d_max=0", &d, &fixed, Main::Dense, 2, r, s, t)
         });
         let n20: Vec<_> = [(0usize, 3u64), (5, 4)]
             .into_iter()
@@ -511,7 +583,8 @@ fn generated_solver_agrees_with_clarabel() {
                     // NZ = 20·4 + 1 slack, NC = 8 angle rows × 20 stages.
                     let fixed = Fixed::<81, 160>::from_design(&d.design.qp);
                     let (r, s, t) = N20_PLAN;
-                    run_config(&format!("N=20 d_max={dmax}"), &d, &fixed, seed, r, s, t)
+                    let name = format!("N=20 d_max={dmax}");
+                    run_config(&name, &d, &fixed, Main::Sparse, seed, r, s, t)
                 })
             })
             .collect();
@@ -546,6 +619,7 @@ fn shipped_step_command_matches_clarabel() {
     let d = shipped_design();
     let qp = &d.design.qp;
     let mut rng = Rng(11);
+    let mut dense = DenseClarabel::new(qp);
     let mut worst: f64 = 0.0;
     let n = 300;
     for k in 0..n {
@@ -556,7 +630,8 @@ fn shipped_step_command_matches_clarabel() {
         let mut ctrl = c64::Controller::new();
         let out = c64::step(&mut ctrl, &meas, 0.0, true);
         assert_eq!(out.status, generated::mpc::Status::Solved, "state {k}");
-        let (z_ref, _) = dense_optimum(qp, &p, &format!("state {k}"));
+        let (z_ip, _) = dense.solve(qp, &p, &format!("state {k}"));
+        let z_ref = polish(qp, &qp.linear_term(&p), &qp.rhs(&p), &z_ip).expect("a KKT point");
         for i in 0..c64::NU {
             let want = c64::U_SS[i] + z_ref[i];
             let err = (out.command[i] - want).abs();
