@@ -282,7 +282,8 @@ fn age_steps<T: Real>(age_s: T, dt_s: T, ns: usize, max_delay: usize) -> Option<
     let steps = age_s / dt_s * ns_t + T::HALF;
     // Accept every age that rounds to at most d_max·NS sub-samples.
     let limit = T::from_usize(max_delay.saturating_mul(ns)) + T::ONE;
-    if !(steps < limit) {
+    // NaN compares as unordered: rejected with everything not below the limit.
+    if steps.partial_cmp(&limit) != Some(core::cmp::Ordering::Less) {
         return None;
     }
     // 0 ≤ steps < limit, a small number: `as` truncates exactly (and saturates, never panics).
@@ -343,7 +344,10 @@ pub fn step<
             } else {
                 data.speed_plausible_rad_s
             };
-            if !(dv.abs() <= limit) {
+            if !matches!(
+                dv.abs().partial_cmp(&limit),
+                Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
+            ) {
                 plausible = false;
             }
         }
@@ -356,11 +360,11 @@ pub fn step<
             } else {
                 SampleStatus::Stale
             };
-            if let (Some(n), Some(last)) = (steps, ctrl.last_used_age_steps) {
-                if n >= last {
-                    steps = None;
-                    sample = SampleStatus::OutOfOrder;
-                }
+            if let (Some(n), Some(last)) = (steps, ctrl.last_used_age_steps)
+                && n >= last
+            {
+                steps = None;
+                sample = SampleStatus::OutOfOrder;
             }
         }
     }
@@ -520,15 +524,7 @@ pub fn step<
         out.iterations = *alloc::boxed::Box::new(core::hint::black_box(out.iterations));
     }
     // Record the issued command (newest first).
-    let mut j = NP;
-    while j > 1 {
-        j -= 1;
-        if let (Some(prev), true) = (ctrl.record.get(j - 1).copied(), j < NP) {
-            if let Some(slot) = ctrl.record.get_mut(j) {
-                *slot = prev;
-            }
-        }
-    }
+    ctrl.record.rotate_right(1);
     if let Some(first) = ctrl.record.get_mut(0) {
         *first = du;
     }

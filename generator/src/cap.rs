@@ -51,75 +51,21 @@ fn run<const N: usize, const M: usize>(
     b: &nalgebra::DMatrix<f64>,
     steps: usize,
 ) -> Counts {
-    let (nz, nc) = (qp_data.nz, qp_data.nc());
-    let mut r_inv: Box<[[f64; N]; N]> = Box::new([[0.0; N]; N]);
-    for (i, row) in r_inv.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = if i < nz && j < nz {
-                qp_data.r_inv[(i, j)]
-            } else if i == j {
-                1.0
-            } else {
-                0.0
-            };
-        }
-    }
-    let rows: Vec<[f64; N]> = (0..M)
-        .map(|i| {
-            let mut row = [0.0; N];
-            if i < nc {
-                for (j, v) in row.iter_mut().enumerate().take(nz) {
-                    *v = qp_data.m[(i, j)];
-                }
-            }
-            row
-        })
-        .collect();
-    let Ok(m_rows) = <Box<[[f64; N]; M]>>::try_from(rows.into_boxed_slice()) else {
-        return Counts {
-            iterations: Vec::new(),
-            unsolved: 0,
-        };
-    };
-    let data = QpData {
-        r_inv: &r_inv,
-        m: &m_rows,
-        n_eq: qp_data.n_eq,
-    };
-    let settings = Settings {
-        inf_bound: NO_BOUND,
-        max_iter: 100_000,
-        ..Settings::<f64>::new()
-    };
-    let mut lb = [-2.0 * NO_BOUND; N];
-    let mut ub = [2.0 * NO_BOUND; N];
-    for i in 0..nz {
-        lb[i] = qp_data.z_lower[i];
-        ub[i] = qp_data.z_upper[i];
-    }
-    let mut ws: Box<Workspace<f64, N, M>> = Box::new(Workspace::new());
     let mut counts = Counts {
         iterations: Vec::new(),
         unsolved: 0,
     };
+    let Some(padded) = Padded::<N, M>::new(qp_data) else {
+        return counts;
+    };
+    let mut ws: Box<Workspace<f64, N, M>> = Box::default();
     let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
-        let fv = qp_data.linear_term(p);
-        let wv = qp_data.rhs(p);
-        let mut f = [0.0; N];
-        let mut w = [2.0 * NO_BOUND; M];
-        for i in 0..nz {
-            f[i] = fv[i];
-        }
-        for i in 0..nc {
-            w[i] = wv[i];
-        }
-        let info = qp::solve(&data, &f, &w, &lb, &ub, &settings, ws);
-        counts.iterations.push(info.iterations);
-        if info.status != qp::Status::Solved {
+        let (status, iterations) = padded.solve(qp_data, p, ws);
+        counts.iterations.push(iterations);
+        if status != qp::Status::Solved {
             counts.unsolved += 1;
         }
-        let z = ws.z();
-        DVector::from_fn(qp_data.nu, |k, _| z[k])
+        DVector::from_fn(qp_data.nu, |k, _| ws.z()[k])
     };
     for p in cold {
         ws.reset();
@@ -138,6 +84,125 @@ fn run<const N: usize, const M: usize>(
         }
     }
     counts
+}
+
+/// The exact solutions of the QPs of `params` (cold starts) by the embedded active-set
+/// solver, when the problem fits a size class; `None` otherwise or if any is not solved.
+pub fn exact_solutions(
+    qp_data: &CondensedQp,
+    params: &[DVector<f64>],
+) -> Option<Vec<DVector<f64>>> {
+    let (nz, nc) = (qp_data.nz, qp_data.nc());
+    if nz <= 64 && nc <= 256 {
+        exact::<64, 256>(qp_data, params)
+    } else if nz <= 128 && nc <= 512 {
+        exact::<128, 512>(qp_data, params)
+    } else if nz <= 256 && nc <= 1024 {
+        exact::<256, 1024>(qp_data, params)
+    } else {
+        None
+    }
+}
+
+fn exact<const N: usize, const M: usize>(
+    qp_data: &CondensedQp,
+    params: &[DVector<f64>],
+) -> Option<Vec<DVector<f64>>> {
+    let padded = Padded::<N, M>::new(qp_data)?;
+    let mut ws: Box<Workspace<f64, N, M>> = Box::default();
+    let mut out = Vec::with_capacity(params.len());
+    for p in params {
+        ws.reset();
+        let (status, _) = padded.solve(qp_data, p, &mut ws);
+        if status != qp::Status::Solved {
+            return None;
+        }
+        out.push(DVector::from_fn(qp_data.nz, |k, _| ws.z()[k]));
+    }
+    Some(out)
+}
+
+/// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off.
+struct Padded<const N: usize, const M: usize> {
+    r_inv: Box<[[f64; N]; N]>,
+    m: Box<[[f64; N]; M]>,
+    lb: [f64; N],
+    ub: [f64; N],
+    settings: Settings<f64>,
+    n_eq: usize,
+}
+
+impl<const N: usize, const M: usize> Padded<N, M> {
+    fn new(qp_data: &CondensedQp) -> Option<Self> {
+        let (nz, nc) = (qp_data.nz, qp_data.nc());
+        let mut r_inv: Box<[[f64; N]; N]> = Box::new([[0.0; N]; N]);
+        for (i, row) in r_inv.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = if i < nz && j < nz {
+                    qp_data.r_inv[(i, j)]
+                } else if i == j {
+                    1.0
+                } else {
+                    0.0
+                };
+            }
+        }
+        let rows: Vec<[f64; N]> = (0..M)
+            .map(|i| {
+                let mut row = [0.0; N];
+                if i < nc {
+                    for (j, v) in row.iter_mut().enumerate().take(nz) {
+                        *v = qp_data.m[(i, j)];
+                    }
+                }
+                row
+            })
+            .collect();
+        let m = <Box<[[f64; N]; M]>>::try_from(rows.into_boxed_slice()).ok()?;
+        let mut lb = [-2.0 * NO_BOUND; N];
+        let mut ub = [2.0 * NO_BOUND; N];
+        for i in 0..nz {
+            lb[i] = qp_data.z_lower[i];
+            ub[i] = qp_data.z_upper[i];
+        }
+        Some(Padded {
+            r_inv,
+            m,
+            lb,
+            ub,
+            settings: Settings {
+                inf_bound: NO_BOUND,
+                max_iter: 100_000,
+                ..Settings::<f64>::new()
+            },
+            n_eq: qp_data.n_eq,
+        })
+    }
+
+    fn solve(
+        &self,
+        qp_data: &CondensedQp,
+        p: &DVector<f64>,
+        ws: &mut Workspace<f64, N, M>,
+    ) -> (qp::Status, u32) {
+        let data = QpData {
+            r_inv: &self.r_inv,
+            m: &self.m,
+            n_eq: self.n_eq,
+        };
+        let fv = qp_data.linear_term(p);
+        let wv = qp_data.rhs(p);
+        let mut f = [0.0; N];
+        let mut w = [2.0 * NO_BOUND; M];
+        for (i, v) in fv.iter().enumerate().take(N) {
+            f[i] = *v;
+        }
+        for (i, v) in wv.iter().enumerate().take(M) {
+            w[i] = *v;
+        }
+        let info = qp::solve(&data, &f, &w, &self.lb, &self.ub, &self.settings, ws);
+        (info.status, info.iterations)
+    }
 }
 
 /// Measure the worst case and choose the cap (or take the user's).

@@ -99,6 +99,9 @@ impl CondensedQp {
     }
 }
 
+/// A row before sorting: (is equality, G row, w₀, S row, origin).
+type PendingRow = (bool, DVector<f64>, f64, DVector<f64>, RowOrigin);
+
 /// Condense an MPC problem.
 pub fn condense(problem: &MpcProblem) -> Result<CondensedQp, GenError> {
     let (nx, nu, n) = (problem.nx(), problem.nu(), problem.horizon);
@@ -146,7 +149,7 @@ pub fn condense(problem: &MpcProblem) -> Result<CondensedQp, GenError> {
         }
     }
     // Rows: equalities first, then inequalities; slacks in order of the soft families.
-    let mut rows_g: Vec<(bool, DVector<f64>, f64, DVector<f64>, RowOrigin)> = Vec::new();
+    let mut rows_g: Vec<PendingRow> = Vec::new();
     let mut slack = 0usize;
     for (fi, fam) in problem.families.iter().enumerate() {
         let slack_col = match fam.kind {

@@ -113,15 +113,15 @@ pub fn validate_spec(spec: &ControllerSpec, nx: usize, nu: usize) -> Result<(), 
         ("current_polygon_facets", c.current_polygon_facets),
         ("voltage_polygon_facets", c.voltage_polygon_facets),
     ] {
-        if let Some(m) = facets {
-            if !(MIN_FACETS..=MAX_FACETS).contains(&m) {
-                return Err(GenError::invalid(
-                    "controller.constraints",
-                    field,
-                    m,
-                    format!("a polygon needs between {MIN_FACETS} and {MAX_FACETS} facets"),
-                ));
-            }
+        if let Some(m) = facets
+            && !(MIN_FACETS..=MAX_FACETS).contains(&m)
+        {
+            return Err(GenError::invalid(
+                "controller.constraints",
+                field,
+                m,
+                format!("a polygon needs between {MIN_FACETS} and {MAX_FACETS} facets"),
+            ));
         }
     }
     for (field, v) in [
@@ -130,15 +130,15 @@ pub fn validate_spec(spec: &ControllerSpec, nx: usize, nu: usize) -> Result<(), 
         ("angle_penalty", c.angle_penalty),
         ("voltage_penalty", c.voltage_penalty),
     ] {
-        if let Some(v) = v {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(GenError::invalid(
-                    "controller.constraints",
-                    field,
-                    v,
-                    "must be positive",
-                ));
-            }
+        if let Some(v) = v
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(GenError::invalid(
+                "controller.constraints",
+                field,
+                v,
+                "must be positive",
+            ));
         }
     }
     let _ = (nx, nu);

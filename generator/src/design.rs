@@ -113,13 +113,6 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
     }
     constraints::validate_spec(&grid.controller, nx, nu)?;
     let spec = &grid.controller;
-    let sizes_ok = {
-        let n = spec.horizon;
-        let nz = n * nu + 2;
-        let nc_est = n * (nx + 2 * nu * 64);
-        nz * nz + nc_est * nz
-    };
-    let _ = sizes_ok;
     let discrete = discretise::discretise(&continuous, spec)?;
     let other_method = match spec.discretisation {
         Discretisation::Zoh => Discretisation::Euler,

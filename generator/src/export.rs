@@ -117,12 +117,24 @@ pub fn export_batch(d: &Design, params: &[(String, DVector<f64>)]) -> Result<Val
     let qp = &d.qp;
     let rows = batch_rows(d);
     let two_sided = qp.n_eq > 0;
+    // z_ref: the exact active-set solution (the embedded solver, run on the host), or
+    // clarabel at 1e-10 when the problem is too large for the host size classes.
+    let ps: Vec<DVector<f64>> = params.iter().map(|(_, p)| p.clone()).collect();
+    let exact = crate::cap::exact_solutions(qp, &ps);
+    let z_ref_source = if exact.is_some() {
+        "the embedded dual active-set solver (exact on its final working set), run on the host; cross-checked against clarabel 0.11 at tol 1e-10 in tests/tests/export_qp.rs"
+    } else {
+        "clarabel 0.11, tol 1e-10 (gap abs/rel, feasibility, kt ratio)"
+    };
     let mut instances = Vec::with_capacity(params.len());
-    for (_, p) in params {
+    for (k, (_, p)) in params.iter().enumerate() {
         let f = qp.linear_term(p);
         let w = &rows.w0 + &rows.s * p;
-        let sol = solve_clarabel(d, p)?;
-        let gz = &rows.g * &sol.z;
+        let z = match exact.as_ref().and_then(|e| e.get(k)) {
+            Some(z) => z.clone(),
+            None => solve_clarabel(d, p)?.z,
+        };
+        let gz = &rows.g * &z;
         let n_active = gz
             .iter()
             .zip(w.iter())
@@ -131,7 +143,7 @@ pub fn export_batch(d: &Design, params: &[(String, DVector<f64>)]) -> Result<Val
         let mut inst = json!({
             "f": vec_json(&f),
             "w": vec_json(&w),
-            "z_ref": vec_json(&sol.z),
+            "z_ref": vec_json(&z),
             "x0": vec_json(p),
             "n_active": n_active,
         });
@@ -161,7 +173,7 @@ pub fn export_batch(d: &Design, params: &[(String, DVector<f64>)]) -> Result<Val
             "n_eq_rows_first": qp.n_eq,
             "simple_bound_rows": rows.g.nrows() - qp.nc(),
             "weights": {"q_angle": d.grid.controller.q_angle, "q_speed": d.grid.controller.q_speed, "r": d.grid.controller.r_input},
-            "z_ref": "clarabel 0.11, tol 1e-10 (gap abs/rel, feasibility, kt ratio)",
+            "z_ref": z_ref_source,
             "instance_kinds": kinds,
             "closed_loop": "the discrete linear model under this MPC (clarabel), from theta_1 perturbed by 0.1 rad",
             "F": rows_json(&qp.f),

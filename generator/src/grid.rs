@@ -479,7 +479,7 @@ impl Grid {
     /// The bus id of converter end `m` (link m/2, from end if m even).
     pub fn converter_bus(&self, m: usize) -> Option<u32> {
         let link = self.hvdc.get(m / 2)?;
-        Some(if m % 2 == 0 {
+        Some(if m.is_multiple_of(2) {
             link.from_bus
         } else {
             link.to_bus

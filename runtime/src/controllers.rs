@@ -199,27 +199,27 @@ impl LoopController for ClarabelMpc {
         let mut du = DVector::zeros(d.qp.nu);
         let mut status = "fallback_steady";
         let mut iterations = 0;
-        if let Some(e) = &self.estimate {
-            if self.lost_in_row <= d.grid.controller.delay.max_lost_samples {
-                let mut p = &disc.a_pow[c] * e;
-                for j in 0..c {
-                    p += &disc.a_pow_b[j] * &self.record[j];
-                }
-                let settings = ReferenceSettings {
-                    tol: 1e-10,
-                    ..ReferenceSettings::default()
+        if let Some(e) = &self.estimate
+            && self.lost_in_row <= d.grid.controller.delay.max_lost_samples
+        {
+            let mut p = &disc.a_pow[c] * e;
+            for j in 0..c {
+                p += &disc.a_pow_b[j] * &self.record[j];
+            }
+            let settings = ReferenceSettings {
+                tol: 1e-10,
+                ..ReferenceSettings::default()
+            };
+            if let Ok(sol) = reference::solve_reference(&d.problem, &p, &settings)
+                && let Some(u0) = sol.u.first()
+            {
+                du = u0.clone();
+                status = if sample == "fresh" {
+                    "solved"
+                } else {
+                    "predicted"
                 };
-                if let Ok(sol) = reference::solve_reference(&d.problem, &p, &settings) {
-                    if let Some(u0) = sol.u.first() {
-                        du = u0.clone();
-                        status = if sample == "fresh" {
-                            "solved"
-                        } else {
-                            "predicted"
-                        };
-                        iterations = sol.iterations;
-                    }
-                }
+                iterations = sol.iterations;
             }
         }
         for k in 0..du.len() {

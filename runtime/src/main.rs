@@ -3,6 +3,10 @@
 //! - `runtime simulate SCENARIO.json --out DIR [--grid grid.json]`: one closed-loop run,
 //!   writing `trace.csv` and `metrics.json`.
 //! - `runtime paper --out DIR [--grid grid.json]`: the paper's study (figures, metrics, summary).
+//! - `runtime record --out DIR [--grid grid.json]`: the firmware's input sequence and the
+//!   host's expected outputs (see `record.rs`; `--out firmware/data` regenerates them).
+
+mod record;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -11,7 +15,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use runtime::{metrics, paper, run_scenario, scenario::Scenario};
 
-const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]";
+const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]\n       runtime record --out DIR [--grid GRID.json]";
 
 struct Args {
     command: String,
@@ -89,6 +93,18 @@ fn run(args: &[String]) -> Result<()> {
                 "{} runs in {:.1} s; figures, metrics.json and summary.md in {}",
                 all.len(),
                 start.elapsed().as_secs_f64(),
+                a.out.display()
+            );
+        }
+        "record" => {
+            let s = record::run(&grid_text, &a.out)?;
+            println!(
+                "recorded {} samples ({} arrived); max QP iterations f32 {} / f64 {}; f32/f64 status differences {}; wrote sequence.rs, expected_f32.txt, expected_f64.txt in {}",
+                s.samples,
+                s.arrived,
+                s.max_iterations.0,
+                s.max_iterations.1,
+                s.f32_f64_status_differences,
                 a.out.display()
             );
         }

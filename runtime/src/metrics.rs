@@ -50,9 +50,9 @@ pub fn metrics(trace: &Trace) -> Metrics {
     let mut dev_t = Vec::with_capacity(trace.rows.len());
     for r in &trace.rows {
         let mut worst = 0.0f64;
-        for i in 0..ng {
-            let d = (r.x[i] - trace.x_ss[i]).abs();
-            per[i] = per[i].max(d);
+        for ((p, x), xs) in per.iter_mut().zip(r.x.iter()).zip(trace.x_ss.iter()) {
+            let d = (x - xs).abs();
+            *p = p.max(d);
             worst = worst.max(d);
         }
         dev_t.push((r.t_s, worst));

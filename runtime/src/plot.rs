@@ -101,7 +101,7 @@ pub fn draw(chart: &Chart, path: &Path) -> Result<(), RuntimeError> {
             chart.title
         )));
     }
-    if !(x0 < x1) {
+    if x1 <= x0 {
         x1 = x0 + 1.0;
     }
     let pad = ((y1 - y0) * 0.08).max(1e-6);

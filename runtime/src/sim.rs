@@ -210,7 +210,7 @@ pub fn simulate(
     let dt = design.discrete.dt_s;
     let h = scenario.plant_step_s;
     let substeps = (dt / h).round() as usize;
-    if !(h > 0.0) || substeps == 0 || ((substeps as f64) * h - dt).abs() > 1e-9 {
+    if h.is_nan() || h <= 0.0 || substeps == 0 || ((substeps as f64) * h - dt).abs() > 1e-9 {
         return Err(RuntimeError::Scenario(format!(
             "plant_step_s = {h} must be positive and divide the sample time {dt} s"
         )));

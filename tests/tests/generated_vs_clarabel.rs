@@ -35,8 +35,13 @@ const COST_REL_TOL: f64 = 1e-8;
 const U0_TOL: f64 = 1e-6;
 /// Absolute tolerance of the unconstrained-gain check, pu.
 const GAIN_TOL: f64 = 1e-9;
-/// clarabel's gap and feasibility tolerance for the reference solves.
+/// clarabel's gap and feasibility tolerance for the cross-check solves (and the shipped
+/// step checks): its raw objective must then match to COST_REL_TOL.
 const CLARABEL_TOL: f64 = 1e-10;
+/// clarabel's tolerance for the main solve of every QP: looser (fewer interior-point
+/// iterations: the suite solves > 10,000 QPs), which is enough to identify the active set
+/// for the exact polish; its raw objective must match to 10 × this.
+const MAIN_TOL: f64 = 1e-8;
 /// Random states: angles within ±ANGLE rad, speeds within ±SPEED rad/s (beyond the sampled
 /// region of ±1 rad, ±1 rad/s).
 const ANGLE: f64 = 1.2;
@@ -49,6 +54,8 @@ struct Stats {
     worst_cost_rel: f64,
     worst_u0: f64,
     worst_raw_u0: f64,
+    worst_main_raw_cost_rel: f64,
+    worst_cross_raw_cost_rel: f64,
     cross_checks: usize,
     cold: Vec<u32>,
     warm: Vec<u32>,
@@ -65,6 +72,10 @@ impl Stats {
         self.worst_cost_rel = self.worst_cost_rel.max(o.worst_cost_rel);
         self.worst_u0 = self.worst_u0.max(o.worst_u0);
         self.worst_raw_u0 = self.worst_raw_u0.max(o.worst_raw_u0);
+        self.worst_main_raw_cost_rel = self.worst_main_raw_cost_rel.max(o.worst_main_raw_cost_rel);
+        self.worst_cross_raw_cost_rel = self
+            .worst_cross_raw_cost_rel
+            .max(o.worst_cross_raw_cost_rel);
         self.cross_checks += o.cross_checks;
         self.cold.extend(&o.cold);
         self.warm.extend(&o.warm);
@@ -77,22 +88,27 @@ impl Stats {
         let (wm, wx) = median_max(&self.warm);
         let (sm, sx) = median_max(&self.cold_on_sequences);
         let (km, kx) = median_max(&self.clarabel);
+        let cap = if self.cap == 0 {
+            "of each configuration".to_string()
+        } else {
+            self.cap.to_string()
+        };
         eprintln!(
-            "{name}: {} QPs, {:.1} % with ≥1 active constraint (slack sign bounds not counted); \
-             worst cost rel err {:.2e}, worst |Δũ₀| {:.2e} pu (clarabel's raw iterate vs its polished KKT point: {:.2e}); {} cross-checks with the other clarabel formulation; \
-             iterations (median/max): cold random {cm}/{cx}, warm sequences {wm}/{wx}, same sequence QPs cold {sm}/{sx}; clarabel {km}/{kx}; {} QPs above the design's cap {}",
+            "{name}: {} QPs, {:.1} % with ≥1 active constraint (slack sign bounds not counted)\n  \
+             vs the polished clarabel optimum: worst cost rel err {:.2e}, worst |Δũ₀| {:.2e} pu\n  \
+             vs clarabel's raw objective: worst rel err {:.2e} (main, tol {MAIN_TOL:e}), {:.2e} ({} cross-checks, tol {CLARABEL_TOL:e})\n  \
+             clarabel's raw ũ₀ vs its polished KKT point: up to {:.2e} pu\n  \
+             iterations (median/max): generated cold random {cm}/{cx}, warm sequences {wm}/{wx}, same sequence QPs cold {sm}/{sx}; clarabel {km}/{kx}\n  \
+             {} QPs above the design's cap {cap}",
             self.qps,
             100.0 * self.with_active as f64 / self.qps.max(1) as f64,
             self.worst_cost_rel,
             self.worst_u0,
-            self.worst_raw_u0,
+            self.worst_main_raw_cost_rel,
+            self.worst_cross_raw_cost_rel,
             self.cross_checks,
+            self.worst_raw_u0,
             self.over_cap,
-            if self.cap == 0 {
-                "of each configuration".to_string()
-            } else {
-                self.cap.to_string()
-            },
         );
     }
 }
@@ -295,7 +311,7 @@ struct DenseClarabel {
 }
 
 impl DenseClarabel {
-    fn new(qp: &CondensedQp) -> Self {
+    fn new(qp: &CondensedQp, tol: f64) -> Self {
         use clarabel::solver::{
             DefaultSettingsBuilder, DefaultSolver, NonnegativeConeT, ZeroConeT,
         };
@@ -317,10 +333,10 @@ impl DenseClarabel {
         }
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
-            .tol_gap_abs(CLARABEL_TOL)
-            .tol_gap_rel(CLARABEL_TOL)
-            .tol_feas(CLARABEL_TOL)
-            .tol_ktratio(CLARABEL_TOL)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .tol_ktratio(tol)
             .max_iter(200)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
@@ -367,9 +383,14 @@ impl DenseClarabel {
 /// clarabel on the sparse, non-condensed MPC (`reference::solve_reference`: the states are
 /// variables and the dynamics are equality rows, so this checks the condensation as well):
 /// (its z in the condensed ordering, its full cost J, iterations).
-fn sparse_solve(d: &Designed, p: &DVector<f64>, context: &str) -> (DVector<f64>, f64, u32) {
+fn sparse_solve(
+    d: &Designed,
+    p: &DVector<f64>,
+    tol: f64,
+    context: &str,
+) -> (DVector<f64>, f64, u32) {
     let settings = ReferenceSettings {
-        tol: CLARABEL_TOL,
+        tol,
         ..Default::default()
     };
     let sol = reference::solve_reference(&d.design.problem, p, &settings)
@@ -419,7 +440,7 @@ fn compare(
             .map(|k| (sol_gen.z[k] - z[k]).abs())
             .fold(0.0, f64::max)
     };
-    let mut check = |z_ip: DVector<f64>, j_ip: f64, which: &str, stats: &mut Stats| {
+    let check = |z_ip: DVector<f64>, j_ip: f64, tol: f64, which: &str, stats: &mut Stats| {
         let z_ref = polish(qp, &f, &w, &z_ip)
             .unwrap_or_else(|| panic!("{context}: no KKT point near clarabel's {which} solution"));
         let raw = (0..qp.nu)
@@ -428,8 +449,13 @@ fn compare(
         stats.worst_raw_u0 = stats.worst_raw_u0.max(raw);
         // clarabel's own optimum and the polished point's cost.
         let (rel_ip, rel_polished) = (rel(j_ip), rel(qp.cost(&z_ref, p)));
+        let ip_tol = if tol == MAIN_TOL {
+            10.0 * MAIN_TOL
+        } else {
+            COST_REL_TOL
+        };
         assert!(
-            rel_ip <= COST_REL_TOL && rel_polished <= COST_REL_TOL,
+            rel_ip <= ip_tol && rel_polished <= COST_REL_TOL,
             "{context}: cost {j_gen} vs clarabel ({which}) {j_ip} (rel {rel_ip:e}), polished (rel {rel_polished:e}) at p = {p:?}"
         );
         let e = du0(&z_ref);
@@ -437,7 +463,12 @@ fn compare(
             e <= U0_TOL,
             "{context}: first input differs from clarabel ({which}) by {e:e} at p = {p:?}"
         );
-        stats.worst_cost_rel = stats.worst_cost_rel.max(rel_ip).max(rel_polished);
+        stats.worst_cost_rel = stats.worst_cost_rel.max(rel_polished);
+        if tol == MAIN_TOL {
+            stats.worst_main_raw_cost_rel = stats.worst_main_raw_cost_rel.max(rel_ip);
+        } else {
+            stats.worst_cross_raw_cost_rel = stats.worst_cross_raw_cost_rel.max(rel_ip);
+        }
         stats.worst_u0 = stats.worst_u0.max(e);
     };
     let run_dense = |dense: &mut DenseClarabel| {
@@ -447,15 +478,15 @@ fn compare(
     };
     let (z, j, iterations) = match main {
         Main::Dense => run_dense(dense),
-        Main::Sparse => sparse_solve(d, p, context),
+        Main::Sparse => sparse_solve(d, p, MAIN_TOL, context),
     };
-    check(z, j, "main", stats);
+    check(z, j, MAIN_TOL, "main", stats);
     if cross {
         let (z, j, _) = match main {
-            Main::Dense => sparse_solve(d, p, context),
+            Main::Dense => sparse_solve(d, p, CLARABEL_TOL, context),
             Main::Sparse => run_dense(dense),
         };
-        check(z, j, "cross-check", stats);
+        check(z, j, CLARABEL_TOL, "cross-check", stats);
         stats.cross_checks += 1;
     }
     stats.qps += 1;
@@ -495,7 +526,15 @@ fn run_config<const NZ: usize, const NC: usize>(
     let mut rng = Rng(seed);
     let mut ws: Box<Workspace<f64, NZ, NC>> = Box::new(Workspace::new());
     let mut ws_cold: Box<Workspace<f64, NZ, NC>> = Box::new(Workspace::new());
-    let mut dense = DenseClarabel::new(qp);
+    // The dense solver is the main one (MAIN_TOL) or the cross-check (CLARABEL_TOL).
+    let mut dense = DenseClarabel::new(
+        qp,
+        if main == Main::Dense {
+            MAIN_TOL
+        } else {
+            CLARABEL_TOL
+        },
+    );
     for k in 0..random {
         let p = random_state(&mut rng, qp.nx, ANGLE, SPEED);
         ws.reset();
@@ -619,7 +658,7 @@ fn shipped_step_command_matches_clarabel() {
     let d = shipped_design();
     let qp = &d.design.qp;
     let mut rng = Rng(11);
-    let mut dense = DenseClarabel::new(qp);
+    let mut dense = DenseClarabel::new(qp, CLARABEL_TOL);
     let mut worst: f64 = 0.0;
     let n = 300;
     for k in 0..n {

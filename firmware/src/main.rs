@@ -1,0 +1,205 @@
+//! The generated MPC controller as Cortex-M4F firmware (`thumbv7em-none-eabihf`), for
+//! QEMU's `mps2-an386` board.
+//!
+//! Boots, replays the recorded closed-loop input sequence (`data/sequence.rs`, written by
+//! `cargo run -p runtime --release -- record --out firmware/data`) sample by sample
+//! through the shipped controller kept in `.bss`, and prints every output over
+//! semihosting in exactly the format of `data/expected_f32.txt` (feature `f64`:
+//! `expected_f64.txt`):
+//!
+//! ```text
+//! k cmd0 cmd1 cmd2 cmd3 status sample qp_status iterations
+//! ```
+//!
+//! Every `step` is bracketed by the marker functions [`fw_step_begin`] and
+//! [`fw_step_end`], whose addresses the `insncount` QEMU plugin takes as its start and
+//! stop markers (one bracket without a step is run first, to measure the markers' own
+//! cost). At the end it prints, on lines starting with `fw:`, the stack high-water mark
+//! (cortex-m-rt's `paint-stack` paints the stack with 0xCCCCCCCC at reset) and the
+//! controller's size, and exits QEMU with status 0. A panic or a HardFault prints a
+//! `fw: PANIC`/`fw: HARDFAULT` line and exits with status 1.
+#![no_std]
+#![no_main]
+
+use core::fmt::Write;
+use core::hint::black_box;
+use core::ptr::{addr_of, addr_of_mut};
+
+use cortex_m_rt::{ExceptionFrame, entry, exception};
+use cortex_m_semihosting::{debug, hio};
+
+#[cfg(not(feature = "f64"))]
+use generated::controller_f32 as ctrl;
+#[cfg(feature = "f64")]
+use generated::controller_f64 as ctrl;
+
+#[allow(dead_code)]
+mod data {
+    include!("../data/sequence.rs");
+}
+
+/// The controller state: in `.bss`, owned by the control loop in `main` only.
+static mut CONTROLLER: ctrl::Controller = ctrl::Controller::new();
+
+/// Written (volatile) by the markers, so that they have side effects and different bodies
+/// (identical bodies could be merged by the linker; side-effect-free calls removed).
+static mut MARKER: u32 = 0;
+
+/// Start marker of one counted region (its first instruction is the plugin's `start=`).
+#[unsafe(no_mangle)]
+#[inline(never)]
+pub extern "C" fn fw_step_begin(k: u32) -> u32 {
+    // SAFETY: a plain volatile store to a word only the markers touch.
+    unsafe { core::ptr::write_volatile(addr_of_mut!(MARKER), k) };
+    black_box(k)
+}
+
+/// Stop marker of one counted region (its first instruction is the plugin's `stop=`).
+#[unsafe(no_mangle)]
+#[inline(never)]
+pub extern "C" fn fw_step_end(iterations: u32) {
+    // SAFETY: as in `fw_step_begin`.
+    unsafe { core::ptr::write_volatile(addr_of_mut!(MARKER), !iterations) };
+}
+
+/// A fixed line buffer: one semihosting write per line.
+struct Line {
+    buf: [u8; 160],
+    len: usize,
+}
+
+impl Line {
+    const fn new() -> Self {
+        Line {
+            buf: [0; 160],
+            len: 0,
+        }
+    }
+    fn flush(&mut self) {
+        if let Ok(mut out) = hio::hstdout() {
+            let _ = out.write_all(&self.buf[..self.len]);
+        }
+        self.len = 0;
+    }
+}
+
+impl Write for Line {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let b = s.as_bytes();
+        let end = self.len + b.len();
+        if end > self.buf.len() {
+            return Err(core::fmt::Error);
+        }
+        self.buf[self.len..end].copy_from_slice(b);
+        self.len = end;
+        Ok(())
+    }
+}
+
+fn exit(ok: bool) -> ! {
+    debug::exit(if ok {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    // Only reached without a semihosting host.
+    loop {
+        cortex_m::asm::udf();
+    }
+}
+
+unsafe extern "C" {
+    static _stack_start: u32;
+    static _stack_end: u32;
+}
+
+/// Bytes of stack ever used: the painted region's words that no longer hold the paint.
+fn stack_high_water() -> (usize, usize) {
+    let top = addr_of!(_stack_start) as usize;
+    let bottom = addr_of!(_stack_end) as usize;
+    let mut p = bottom;
+    while p < top {
+        // SAFETY: [bottom, top) is RAM reserved for the stack; reading it is harmless.
+        let w = unsafe { core::ptr::read_volatile(p as *const u32) };
+        if w != cortex_m_rt::STACK_PAINT_VALUE {
+            break;
+        }
+        p += 4;
+    }
+    (top - p, top - bottom)
+}
+
+#[entry]
+fn main() -> ! {
+    // SAFETY: the only reference to CONTROLLER, taken once; main never returns.
+    let controller: &'static mut ctrl::Controller = unsafe { &mut *addr_of_mut!(CONTROLLER) };
+    let mut line = Line::new();
+
+    // The markers' own cost (region 0 of the insncount plugin).
+    fw_step_end(fw_step_begin(u32::MAX));
+
+    for (k, (x, age, arrived)) in data::INPUTS.iter().enumerate() {
+        #[cfg(not(feature = "f64"))]
+        let (x, age) = (*x, *age);
+        #[cfg(feature = "f64")]
+        let (x, age) = (x.map(f64::from), f64::from(*age));
+        #[cfg(feature = "negative-control-panic")]
+        if black_box(k) == 123 {
+            panic!("planted panic at sample {}", k);
+        }
+        #[cfg(feature = "negative-control-hardfault")]
+        if black_box(k) == 123 {
+            cortex_m::asm::udf();
+        }
+
+        let k = fw_step_begin(k as u32) as usize;
+        let out = ctrl::step(controller, &x, age, *arrived);
+        fw_step_end(out.iterations);
+
+        #[allow(unused_mut)]
+        let mut command = out.command;
+        #[cfg(feature = "negative-control-bitflip")]
+        if k == 200 {
+            command[1] = ctrl::Real::from_bits(command[1].to_bits() ^ 1);
+        }
+        let _ = write!(line, "{k}");
+        for c in command {
+            #[cfg(not(feature = "f64"))]
+            let _ = write!(line, " {:08x}", c.to_bits());
+            #[cfg(feature = "f64")]
+            let _ = write!(line, " {:016x}", c.to_bits());
+        }
+        let _ = writeln!(
+            line,
+            " {} {} {} {}",
+            out.status as u8, out.sample as u8, out.qp_status as u8, out.iterations
+        );
+        line.flush();
+    }
+
+    let (used, reserved) = stack_high_water();
+    let _ = writeln!(
+        line,
+        "fw: stack_high_water_bytes={used} stack_reserved_bytes={reserved} controller_bytes={} samples={}",
+        core::mem::size_of::<ctrl::Controller>(),
+        data::SAMPLES
+    );
+    line.flush();
+    exit(true)
+}
+
+#[exception]
+unsafe fn HardFault(ef: &ExceptionFrame) -> ! {
+    let mut line = Line::new();
+    let _ = writeln!(line, "fw: HARDFAULT pc={:#010x} lr={:#010x}", ef.pc(), ef.lr());
+    line.flush();
+    exit(false)
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    let mut line = Line::new();
+    let _ = writeln!(line, "fw: PANIC {}", info.message());
+    line.flush();
+    exit(false)
+}
