@@ -62,6 +62,65 @@ pub extern "C" fn fw_step_end(iterations: u32) {
     unsafe { core::ptr::write_volatile(addr_of_mut!(MARKER), !iterations) };
 }
 
+/// The shadow solver workspace of the `profile-qp` build.
+#[cfg(feature = "profile-qp")]
+static mut SHADOW: generated::qp::Workspace<ctrl::Real, { ctrl::NZ }, { ctrl::NC }> =
+    generated::qp::Workspace::new();
+
+/// `profile-qp`: the QP of this sample solved again, bracketed by the markers, on a shadow
+/// workspace that follows the controller's warm start; prints the working-set sizes.
+/// `f = F p + f₀`, `w = S p + w₀` are formed exactly as `mpc::step` forms them (p = x̃, c = 0).
+#[cfg(feature = "profile-qp")]
+fn profile_qp(
+    k: usize,
+    controller: &ctrl::Controller,
+    out: &generated::mpc::Output<ctrl::Real, { ctrl::NU }>,
+    line: &mut Line,
+) {
+    use ctrl::Real;
+    fn mat_vec<const R: usize, const C: usize>(
+        m: &[[Real; C]; R],
+        x: &[Real; C],
+        add: &[Real; R],
+    ) -> [Real; R] {
+        let mut o = [0.0 as Real; R];
+        for ((o, row), a) in o.iter_mut().zip(m.iter()).zip(add.iter()) {
+            let mut acc: Real = 0.0;
+            for (u, v) in row.iter().zip(x.iter()) {
+                acc += *u * *v;
+            }
+            *o = acc + *a;
+        }
+        o
+    }
+    // SAFETY: the only reference to SHADOW, used from main only.
+    let ws = unsafe { &mut *addr_of_mut!(SHADOW) };
+    let d = &ctrl::DATA;
+    let optimal = out.status.is_optimal() || out.status == generated::mpc::Status::IterationLimit;
+    let (Some(p), true) = (controller.estimate(), optimal) else {
+        ws.reset();
+        return;
+    };
+    let f = mat_vec(d.f, p, d.f0);
+    let w = mat_vec(d.s, p, d.w0);
+    let warm = (0..ctrl::NZ)
+        .take_while(|j| ws.active(*j).is_some())
+        .count();
+    let k = fw_step_begin(k as u32) as usize;
+    let info = generated::qp::solve(&d.qp, &f, &w, d.z_lower, d.z_upper, &d.settings, ws);
+    fw_step_end(info.iterations);
+    let after = (0..ctrl::NZ)
+        .take_while(|j| ws.active(*j).is_some())
+        .count();
+    let _ = writeln!(
+        line,
+        "fw: qp {k} iterations={} warm_set={warm} final_set={after} same={}",
+        info.iterations,
+        info.iterations == out.iterations
+    );
+    line.flush();
+}
+
 /// A fixed line buffer: one semihosting write per line.
 struct Line {
     buf: [u8; 160],
@@ -102,10 +161,8 @@ fn exit(ok: bool) -> ! {
     } else {
         debug::EXIT_FAILURE
     });
-    // Only reached without a semihosting host.
-    loop {
-        cortex_m::asm::udf();
-    }
+    // Only reached without a semihosting host: fault (and lock up) rather than run on.
+    cortex_m::asm::udf()
 }
 
 unsafe extern "C" {
@@ -152,9 +209,13 @@ fn main() -> ! {
             cortex_m::asm::udf();
         }
 
+        #[cfg(not(feature = "profile-qp"))]
         let k = fw_step_begin(k as u32) as usize;
         let out = ctrl::step(controller, &x, age, *arrived);
+        #[cfg(not(feature = "profile-qp"))]
         fw_step_end(out.iterations);
+        #[cfg(feature = "profile-qp")]
+        profile_qp(k, controller, &out, &mut line);
 
         #[allow(unused_mut)]
         let mut command = out.command;
@@ -191,7 +252,12 @@ fn main() -> ! {
 #[exception]
 unsafe fn HardFault(ef: &ExceptionFrame) -> ! {
     let mut line = Line::new();
-    let _ = writeln!(line, "fw: HARDFAULT pc={:#010x} lr={:#010x}", ef.pc(), ef.lr());
+    let _ = writeln!(
+        line,
+        "fw: HARDFAULT pc={:#010x} lr={:#010x}",
+        ef.pc(),
+        ef.lr()
+    );
     line.flush();
     exit(false)
 }
