@@ -48,8 +48,8 @@ pub const ANGLE_PLAUSIBLE_RAD: Real = 3.141592653589793;
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.69911184307752;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
-/// Iteration cap of the QP solver: 2 × the worst case seen on the host (54) + 10.
-pub const MAX_ITERATIONS: u32 = 118;
+/// Iteration cap of the QP solver: 2 × the worst case seen on the host (139) + 10.
+pub const MAX_ITERATIONS: u32 = 288;
 /// x_ss (NX): the operating point, rad and rad/s. Stage: operating_point.rs.
 pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.0];
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.

@@ -15,6 +15,8 @@ use crate::condense::CondensedQp;
 use crate::mpc::NO_BOUND;
 use crate::qp::{self, QpData, Settings, Workspace};
 
+/// The sampled states of the cap measurement are the design region scaled by this.
+pub const CAP_REGION_FACTOR: f64 = 1.5;
 /// Cap = CAP_FACTOR · worst + CAP_MARGIN.
 pub const CAP_FACTOR: u32 = 2;
 /// See [`CAP_FACTOR`].

@@ -153,7 +153,13 @@ pub fn design(grid_text: &str) -> Result<Designed, GenError> {
     let d = design::design(grid)?;
     let qp = &d.qp;
     let spec = &d.grid.controller;
-    let samples = design::sample_region(&d.grid, qp.nx, spec.solver.region_samples, 0x5EED_0003);
+    // The cap is measured on a region enlarged by CAP_REGION_FACTOR, and on twice as many
+    // states, so that states somewhat beyond the design region stay within the cap.
+    let samples: Vec<_> =
+        design::sample_region(&d.grid, qp.nx, 2 * spec.solver.region_samples, 0x5EED_0003)
+            .into_iter()
+            .map(|p| p * cap::CAP_REGION_FACTOR)
+            .collect();
     let angle_bound = spec.constraints.angle_max_rad.unwrap_or(0.5);
     let cap = cap::choose_cap(
         qp,

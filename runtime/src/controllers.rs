@@ -289,7 +289,9 @@ fn stack<const K: usize, const R: usize, const C: usize>(
     ms: &[DMatrix<f64>],
     what: &str,
 ) -> Result<[[[f64; C]; R]; K], RuntimeError> {
-    if ms.len() < K {
+    // Exactly K: a longer table (e.g. another control delay c, NP = d_max + c + 1) would be
+    // truncated silently and the controller would index past its input record.
+    if ms.len() != K {
         return Err(RuntimeError::Dimensions(format!(
             "{what} has {} matrices, the generated controller has {K}",
             ms.len()

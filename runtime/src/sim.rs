@@ -150,9 +150,15 @@ impl<'a> Plant<'a> {
     }
 }
 
+/// Most passes of [`saturate_dc`]: the scale is a fixed-point iteration (V_h depends on
+/// I_h); each pass shrinks the relative excess by about the share of |P| that the link's
+/// own currents cause through M_h2 (small: M_h2 is nearly reactive), so a few passes reach
+/// rounding level.
+const SATURATION_PASSES: usize = 20;
+
 /// The DC-current limit (12), as the plant's saturation: if a converter end's AC power
-/// exceeds U_DC·I_DC,max, both ends of that link are scaled down together (two passes, as
-/// V_h depends on I_h).
+/// exceeds U_DC·I_DC,max, both ends of that link are scaled down together (repeated until
+/// no end exceeds the limit, as V_h depends on I_h).
 pub fn saturate_dc(
     design: &Design,
     plant: &PlantModel,
@@ -161,7 +167,8 @@ pub fn saturate_dc(
 ) -> DVector<f64> {
     let nh = plant.nh();
     let mut u = u.clone();
-    for _ in 0..2 {
+    for _ in 0..SATURATION_PASSES {
+        let mut scaled = false;
         let v = plant.converter_voltages(x, &u);
         let i = plant.converter_currents(&u);
         for (l, link) in design.grid.hvdc.iter().enumerate() {
@@ -177,7 +184,11 @@ pub fn saturate_dc(
                     u[m] *= scale;
                     u[nh + m] *= scale;
                 }
+                scaled = true;
             }
+        }
+        if !scaled {
+            break;
         }
     }
     u

@@ -35,13 +35,9 @@ const COST_REL_TOL: f64 = 1e-8;
 const U0_TOL: f64 = 1e-6;
 /// Absolute tolerance of the unconstrained-gain check, pu.
 const GAIN_TOL: f64 = 1e-9;
-/// clarabel's gap and feasibility tolerance for the cross-check solves (and the shipped
-/// step checks): its raw objective must then match to COST_REL_TOL.
+/// clarabel's gap and feasibility tolerance (1e-8 saves only ~1 of ~12 interior-point
+/// iterations and identifies the active set less reliably).
 const CLARABEL_TOL: f64 = 1e-10;
-/// clarabel's tolerance for the main solve of every QP: looser (fewer interior-point
-/// iterations: the suite solves > 10,000 QPs), which is enough to identify the active set
-/// for the exact polish; its raw objective must match to 10 × this.
-const MAIN_TOL: f64 = 1e-8;
 /// Random states: angles within ±ANGLE rad, speeds within ±SPEED rad/s (beyond the sampled
 /// region of ±1 rad, ±1 rad/s).
 const ANGLE: f64 = 1.2;
@@ -96,7 +92,7 @@ impl Stats {
         eprintln!(
             "{name}: {} QPs, {:.1} % with ≥1 active constraint (slack sign bounds not counted)\n  \
              vs the polished clarabel optimum: worst cost rel err {:.2e}, worst |Δũ₀| {:.2e} pu\n  \
-             vs clarabel's raw objective: worst rel err {:.2e} (main, tol {MAIN_TOL:e}), {:.2e} ({} cross-checks, tol {CLARABEL_TOL:e})\n  \
+             vs clarabel's raw objective: worst rel err {:.2e} (main), {:.2e} ({} cross-checks), clarabel tol {CLARABEL_TOL:e}\n  \
              clarabel's raw ũ₀ vs its polished KKT point: up to {:.2e} pu\n  \
              iterations (median/max): generated cold random {cm}/{cx}, warm sequences {wm}/{wx}, same sequence QPs cold {sm}/{sx}; clarabel {km}/{kx}\n  \
              {} QPs above the design's cap {cap}",
@@ -281,10 +277,17 @@ fn polish(
         } else {
             basis_of(&act)
         };
-        let worst_violated = violated
-            .into_iter()
-            .find(|k| orthogonal(&basis, &rows[*k].0).is_some());
-        if let Some(k) = worst_violated {
+        if let Some(&k) = violated.first() {
+            if orthogonal(&basis, &rows[k].0).is_none() {
+                // a_k = Σ c_j a_j over the active rows: exchange it for the active
+                // inequality j with c_j > 0 and the smallest λ_j / c_j (the dual ratio test).
+                let a_act = DMatrix::from_fn(nz, na, |i, j| rows[act[j]].0[i]);
+                let c = a_act.svd(true, true).solve(&rows[k].0, 1e-12).ok()?;
+                let out = (0..na)
+                    .filter(|&j| !rows[act[j]].2 && c[j] > 1e-9)
+                    .min_by(|a, b| (sol[nz + a] / c[*a]).total_cmp(&(sol[nz + b] / c[*b])))?;
+                act.remove(out);
+            }
             act.push(k);
             continue;
         }
@@ -440,7 +443,7 @@ fn compare(
             .map(|k| (sol_gen.z[k] - z[k]).abs())
             .fold(0.0, f64::max)
     };
-    let check = |z_ip: DVector<f64>, j_ip: f64, tol: f64, which: &str, stats: &mut Stats| {
+    let check = |z_ip: DVector<f64>, j_ip: f64, which: &str, stats: &mut Stats| {
         let z_ref = polish(qp, &f, &w, &z_ip)
             .unwrap_or_else(|| panic!("{context}: no KKT point near clarabel's {which} solution"));
         let raw = (0..qp.nu)
@@ -449,13 +452,8 @@ fn compare(
         stats.worst_raw_u0 = stats.worst_raw_u0.max(raw);
         // clarabel's own optimum and the polished point's cost.
         let (rel_ip, rel_polished) = (rel(j_ip), rel(qp.cost(&z_ref, p)));
-        let ip_tol = if tol == MAIN_TOL {
-            10.0 * MAIN_TOL
-        } else {
-            COST_REL_TOL
-        };
         assert!(
-            rel_ip <= ip_tol && rel_polished <= COST_REL_TOL,
+            rel_ip <= COST_REL_TOL && rel_polished <= COST_REL_TOL,
             "{context}: cost {j_gen} vs clarabel ({which}) {j_ip} (rel {rel_ip:e}), polished (rel {rel_polished:e}) at p = {p:?}"
         );
         let e = du0(&z_ref);
@@ -464,7 +462,7 @@ fn compare(
             "{context}: first input differs from clarabel ({which}) by {e:e} at p = {p:?}"
         );
         stats.worst_cost_rel = stats.worst_cost_rel.max(rel_polished);
-        if tol == MAIN_TOL {
+        if which == "main" {
             stats.worst_main_raw_cost_rel = stats.worst_main_raw_cost_rel.max(rel_ip);
         } else {
             stats.worst_cross_raw_cost_rel = stats.worst_cross_raw_cost_rel.max(rel_ip);
@@ -478,15 +476,15 @@ fn compare(
     };
     let (z, j, iterations) = match main {
         Main::Dense => run_dense(dense),
-        Main::Sparse => sparse_solve(d, p, MAIN_TOL, context),
+        Main::Sparse => sparse_solve(d, p, CLARABEL_TOL, context),
     };
-    check(z, j, MAIN_TOL, "main", stats);
+    check(z, j, "main", stats);
     if cross {
         let (z, j, _) = match main {
             Main::Dense => sparse_solve(d, p, CLARABEL_TOL, context),
             Main::Sparse => run_dense(dense),
         };
-        check(z, j, CLARABEL_TOL, "cross-check", stats);
+        check(z, j, "cross-check", stats);
         stats.cross_checks += 1;
     }
     stats.qps += 1;
@@ -526,15 +524,7 @@ fn run_config<const NZ: usize, const NC: usize>(
     let mut rng = Rng(seed);
     let mut ws: Box<Workspace<f64, NZ, NC>> = Box::new(Workspace::new());
     let mut ws_cold: Box<Workspace<f64, NZ, NC>> = Box::new(Workspace::new());
-    // The dense solver is the main one (MAIN_TOL) or the cross-check (CLARABEL_TOL).
-    let mut dense = DenseClarabel::new(
-        qp,
-        if main == Main::Dense {
-            MAIN_TOL
-        } else {
-            CLARABEL_TOL
-        },
-    );
+    let mut dense = DenseClarabel::new(qp, CLARABEL_TOL);
     for k in 0..random {
         let p = random_state(&mut rng, qp.nx, ANGLE, SPEED);
         ws.reset();

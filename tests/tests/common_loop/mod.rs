@@ -7,10 +7,11 @@
 use std::sync::OnceLock;
 
 use generator::pipeline::Designed;
+use runtime::controllers::StepOut;
 use runtime::controllers::{ClarabelMpc, GeneratedMpc, LoopController, OpenLoop};
 use runtime::metrics::{self, Metrics};
 use runtime::scenario::{ControllerChoice, Scenario};
-use runtime::sim::{self, Trace};
+use runtime::sim::{self, Measurement, Trace};
 
 /// The shipped `grid.json` text.
 pub const GRID: &str = include_str!("../../../grid.json");
@@ -36,10 +37,9 @@ static DESIGNS: [OnceLock<Variant>; 3] = [OnceLock::new(), OnceLock::new(), Once
 /// once per test binary; tests running in parallel wait only for the design they need.
 pub fn design(angle_max_rad: Option<f64>) -> &'static Variant {
     let (slot, overrides) = match angle_max_rad {
-        None => (0, None),
-        Some(a) if a == 1.0 => (0, None),
-        Some(a) if a == 0.2 => (1, Some(a)),
-        Some(a) if a == 0.1 => (2, Some(a)),
+        None | Some(1.0) => (0, None),
+        Some(0.2) => (1, Some(0.2)),
+        Some(0.1) => (2, Some(0.1)),
         Some(a) => panic!("no cached design for δ_max = {a}"),
     };
     DESIGNS[slot].get_or_init(|| {
@@ -95,14 +95,24 @@ pub fn paper(name: &str) -> Scenario {
 /// and check what must hold in every run: the applied input and the command stay in the
 /// box at every sample, and every state is finite.
 pub fn run(s: &Scenario) -> (Trace, Metrics) {
+    let mut c = controller(variant(s), s.controller);
+    run_with(s, c.as_mut())
+}
+
+/// The cached design a scenario asks for.
+pub fn variant(s: &Scenario) -> &'static Variant {
     assert_eq!(
         s.design.control_delay_samples, None,
         "only δ_max designs are cached"
     );
-    let v = design(s.design.angle_max_rad);
-    let mut c = controller(v, s.controller);
-    let trace = sim::simulate(&v.designed.design, s, c.as_mut())
-        .unwrap_or_else(|e| panic!("{}: {e}", s.name));
+    design(s.design.angle_max_rad)
+}
+
+/// As [`run`], with a given controller (e.g. a [`Recorder`] around one).
+pub fn run_with(s: &Scenario, c: &mut dyn LoopController) -> (Trace, Metrics) {
+    let v = variant(s);
+    let trace =
+        sim::simulate(&v.designed.design, s, c).unwrap_or_else(|e| panic!("{}: {e}", s.name));
     check_box(&trace);
     let m = metrics::metrics(&trace);
     assert_eq!(m.input_box_violation_pu, 0.0, "{}: box violated", s.name);
@@ -178,4 +188,33 @@ pub fn count_status(trace: &Trace, status: &str) -> usize {
 /// How many samples carry this sample status.
 pub fn count_sample(trace: &Trace, sample: &str) -> usize {
     trace.rows.iter().filter(|r| r.sample == sample).count()
+}
+
+/// A controller wrapper that records what the loop delivered (age, arrival) per sample.
+pub struct Recorder {
+    /// The wrapped controller.
+    pub inner: Box<dyn LoopController>,
+    /// τ_k per sample, s.
+    pub ages_s: Vec<f64>,
+    /// Whether the sample arrived.
+    pub arrived: Vec<bool>,
+}
+
+impl Recorder {
+    /// Wrap a controller.
+    pub fn new(inner: Box<dyn LoopController>) -> Self {
+        Recorder {
+            inner,
+            ages_s: Vec::new(),
+            arrived: Vec::new(),
+        }
+    }
+}
+
+impl LoopController for Recorder {
+    fn step(&mut self, m: &Measurement) -> StepOut {
+        self.ages_s.push(m.age_s);
+        self.arrived.push(m.arrived);
+        self.inner.step(m)
+    }
 }

@@ -1,0 +1,171 @@
+//! `ControllerData` of a design at run time, for const sizes chosen by the caller (the
+//! approach of `runtime/src/controllers.rs::leak_data`, generic over the scalar type).
+
+use generated::mpc::ControllerData;
+use generated::qp::{QpData, Real, Settings};
+use generator::grid::Scalar;
+use generator::mpc::NO_BOUND;
+use generator::pipeline::Designed;
+use nalgebra::{DMatrix, DVector};
+
+/// States of the shipped grid.
+pub const NX: usize = 8;
+/// Inputs of the shipped grid.
+pub const NU: usize = 4;
+/// Sub-sample steps of the shipped grid.
+pub const NS: usize = 4;
+
+/// The data type for one size.
+pub type Data<T, const NZ: usize, const NC: usize, const NP: usize> =
+    ControllerData<'static, T, NX, NU, NZ, NC, NP, NS>;
+
+fn leak<T: 'static>(v: T) -> &'static T {
+    Box::leak(Box::new(v))
+}
+
+fn vector<T: Real, const N: usize>(v: &DVector<f64>, what: &str) -> Result<[T; N], String> {
+    if v.len() != N {
+        return Err(format!("{what} has {} entries, expected {N}", v.len()));
+    }
+    let mut out = [T::ZERO; N];
+    for (o, x) in out.iter_mut().zip(v.iter()) {
+        *o = T::from_f64(*x);
+    }
+    Ok(out)
+}
+
+/// A matrix on the heap (the large ones would not fit a thread's stack comfortably).
+fn matrix<T: Real, const R: usize, const C: usize>(
+    m: &DMatrix<f64>,
+    what: &str,
+) -> Result<&'static [[T; C]; R], String> {
+    if m.shape() != (R, C) {
+        return Err(format!(
+            "{what} is {}×{}, expected {R}×{C}",
+            m.nrows(),
+            m.ncols()
+        ));
+    }
+    let rows: Vec<[T; C]> = (0..R)
+        .map(|i| {
+            let mut row = [T::ZERO; C];
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = T::from_f64(m[(i, j)]);
+            }
+            row
+        })
+        .collect();
+    let boxed = <Box<[[T; C]; R]>>::try_from(rows.into_boxed_slice())
+        .map_err(|_| format!("{what}: size"))?;
+    Ok(Box::leak(boxed))
+}
+
+fn stack<T: Real, const K: usize, const R: usize, const C: usize>(
+    ms: &[DMatrix<f64>],
+    what: &str,
+) -> Result<&'static [[[T; C]; R]; K], String> {
+    if ms.len() < K {
+        return Err(format!("{what} has {} matrices, expected {K}", ms.len()));
+    }
+    let mut out = Box::new([[[T::ZERO; C]; R]; K]);
+    for (o, m) in out.iter_mut().zip(ms.iter()) {
+        *o = *matrix::<T, R, C>(m, what)?;
+    }
+    Ok(Box::leak(out))
+}
+
+/// Build (and leak) the controller data of `designed` in scalar `T`, exactly as the
+/// emitter prints it (f32 values are `as f32` of the f64 design).
+pub fn build<T: Real + 'static, const NZ: usize, const NC: usize, const NP: usize>(
+    designed: &Designed,
+    scalar: Scalar,
+) -> Result<&'static Data<T, NZ, NC, NP>, String> {
+    let d = &designed.design;
+    let disc = &d.discrete;
+    let qp = &d.qp;
+    if (
+        qp.nx,
+        qp.nu,
+        qp.nz,
+        qp.nc(),
+        disc.a_pow.len(),
+        disc.subsample_steps,
+    ) != (NX, NU, NZ, NC, NP, NS)
+    {
+        return Err(format!(
+            "design has NX={} NU={} NZ={} NC={} NP={} NS={}, the bench instance NX={NX} NU={NU} NZ={NZ} NC={NC} NP={NP} NS={NS}",
+            qp.nx,
+            qp.nu,
+            qp.nz,
+            qp.nc(),
+            disc.a_pow.len(),
+            disc.subsample_steps
+        ));
+    }
+    let mut a_pow_b = disc.a_pow_b.clone();
+    if let Some(last) = disc.a_pow.last() {
+        a_pow_b.push(last * &disc.b);
+    }
+    let limit = d
+        .grid
+        .controller
+        .constraints
+        .current_box_pu
+        .unwrap_or(NO_BOUND);
+    let tol = generator::pipeline::solver_tolerances(scalar);
+    let t = T::from_f64;
+    let data = Data::<T, NZ, NC, NP> {
+        dt_s: t(disc.dt_s),
+        horizon: qp.horizon,
+        max_delay_samples: disc.max_delay_samples,
+        control_delay_samples: disc.control_delay_samples,
+        max_lost_samples: d.grid.controller.delay.max_lost_samples as u32,
+        x_ss: leak(vector::<T, NX>(&d.op.x_ss, "x_ss")?),
+        u_ss: leak(vector::<T, NU>(&d.op.u_ss, "u_ss")?),
+        u_min: leak([t(-limit); NU]),
+        u_max: leak([t(limit); NU]),
+        du_lower: leak(vector::<T, NU>(&d.problem.u_lower, "u_lower")?),
+        du_upper: leak(vector::<T, NU>(&d.problem.u_upper, "u_upper")?),
+        angle_plausible_rad: t(generator::pipeline::ANGLE_PLAUSIBLE_RAD),
+        speed_plausible_rad_s: t(generator::pipeline::SPEED_PLAUSIBLE_PU * d.grid.omega_s()),
+        a: matrix::<T, NX, NX>(&disc.a, "A")?,
+        b: matrix::<T, NX, NU>(&disc.b, "B")?,
+        a_pow: stack::<T, NP, NX, NX>(&disc.a_pow, "A^j")?,
+        a_pow_b: stack::<T, NP, NX, NU>(&a_pow_b, "A^j B")?,
+        frac_a: stack::<T, NS, NX, NX>(&disc.frac_a, "Phi_q")?,
+        frac_b: stack::<T, NS, NX, NU>(&disc.frac_b, "Gamma_q")?,
+        f: matrix::<T, NZ, NX>(&qp.f, "F")?,
+        f0: leak(vector::<T, NZ>(&qp.f0, "f0")?),
+        w0: leak(vector::<T, NC>(&qp.w0, "w0")?),
+        s: matrix::<T, NC, NX>(&qp.s, "S")?,
+        z_lower: leak(vector::<T, NZ>(&qp.z_lower, "z_lower")?),
+        z_upper: leak(vector::<T, NZ>(&qp.z_upper, "z_upper")?),
+        qp: QpData {
+            r_inv: matrix::<T, NZ, NZ>(&qp.r_inv, "R^-1")?,
+            m: matrix::<T, NC, NZ>(&qp.m, "M")?,
+            n_eq: qp.n_eq,
+        },
+        settings: Settings {
+            primal_tol: t(tol.0),
+            dual_tol: t(tol.1),
+            zero_tol: t(tol.2),
+            inf_bound: t(NO_BOUND),
+            max_iter: designed.cap.cap,
+        },
+    };
+    Ok(leak(data))
+}
+
+/// Bytes of the constants `step` reads (the emitter's `USED_ONLINE` arrays) for one size.
+pub const fn constant_bytes(scalar_bytes: usize, nz: usize, nc: usize, np: usize) -> usize {
+    let entries = NX // X_SS
+        + 5 * NU // U_SS, U_MIN, U_MAX, DU_LOWER, DU_UPPER
+        + NX * NX + NX * NU // A, B
+        + np * (NX * NX + NX * NU) // DELAY_A_POW, DELAY_A_POW_B
+        + NS * (NX * NX + NX * NU) // DELAY_FRAC_A, DELAY_FRAC_B
+        + nz * NX + nz // F, f0
+        + nc + nc * NX // w0, S
+        + 2 * nz // Z_LOWER, Z_UPPER
+        + nz * nz + nc * nz; // R^-1, M
+    entries * scalar_bytes
+}

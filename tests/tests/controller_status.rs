@@ -1,0 +1,453 @@
+//! Every `Status` and `SampleStatus` of the shipped controller's `step`, reached on purpose,
+//! and the safety property: whatever the input (NaN, ±∞, ±1e300, subnormals, stale, out of
+//! order, lost), the command is finite and inside `[U_MIN, U_MAX]`.
+
+#![cfg(test)]
+
+mod common_gen;
+
+use common_gen::Rng;
+use generated::controller_f64 as c;
+use generated::mpc::{self, ControllerData, Output, SampleStatus, Status};
+use generated::qp::{self, QpData, Workspace};
+
+type Data =
+    ControllerData<'static, f64, { c::NX }, { c::NU }, { c::NZ }, { c::NC }, { c::NP }, { c::NS }>;
+type Ctrl = c::Controller;
+
+const K: u32 = c::MAX_LOST_SAMPLES;
+
+fn assert_safe(out: &Output<f64, { c::NU }>, context: &str) {
+    for i in 0..c::NU {
+        let u = out.command[i];
+        assert!(
+            u.is_finite() && u >= c::U_MIN[i] && u <= c::U_MAX[i],
+            "{context}: command[{i}] = {u} outside [{}, {}] ({:?})",
+            c::U_MIN[i],
+            c::U_MAX[i],
+            out
+        );
+    }
+}
+
+/// A measurement at deviation `dev` from the operating point.
+fn meas(dev: [f64; c::NX]) -> [f64; c::NX] {
+    std::array::from_fn(|i| c::X_SS[i] + dev[i])
+}
+
+/// A state far from the operating point: angles near ±δ_max moving outward fast.
+fn hard_dev() -> [f64; c::NX] {
+    [1.0, -1.0, 0.8, -0.8, 3.0, -3.0, 2.0, -2.0]
+}
+
+fn small_dev() -> [f64; c::NX] {
+    [0.05, -0.02, 0.01, 0.03, 0.1, -0.05, 0.0, 0.02]
+}
+
+fn step(
+    data: &Data,
+    ctrl: &mut Ctrl,
+    m: &[f64; c::NX],
+    age: f64,
+    arrived: bool,
+) -> Output<f64, { c::NU }> {
+    let out = mpc::step(data, ctrl, m, age, arrived);
+    assert_safe(&out, &format!("age {age}, arrived {arrived}, m = {m:?}"));
+    out
+}
+
+/// A controller that has used one good sample.
+fn primed() -> Ctrl {
+    let mut ctrl = Ctrl::new();
+    let out = step(&c::DATA, &mut ctrl, &meas(small_dev()), 0.0, true);
+    assert_eq!(
+        (out.status, out.sample),
+        (Status::Solved, SampleStatus::Fresh)
+    );
+    ctrl
+}
+
+#[test]
+fn solved_on_a_fresh_sample() {
+    let mut ctrl = Ctrl::new();
+    let out = step(&c::DATA, &mut ctrl, &meas(small_dev()), 0.0, true);
+    assert_eq!(out.status, Status::Solved);
+    assert_eq!(out.sample, SampleStatus::Fresh);
+    assert_eq!(out.qp_status, qp::Status::Solved);
+    assert!(out.status.is_optimal());
+}
+
+#[test]
+fn iteration_cap_of_one_gives_iteration_limit() {
+    let mut data = c::DATA;
+    data.settings.max_iter = 1;
+    let mut ctrl = Ctrl::new();
+    let out = step(&data, &mut ctrl, &meas(hard_dev()), 0.0, true);
+    assert_eq!(out.status, Status::IterationLimit, "{out:?}");
+    assert_eq!(out.qp_status, qp::Status::MaxIterations);
+    assert_eq!(out.sample, SampleStatus::Fresh);
+    assert!(out.iterations <= 1);
+    // The shipped cap solves the same state.
+    let out = step(&c::DATA, &mut Ctrl::new(), &meas(hard_dev()), 0.0, true);
+    assert_eq!(out.status, Status::Solved, "{out:?}");
+}
+
+#[test]
+fn non_finite_measurement_or_age_is_invalid() {
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        for slot in 0..=c::NX {
+            let mut m = meas(small_dev());
+            let mut age = 0.0;
+            if slot < c::NX {
+                m[slot] = bad;
+            } else {
+                age = bad;
+            }
+            let context = format!("{bad} in slot {slot}");
+            // No estimate yet: nothing to predict from.
+            let out = step(&c::DATA, &mut Ctrl::new(), &m, age, true);
+            assert_eq!(out.sample, SampleStatus::Invalid, "{context}");
+            assert_eq!(out.status, Status::FallbackSteady, "{context}");
+            assert_eq!(out.command, c::U_SS, "{context}");
+            // With an estimate: predicted from it.
+            let mut ctrl = primed();
+            let out = step(&c::DATA, &mut ctrl, &m, age, true);
+            assert_eq!(out.sample, SampleStatus::Invalid, "{context}");
+            assert_eq!(out.status, Status::Predicted, "{context}");
+        }
+    }
+    // Negative age and implausible values are invalid too.
+    let out = step(&c::DATA, &mut primed(), &meas(small_dev()), -0.001, true);
+    assert_eq!(out.sample, SampleStatus::Invalid);
+    let mut far = small_dev();
+    far[0] = 4.0; // beyond ANGLE_PLAUSIBLE_RAD = π
+    let out = step(&c::DATA, &mut primed(), &meas(far), 0.0, true);
+    assert_eq!(out.sample, SampleStatus::Invalid);
+    let mut fast = small_dev();
+    fast[5] = 1.01 * c::SPEED_PLAUSIBLE_RAD_S;
+    let out = step(&c::DATA, &mut primed(), &meas(fast), 0.0, true);
+    assert_eq!(out.sample, SampleStatus::Invalid);
+}
+
+#[test]
+fn stale_samples_are_not_used() {
+    let t = c::DT_S;
+    let d_max = c::MAX_DELAY_SAMPLES as f64;
+    let sub = t / c::NS as f64;
+    for age in [6.0 * t, 0.2, (d_max * c::NS as f64 + 0.6) * sub, 1e300] {
+        let out = step(&c::DATA, &mut Ctrl::new(), &meas(small_dev()), age, true);
+        assert_eq!(out.sample, SampleStatus::Stale, "age {age}");
+        assert_eq!(out.status, Status::FallbackSteady, "age {age}");
+        let out = step(&c::DATA, &mut primed(), &meas(small_dev()), age, true);
+        assert_eq!(out.sample, SampleStatus::Stale, "age {age}");
+        assert_eq!(out.status, Status::Predicted, "age {age}");
+    }
+    // Up to d_max·T (plus less than half a sub-sample of rounding) a sample is used.
+    for age in [
+        0.0,
+        0.5 * t,
+        3.3 * t,
+        d_max * t,
+        (d_max * c::NS as f64 + 0.4) * sub,
+    ] {
+        let out = step(&c::DATA, &mut Ctrl::new(), &meas(small_dev()), age, true);
+        assert_eq!(out.sample, SampleStatus::Fresh, "age {age}");
+        assert_eq!(out.status, Status::Solved, "age {age}");
+    }
+}
+
+#[test]
+fn older_than_the_last_used_sample_is_out_of_order() {
+    let t = c::DT_S;
+    // The sample used one step ago is now T old: a sample 2T old is older.
+    let out = step(&c::DATA, &mut primed(), &meas(small_dev()), 2.0 * t, true);
+    assert_eq!(out.sample, SampleStatus::OutOfOrder);
+    assert_eq!(out.status, Status::Predicted);
+    // The same sample again (now T old) is a duplicate.
+    let out = step(&c::DATA, &mut primed(), &meas(small_dev()), t, true);
+    assert_eq!(out.sample, SampleStatus::OutOfOrder);
+    // A newer one is used.
+    let out = step(&c::DATA, &mut primed(), &meas(small_dev()), 0.5 * t, true);
+    assert_eq!(out.sample, SampleStatus::Fresh);
+    assert_eq!(out.status, Status::Solved);
+}
+
+#[test]
+fn lost_samples_predict_for_k_then_fall_back() {
+    // Nothing ever received: u_ss exactly.
+    let mut ctrl = Ctrl::new();
+    for _ in 0..3 {
+        let out = step(&c::DATA, &mut ctrl, &[f64::NAN; c::NX], f64::NAN, false);
+        assert_eq!(
+            (out.status, out.sample),
+            (Status::FallbackSteady, SampleStatus::Lost)
+        );
+        assert_eq!(out.command, c::U_SS);
+    }
+    // One good sample, then K lost: predicted; the K+1-th: u_ss.
+    let mut ctrl = primed();
+    for k in 1..=K {
+        let out = step(&c::DATA, &mut ctrl, &meas(small_dev()), 0.0, false);
+        assert_eq!(out.sample, SampleStatus::Lost, "lost sample {k}");
+        assert_eq!(out.status, Status::Predicted, "lost sample {k}");
+        assert_eq!(out.qp_status, qp::Status::Solved);
+    }
+    let out = step(&c::DATA, &mut ctrl, &meas(small_dev()), 0.0, false);
+    assert_eq!(out.status, Status::FallbackSteady, "lost sample K+1");
+    assert_eq!(out.command, c::U_SS);
+    // A good sample recovers at once.
+    let out = step(&c::DATA, &mut ctrl, &meas(small_dev()), 0.0, true);
+    assert_eq!(out.status, Status::Solved);
+}
+
+#[test]
+fn poisoned_controller_recovers_like_a_fresh_one() {
+    let mut ctrl = Ctrl::new();
+    for k in 0..4 {
+        let dev: [f64; c::NX] = std::array::from_fn(|i| hard_dev()[i] * (1.0 - 0.2 * k as f64));
+        step(&c::DATA, &mut ctrl, &meas(dev), 0.0, true);
+    }
+    ctrl.poison_for_test();
+    let m = meas(small_dev());
+    let out = step(&c::DATA, &mut ctrl, &m, 0.0, true);
+    let fresh = step(&c::DATA, &mut Ctrl::new(), &m, 0.0, true);
+    assert_eq!(out.status, Status::Solved);
+    assert_eq!(out, fresh, "a poisoned controller answers as a fresh one");
+    assert_eq!(
+        out.command.map(f64::to_bits),
+        fresh.command.map(f64::to_bits)
+    );
+}
+
+#[test]
+fn hardest_states_are_safe_for_every_status() {
+    let mut capped = c::DATA;
+    capped.settings.max_iter = 1;
+    let mut states: Vec<[f64; c::NX]> = Vec::new();
+    for s in [1.0, -1.0] {
+        // Angles at ±δ_max moving outward fast, all machines or one.
+        states.push([s, s, s, s, 10.0 * s, 10.0 * s, 10.0 * s, 10.0 * s]);
+        states.push([s, -s, s, -s, 10.0 * s, -10.0 * s, 10.0 * s, -10.0 * s]);
+        states.push([s, 0.0, 0.0, 0.0, 10.0 * s, 0.0, 0.0, 0.0]);
+        // Far outside the region but plausible.
+        states.push([
+            3.1 * s,
+            -3.1 * s,
+            3.0 * s,
+            0.0,
+            30.0 * s,
+            -30.0 * s,
+            37.0 * s,
+            0.0,
+        ]);
+    }
+    let mut seen = Vec::new();
+    for dev in &states {
+        for data in [&c::DATA, &capped] {
+            let mut ctrl = Ctrl::new();
+            for (age, arrived) in [
+                (0.0, true),
+                (0.05, true),
+                (0.0, false),
+                (0.2, true),
+                (c::DT_S, true),
+            ] {
+                let out = step(data, &mut ctrl, &meas(*dev), age, arrived);
+                seen.push(out.status);
+            }
+            // Then nothing usable for longer than K samples.
+            for _ in 0..=K {
+                let out = step(data, &mut ctrl, &meas(*dev), f64::NAN, true);
+                seen.push(out.status);
+            }
+        }
+    }
+    for st in [
+        Status::Solved,
+        Status::Predicted,
+        Status::IterationLimit,
+        Status::FallbackSteady,
+    ] {
+        assert!(seen.contains(&st), "{st:?} reached");
+    }
+}
+
+/// Owned copies of the QP arrays, to build broken controller data.
+struct Broken {
+    m: Box<[[f64; c::NZ]; c::NC]>,
+    w0: Box<[f64; c::NC]>,
+    s: Box<[[f64; c::NX]; c::NC]>,
+}
+
+fn fallback_sequence(data: &Data, what: &str) {
+    // Three good samples along a decaying trajectory, then failures.
+    let mut ctrl = Ctrl::new();
+    let mut last = [0.0; c::NX];
+    for k in 0..3 {
+        last = std::array::from_fn(|i| hard_dev()[i] * (0.5 - 0.1 * k as f64));
+        let out = step(&c::DATA, &mut ctrl, &meas(last), 0.0, true);
+        assert_eq!(out.status, Status::Solved);
+    }
+    // The last plan, solved here independently (cold, the QP alone).
+    let p: [f64; c::NX] = std::array::from_fn(|i| meas(last)[i] - c::X_SS[i]);
+    let mut f = c::LINEAR_TERM_CONSTANT;
+    let mut w = c::CONSTRAINT_BOUND;
+    for (i, fi) in f.iter_mut().enumerate() {
+        *fi += (0..c::NX)
+            .map(|j| c::LINEAR_TERM_FROM_STATE[i][j] * p[j])
+            .sum::<f64>();
+    }
+    for (i, wi) in w.iter_mut().enumerate() {
+        *wi += (0..c::NX)
+            .map(|j| c::CONSTRAINT_FROM_STATE[i][j] * p[j])
+            .sum::<f64>();
+    }
+    let mut ws: Box<Workspace<f64, { c::NZ }, { c::NC }>> = Box::new(Workspace::new());
+    let info = qp::solve(
+        &c::DATA.qp,
+        &f,
+        &w,
+        &c::Z_LOWER,
+        &c::Z_UPPER,
+        &c::SETTINGS,
+        &mut ws,
+    );
+    assert_eq!(info.status, qp::Status::Solved);
+    let plan = *ws.z();
+    for k in 1..=K as usize {
+        let out = step(data, &mut ctrl, &meas(last), 0.0, true);
+        assert_eq!(
+            out.status,
+            Status::FallbackPlan,
+            "{what}: failure {k}: {out:?}"
+        );
+        assert!(!out.qp_status.is_solved(), "{what}");
+        // The plan shifted by k samples, clipped to the box.
+        for i in 0..c::NU {
+            let du = plan[k * c::NU + i].clamp(c::DU_LOWER[i], c::DU_UPPER[i]);
+            let want = c::U_SS[i] + du;
+            assert!(
+                (out.command[i] - want).abs() <= 1e-9,
+                "{what}: failure {k}, input {i}: {} vs plan {want}",
+                out.command[i]
+            );
+        }
+    }
+    let out = step(data, &mut ctrl, &meas(last), 0.0, true);
+    assert_eq!(out.status, Status::FallbackSteady, "{what}: failure K+1");
+    assert_eq!(out.command, c::U_SS);
+    // Good data again: solved at once.
+    let out = step(&c::DATA, &mut ctrl, &meas(last), 0.0, true);
+    assert_eq!(out.status, Status::Solved);
+}
+
+#[test]
+fn qp_failures_fall_back_to_the_plan_then_to_steady_state() {
+    // (a) Two contradictory equality rows: row 1 := row 0 with a right-hand side 1 higher.
+    let mut b = Broken {
+        m: Box::new(c::CONSTRAINT_MATRIX_SCALED),
+        w0: Box::new(c::CONSTRAINT_BOUND),
+        s: Box::new(c::CONSTRAINT_FROM_STATE),
+    };
+    b.m[1] = b.m[0];
+    b.s[1] = b.s[0];
+    b.w0[1] = b.w0[0] + 1.0;
+    let m: &'static [[f64; c::NZ]; c::NC] = Box::leak(b.m);
+    let w0: &'static [f64; c::NC] = Box::leak(b.w0);
+    let s: &'static [[f64; c::NX]; c::NC] = Box::leak(b.s);
+    let mut data = c::DATA;
+    data.qp = QpData {
+        r_inv: &c::HESSIAN_CHOL_INV,
+        m,
+        n_eq: 2,
+    };
+    data.w0 = w0;
+    data.s = s;
+    fallback_sequence(&data, "inconsistent equalities");
+
+    // (b) A NaN in the constraint matrix of every row.
+    let mut m_nan = Box::new(c::CONSTRAINT_MATRIX_SCALED);
+    for row in m_nan.iter_mut() {
+        row[0] = f64::NAN;
+    }
+    let m_nan: &'static [[f64; c::NZ]; c::NC] = Box::leak(m_nan);
+    let mut data = c::DATA;
+    data.qp.m = m_nan;
+    fallback_sequence(&data, "NaN in M");
+}
+
+/// An extreme or ordinary value.
+fn wild(rng: &mut Rng, ordinary: f64) -> f64 {
+    match rng.below(12) {
+        0 => f64::NAN,
+        1 => f64::INFINITY,
+        2 => f64::NEG_INFINITY,
+        3 => 1e300,
+        4 => -1e300,
+        5 => 5e-324,
+        6 => -f64::MIN_POSITIVE / 3.0,
+        7 => 0.0,
+        8 => -0.0,
+        9 => 1e10 * rng.sym(),
+        _ => ordinary,
+    }
+}
+
+#[test]
+fn property_command_always_finite_and_in_the_box() {
+    let mut capped = c::DATA;
+    capped.settings.max_iter = 1;
+    let mut rng = Rng(0xC0FFEE);
+    let mut ctrl = Ctrl::new();
+    let mut ctrl32 = generated::controller_f32::Controller::new();
+    let mut statuses = Vec::new();
+    for k in 0..2000 {
+        let m: [f64; c::NX] = std::array::from_fn(|i| {
+            let scale = if i < c::NX / 2 { 1.5 } else { 12.0 };
+            let ordinary = c::X_SS[i] + scale * rng.sym();
+            if rng.chance(0.15) {
+                wild(&mut rng, ordinary)
+            } else {
+                ordinary
+            }
+        });
+        let age = if rng.chance(0.2) {
+            wild(&mut rng, 0.0)
+        } else {
+            0.15 * rng.unit()
+        };
+        let arrived = rng.chance(0.8);
+        let data = if rng.chance(0.2) { &capped } else { &c::DATA };
+        if rng.chance(0.01) {
+            ctrl.poison_for_test();
+        }
+        let out = mpc::step(data, &mut ctrl, &m, age, arrived);
+        assert_safe(
+            &out,
+            &format!("input {k}: m = {m:?}, age {age}, arrived {arrived}"),
+        );
+        statuses.push(out.status);
+        // The f32 controller on the same input.
+        let m32 = m.map(|x| x as f32);
+        let out32 = generated::controller_f32::step(&mut ctrl32, &m32, age as f32, arrived);
+        for i in 0..c::NU {
+            let u = out32.command[i];
+            assert!(
+                u.is_finite()
+                    && u >= generated::controller_f32::U_MIN[i]
+                    && u <= generated::controller_f32::U_MAX[i],
+                "f32 input {k}: command[{i}] = {u}"
+            );
+        }
+    }
+    let count = |s: Status| statuses.iter().filter(|x| **x == s).count();
+    eprintln!(
+        "property: Solved {}, Predicted {}, IterationLimit {}, FallbackPlan {}, FallbackSteady {}",
+        count(Status::Solved),
+        count(Status::Predicted),
+        count(Status::IterationLimit),
+        count(Status::FallbackPlan),
+        count(Status::FallbackSteady)
+    );
+    assert!(count(Status::Solved) > 100 && count(Status::FallbackSteady) > 10);
+}
