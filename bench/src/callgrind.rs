@@ -19,7 +19,7 @@ use crate::data::NX;
 use crate::timing;
 
 /// Steps of the closed-loop sequence per start, and starts.
-const CLOSED: (usize, usize) = (8, 150);
+const CLOSED: (usize, usize) = (8, 100);
 /// Hard states kept, out of samples.
 const HARD: (usize, usize) = (60, 1000);
 
@@ -46,7 +46,10 @@ pub fn cg_step_f32(
 }
 
 /// The sequences of the shipped design (same construction as the timing mode).
-fn sequences(args: &Args, which: &str) -> Result<(Vec<Vec<[f64; NX]>>, bool), String> {
+/// Sequences of states and whether each step is a cold start.
+type Sequences = (Vec<Vec<[f64; NX]>>, bool);
+
+fn sequences(args: &Args, which: &str) -> Result<Sequences, String> {
     let d = &c64::DATA;
     match which {
         "closed" => Ok((timing::closed_loop(d, CLOSED.0, CLOSED.1, 0.9), false)),

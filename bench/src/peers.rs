@@ -145,7 +145,11 @@ pub fn clarabel_dense(d: &Design, f: &DVector<f64>, w: &DVector<f64>) -> Solved 
 
 /// OSQP tolerances used in the benchmark (absolute and relative), with polishing.
 #[cfg(feature = "osqp")]
-pub const OSQP_EPS: f64 = 1e-6;
+pub const OSQP_EPS: f64 = 1e-5;
+
+/// OSQP iteration cap (its default).
+#[cfg(feature = "osqp")]
+pub const OSQP_MAX_ITER: u32 = 4000;
 
 /// OSQP, set up once per sequence, `update_lin_cost`/`update_bounds` then `solve`.
 #[cfg(feature = "osqp")]
@@ -191,7 +195,7 @@ impl Osqp {
             .eps_rel(OSQP_EPS)
             .polish(true)
             .warm_start(true)
-            .max_iter(20_000);
+            .max_iter(OSQP_MAX_ITER);
         let q = vec![0.0; nz];
         let prob = osqp::Problem::new(&p, &q, &a_csc, &lower, &upper, &settings)
             .map_err(|e| format!("{e:?}"))?;
@@ -223,17 +227,20 @@ impl Osqp {
         self.prob.update_bounds(&self.lower, upper);
         let status = self.prob.solve();
         let iterations = status.iter();
-        match status.x() {
-            Some(x) => Solved {
-                u0: x.iter().take(self.nu).copied().collect(),
-                iterations,
-                ok: true,
+        let (sol, ok) = match status {
+            osqp::Status::Solved(s) => (Some(s), true),
+            osqp::Status::SolvedInaccurate(s) | osqp::Status::MaxIterationsReached(s) => {
+                (Some(s), false)
+            }
+            _ => (None, false),
+        };
+        Solved {
+            u0: match sol {
+                Some(s) => s.x().iter().take(self.nu).copied().collect(),
+                None => vec![f64::NAN; self.nu],
             },
-            None => Solved {
-                u0: vec![f64::NAN; self.nu],
-                iterations,
-                ok: false,
-            },
+            iterations,
+            ok,
         }
     }
 }

@@ -110,7 +110,7 @@ pub fn closed_loop<const NZ: usize, const NC: usize, const NP: usize>(
         ctrl.reset();
         let mut x = [0.0; NX];
         let machine = k % (NX / 2);
-        x[machine] = if (k / (NX / 2)) % 2 == 0 {
+        x[machine] = if (k / (NX / 2)).is_multiple_of(2) {
             perturbation_rad
         } else {
             -perturbation_rad
@@ -126,11 +126,11 @@ pub fn closed_loop<const NZ: usize, const NC: usize, const NP: usize>(
             let mut next = [0.0; NX];
             for (i, n) in next.iter_mut().enumerate() {
                 let mut acc = 0.0;
-                for j in 0..NX {
-                    acc += d.a[i][j] * x[j];
+                for (a, xj) in d.a[i].iter().zip(x.iter()) {
+                    acc += a * xj;
                 }
-                for j in 0..NU {
-                    acc += d.b[i][j] * (out.command[j] - d.u_ss[j]);
+                for ((b, c), us) in d.b[i].iter().zip(out.command.iter()).zip(d.u_ss.iter()) {
+                    acc += b * (c - us);
                 }
                 *n = acc;
             }
@@ -159,18 +159,12 @@ fn qp_vectors<const NZ: usize, const NC: usize, const NP: usize>(
 ) -> ([f64; NZ], [f64; NC]) {
     let mut f = [0.0; NZ];
     for (i, fi) in f.iter_mut().enumerate() {
-        let mut acc = 0.0;
-        for j in 0..NX {
-            acc += d.f[i][j] * p[j];
-        }
+        let acc: f64 = d.f[i].iter().zip(p.iter()).map(|(a, b)| a * b).sum();
         *fi = acc + d.f0[i];
     }
     let mut w = [0.0; NC];
     for (i, wi) in w.iter_mut().enumerate() {
-        let mut acc = 0.0;
-        for j in 0..NX {
-            acc += d.s[i][j] * p[j];
-        }
+        let acc: f64 = d.s[i].iter().zip(p.iter()).map(|(a, b)| a * b).sum();
         *wi = acc + d.w0[i];
     }
     (f, w)
@@ -196,7 +190,7 @@ pub fn hard_states<const NZ: usize, const NC: usize, const NP: usize>(
             })
             .collect();
     // Stable: ties keep the sampling order.
-    scored.sort_by(|a, b| b.0.cmp(&a.0));
+    scored.sort_by_key(|s| std::cmp::Reverse(s.0));
     scored.truncate(keep);
     let mean = scored.iter().map(|s| s.0 as f64).sum::<f64>() / scored.len().max(1) as f64;
     (scored.into_iter().map(|s| s.1).collect(), mean)
@@ -329,7 +323,13 @@ fn max_abs_diff(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     a.iter()
         .zip(b.iter())
         .flat_map(|(x, y)| x.iter().zip(y.iter()).map(|(p, q)| (p - q).abs()))
-        .fold(0.0, f64::max)
+        .fold(0.0, |m, d| {
+            if m.is_nan() || d.is_nan() {
+                f64::NAN
+            } else {
+                m.max(d)
+            }
+        })
 }
 
 /// One variant's result line per solver and workload.
@@ -403,7 +403,7 @@ fn variant<const NZ: usize, const NC: usize, const NP: usize>(
     let (starts, steps, samples, keep, reps) = if args.quick {
         (4, 60, 200, 20, 2)
     } else {
-        (8, 150, 1000, 60, 5)
+        (8, 100, 1000, 60, 3)
     };
     let reps = args.reps.unwrap_or(reps);
     let angle = designed
@@ -549,8 +549,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     );
     #[cfg(feature = "osqp")]
     println!(
-        "osqp: eps_abs = eps_rel = {:e}, polishing on, warm start along each sequence (cold on `hard`).",
-        peers::OSQP_EPS
+        "osqp: eps_abs = eps_rel = {:e}, max_iter {}, polishing on, warm start along each sequence (cold on `hard`); a solve that hits max_iter counts as not optimal (its iterate is still compared).",
+        peers::OSQP_EPS,
+        peers::OSQP_MAX_ITER
     );
     for horizon in HORIZONS {
         if args.only_horizon.is_some_and(|h| h != horizon) {
@@ -603,15 +604,19 @@ pub fn run(args: &Args) -> Result<(), String> {
                 Some(l) => format!("{:.1} | {:.1}", l.t.0, l.ratio.0),
                 None => "n/a | n/a".into(),
             };
+            let g64 = get("generated f64");
             println!(
-                "| {} | {} | {:.2} | {:.2} | {} | {} | {} |",
+                "| {} | {} | {:.2} | {:.2} | {} | {} | {} | {} | {:.1e} |",
                 lines[k].variant,
                 lines[k].workload,
-                get("generated f64").map(|l| l.t.0).unwrap_or(f64::NAN),
+                g64.map(|l| l.t.0).unwrap_or(f64::NAN),
                 get("generated f32").map(|l| l.t.0).unwrap_or(f64::NAN),
+                g64.map(|l| format!("{} / {}", l.it.0, l.it.1))
+                    .unwrap_or_default(),
                 cell("clarabel (setup"),
                 cell("clarabel (dense"),
-                cell("osqp")
+                cell("osqp"),
+                g64.map(|l| l.du).unwrap_or(f64::NAN)
             );
             k += group.len().max(1);
         }

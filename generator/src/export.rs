@@ -72,7 +72,7 @@ fn vec_json(v: &DVector<f64>) -> Value {
 }
 
 /// The parameters exported: `samples` sampled states, then a closed-loop sequence of
-/// `steps` samples of the discrete linear model under the MPC (solved by clarabel), from
+/// `steps` samples of the discrete linear model under the MPC (solved exactly), from
 /// the paper's initial state (θ_1 perturbed by `perturbation_rad`).
 pub fn export_parameters(
     d: &Design,
@@ -90,8 +90,12 @@ pub fn export_parameters(
     x[0] = perturbation_rad;
     for _ in 0..steps {
         out.push(("closed_loop".to_string(), x.clone()));
-        let sol = solve_clarabel(d, &x)?;
-        let u = sol.z.rows(0, qp.nu).into_owned();
+        // The same solution the batch's z_ref will hold: exact when the host solver fits.
+        let z = match crate::cap::exact_solutions(qp, std::slice::from_ref(&x)) {
+            Some(mut zs) if !zs.is_empty() => zs.swap_remove(0),
+            _ => solve_clarabel(d, &x)?.z,
+        };
+        let u = z.rows(0, qp.nu).into_owned();
         x = &d.discrete.a * &x + &d.discrete.b * u;
     }
     Ok(out)
@@ -175,7 +179,7 @@ pub fn export_batch(d: &Design, params: &[(String, DVector<f64>)]) -> Result<Val
             "weights": {"q_angle": d.grid.controller.q_angle, "q_speed": d.grid.controller.q_speed, "r": d.grid.controller.r_input},
             "z_ref": z_ref_source,
             "instance_kinds": kinds,
-            "closed_loop": "the discrete linear model under this MPC (clarabel), from theta_1 perturbed by 0.1 rad",
+            "closed_loop": "the discrete linear model under this MPC (solved as z_ref), from theta_1 perturbed by 0.1 rad",
             "F": rows_json(&qp.f),
             "f0": vec_json(&qp.f0),
             "w0": vec_json(&rows.w0),
