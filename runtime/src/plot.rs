@@ -139,8 +139,11 @@ pub fn draw(chart: &Chart, path: &Path) -> Result<(), RuntimeError> {
             ctx.draw_series(LineSeries::new(s.points.clone(), style))
                 .map_err(plot_err)?
         };
-        anno.label(s.label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        if !s.label.is_empty() {
+            anno.label(s.label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+            });
+        }
     }
     ctx.configure_series_labels()
         .background_style(WHITE.mix(0.85))
