@@ -224,7 +224,7 @@ fn run(args: &[String]) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         [] => bail!("{USAGE}"),
-        _ => return generate(&parse_generate(args)?),
+        _ => generate(&parse_generate(args)?),
     }
 }
 

@@ -1,6 +1,9 @@
 //! The `generator` command line: outputs written only on success, `--check` never writes,
 //! bad input named, an existing file never overwritten on failure.
 
+// Test helpers outside #[test] functions may panic on broken fixtures.
+#![allow(clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

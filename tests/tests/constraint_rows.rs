@@ -3,6 +3,9 @@
 //! (error O(ε²), checked by halving ε) for the converter-voltage polygon and the DC power
 //! balance, which are linearised about the operating point.
 
+// Test helpers outside #[test] functions may panic on broken fixtures.
+#![allow(clippy::expect_used, clippy::panic)]
+
 use generator::design::{self, Design};
 use generator::grid::Grid;
 use generator::mpc::ConstraintFamily;
