@@ -2,8 +2,9 @@
 //!
 //! `--callgrind-step f64|f32 --sequence closed|hard` replays the sequence through
 //! [`cg_step_f64`] / [`cg_step_f32`] (never inlined), so that
-//! `valgrind --tool=callgrind --toggle-collect='*cg_step_f64*' --dump-after='*cg_step_f64*'`
-//! counts exactly the instructions executed inside `step`, one dump per call.
+//! `valgrind --tool=callgrind --toggle-collect='*generated::mpc::step*'
+//! --dump-after=generated::mpc::step` counts exactly the instructions executed inside
+//! `step` (the wrappers tail-call it), one dump per call.
 //! `--callgrind-report` does that for the four combinations and prints the table.
 
 use std::hint::black_box;
@@ -138,11 +139,15 @@ pub fn report(args: &Args) -> Result<(), String> {
     for scalar in ["f64", "f32"] {
         for seq in ["closed", "hard"] {
             let out = dir.join(format!("cg-{scalar}-{seq}.out"));
-            let pattern = format!("*cg_step_{scalar}*");
+            // `cg_step_*` tail-calls `generated::mpc::step`, so the pattern names the
+            // latter; the sequence generation calls it too (before the replay), so only
+            // the last `calls` dumps are the replay's.
+            let pattern = "*generated::mpc::step*".to_string();
             let run = Command::new("valgrind")
                 .arg("--tool=callgrind")
                 .arg(format!("--toggle-collect={pattern}"))
-                .arg(format!("--dump-after={pattern}"))
+                // --dump-after takes the exact (demangled) name, no wildcard.
+                .arg("--dump-after=generated::mpc::step")
                 .arg("--dump-instr=no")
                 .arg(format!("--callgrind-out-file={}", out.display()))
                 .arg(&exe)
@@ -170,21 +175,26 @@ pub fn report(args: &Args) -> Result<(), String> {
                     .map(|n| n.to_string_lossy().to_string())
                     .unwrap_or_default()
             );
-            let mut counts: Vec<u64> = Vec::new();
+            let mut dumps: Vec<(u64, u64)> = Vec::new();
             for entry in std::fs::read_dir(&dir).map_err(|e| e.to_string())? {
                 let entry = entry.map_err(|e| e.to_string())?;
                 let name = entry.file_name().to_string_lossy().to_string();
-                if let Some(rest) = name.strip_prefix(&prefix)
-                    && rest.chars().all(|c| c.is_ascii_digit())
-                {
+                if let Some(index) = name.strip_prefix(&prefix).and_then(|r| r.parse().ok()) {
                     let text = std::fs::read_to_string(entry.path()).map_err(|e| e.to_string())?;
-                    if let Some(ir) = dump_ir(&text)
-                        && ir > 0
-                    {
-                        counts.push(ir);
+                    if let Some(ir) = dump_ir(&text) {
+                        dumps.push((index, ir));
                     }
                 }
             }
+            dumps.sort_unstable();
+            let calls: usize = stdout
+                .split_whitespace()
+                .skip_while(|w| *w != "calls")
+                .nth(1)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0);
+            let skip = dumps.len().saturating_sub(calls);
+            let mut counts: Vec<u64> = dumps[skip..].iter().map(|d| d.1).collect();
             counts.sort_unstable();
             let n = counts.len();
             let q = |p: f64| {

@@ -590,9 +590,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     if !lines.is_empty() {
         println!("\n## Summary: median step time (µs) and ratios to the generated controller\n");
         println!(
-            "| variant | workload | gen f64 | gen f32 | clarabel (setup once) | × f64 | clarabel dense_qp | × f64 | osqp | × f64 |"
+            "| variant | workload | gen f64 | gen f32 | gen iters med/max | clarabel (setup once) | × f64 | clarabel dense_qp | × f64 | osqp | × f64 | max abs(ũ₀ gen f64 − clarabel) |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
         let mut k = 0;
         while k < lines.len() {
             let group: Vec<&Line> = lines[k..]
