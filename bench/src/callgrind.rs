@@ -16,8 +16,8 @@ use generated::mpc::Output;
 use generator::grid::Grid;
 
 use crate::Args;
-use crate::data::NX;
 use crate::timing;
+use runtime::data::NX;
 
 /// Steps of the closed-loop sequence per start, and starts.
 const CLOSED: (usize, usize) = (8, 100);

@@ -16,7 +16,6 @@
 
 mod batch;
 mod callgrind;
-mod data;
 mod gencost;
 mod peers;
 mod timing;

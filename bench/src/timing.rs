@@ -10,8 +10,8 @@ use generator::pipeline::{self, Designed};
 use nalgebra::DVector;
 
 use crate::Args;
-use crate::data::{self, Data, NU, NX};
 use crate::peers;
+use runtime::data::{self, Data, NU, NX};
 
 /// The grid text with the horizon, d_max and (optionally) region_samples replaced.
 pub fn variant_grid(

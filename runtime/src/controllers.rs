@@ -1,11 +1,10 @@
 //! The controllers the loop can run: the generated MPC (linked from the `generated`
 //! crate), the same ignoring delays, constant injections, and the online clarabel MPC.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 use generated::controller_f64 as shipped;
 use generated::mpc::{self, Controller, ControllerData, SampleStatus, Status};
-use generated::qp::{QpData, Settings};
 use generator::design::Design;
 use generator::mpc::NO_BOUND;
 use generator::pipeline::Designed;
@@ -247,119 +246,12 @@ impl LoopController for ClarabelMpc {
     }
 }
 
-fn leak<T: 'static>(v: T) -> &'static T {
-    Box::leak(Box::new(v))
-}
-
-fn matrix<const R: usize, const C: usize>(
-    m: &DMatrix<f64>,
-    what: &str,
-) -> Result<[[f64; C]; R], RuntimeError> {
-    if m.shape() != (R, C) {
-        return Err(RuntimeError::Dimensions(format!(
-            "{what} is {}×{}, the generated controller has {R}×{C}",
-            m.nrows(),
-            m.ncols()
-        )));
-    }
-    let mut out = [[0.0; C]; R];
-    for (i, row) in out.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = m[(i, j)];
-        }
-    }
-    Ok(out)
-}
-
-fn vector<const N: usize>(v: &DVector<f64>, what: &str) -> Result<[f64; N], RuntimeError> {
-    if v.len() != N {
-        return Err(RuntimeError::Dimensions(format!(
-            "{what} has {} entries, the generated controller has {N}",
-            v.len()
-        )));
-    }
-    let mut out = [0.0; N];
-    for (o, x) in out.iter_mut().zip(v.iter()) {
-        *o = *x;
-    }
-    Ok(out)
-}
-
-fn stack<const K: usize, const R: usize, const C: usize>(
-    ms: &[DMatrix<f64>],
-    what: &str,
-) -> Result<[[[f64; C]; R]; K], RuntimeError> {
-    // Exactly K: a longer table (e.g. another control delay c, NP = d_max + c + 1) would be
-    // truncated silently and the controller would index past its input record.
-    if ms.len() != K {
-        return Err(RuntimeError::Dimensions(format!(
-            "{what} has {} matrices, the generated controller has {K}",
-            ms.len()
-        )));
-    }
-    let mut out = [[[0.0; C]; R]; K];
-    for (o, m) in out.iter_mut().zip(ms.iter()) {
-        *o = matrix::<R, C>(m, what)?;
-    }
-    Ok(out)
-}
-
 /// Build (and leak, for the life of the process) the controller data of a design with the
 /// shipped controller's dimensions, exactly as the emitter would print it.
 pub fn leak_data(designed: &Designed) -> Result<&'static Data, RuntimeError> {
-    use shipped::{NC, NP, NS, NU, NX, NZ};
-    let d = &designed.design;
-    let disc = &d.discrete;
-    let qp = &d.qp;
-    let mut a_pow_b = disc.a_pow_b.clone();
-    if let Some(last) = disc.a_pow.last() {
-        a_pow_b.push(last * &disc.b);
-    }
-    let limit = d
-        .grid
-        .controller
-        .constraints
-        .current_box_pu
-        .unwrap_or(NO_BOUND);
-    let tol = generator::pipeline::solver_tolerances(generator::grid::Scalar::F64);
-    let data = Data {
-        dt_s: disc.dt_s,
-        horizon: qp.horizon,
-        max_delay_samples: disc.max_delay_samples,
-        control_delay_samples: disc.control_delay_samples,
-        max_lost_samples: d.grid.controller.delay.max_lost_samples as u32,
-        x_ss: leak(vector::<NX>(&d.op.x_ss, "x_ss")?),
-        u_ss: leak(vector::<NU>(&d.op.u_ss, "u_ss")?),
-        u_min: leak([-limit; NU]),
-        u_max: leak([limit; NU]),
-        du_lower: leak(vector::<NU>(&d.problem.u_lower, "u_lower")?),
-        du_upper: leak(vector::<NU>(&d.problem.u_upper, "u_upper")?),
-        angle_plausible_rad: generator::pipeline::ANGLE_PLAUSIBLE_RAD,
-        speed_plausible_rad_s: generator::pipeline::SPEED_PLAUSIBLE_PU * d.grid.omega_s(),
-        a: leak(matrix::<NX, NX>(&disc.a, "A")?),
-        b: leak(matrix::<NX, NU>(&disc.b, "B")?),
-        a_pow: leak(stack::<NP, NX, NX>(&disc.a_pow, "A^j")?),
-        a_pow_b: leak(stack::<NP, NX, NU>(&a_pow_b, "A^j B")?),
-        frac_a: leak(stack::<NS, NX, NX>(&disc.frac_a, "Phi_q")?),
-        frac_b: leak(stack::<NS, NX, NU>(&disc.frac_b, "Gamma_q")?),
-        f: leak(matrix::<NZ, NX>(&qp.f, "F")?),
-        f0: leak(vector::<NZ>(&qp.f0, "f0")?),
-        w0: leak(vector::<NC>(&qp.w0, "w0")?),
-        s: leak(matrix::<NC, NX>(&qp.s, "S")?),
-        z_lower: leak(vector::<NZ>(&qp.z_lower, "z_lower")?),
-        z_upper: leak(vector::<NZ>(&qp.z_upper, "z_upper")?),
-        qp: QpData {
-            r_inv: leak(matrix::<NZ, NZ>(&qp.r_inv, "R^-1")?),
-            m: leak(matrix::<NC, NZ>(&qp.m, "M")?),
-            n_eq: qp.n_eq,
-        },
-        settings: Settings {
-            primal_tol: tol.0,
-            dual_tol: tol.1,
-            zero_tol: tol.2,
-            inf_bound: NO_BOUND,
-            max_iter: designed.cap.cap,
-        },
-    };
-    Ok(leak(data))
+    crate::data::build::<f64, { shipped::NZ }, { shipped::NC }, { shipped::NP }>(
+        designed,
+        generator::grid::Scalar::F64,
+    )
+    .map_err(RuntimeError::Dimensions)
 }

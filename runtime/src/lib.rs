@@ -7,6 +7,7 @@
 //! lost or disturbed.
 
 pub mod controllers;
+pub mod data;
 pub mod metrics;
 pub mod paper;
 pub mod plot;

@@ -1,5 +1,7 @@
-//! `ControllerData` of a design at run time, for const sizes chosen by the caller (the
-//! approach of `runtime/src/controllers.rs::leak_data`, generic over the scalar type).
+//! `ControllerData` of a design at run time, for const sizes chosen by the caller and either
+//! scalar type: the same numbers the emitter prints (f32 values are `as f32` of the f64
+//! design), for designs other than the shipped one (another δ_max, horizon or d_max). Used by
+//! the runtime's controllers and by the benchmarks.
 
 use generated::mpc::ControllerData;
 use generated::qp::{QpData, Real, Settings};
@@ -8,12 +10,12 @@ use generator::mpc::NO_BOUND;
 use generator::pipeline::Designed;
 use nalgebra::{DMatrix, DVector};
 
-/// States of the shipped grid.
-pub const NX: usize = 8;
+/// States of the shipped grid (the sizes below are the shipped controller's).
+pub const NX: usize = generated::controller_f64::NX;
 /// Inputs of the shipped grid.
-pub const NU: usize = 4;
+pub const NU: usize = generated::controller_f64::NU;
 /// Sub-sample steps of the shipped grid.
-pub const NS: usize = 4;
+pub const NS: usize = generated::controller_f64::NS;
 
 /// The data type for one size.
 pub type Data<T, const NZ: usize, const NC: usize, const NP: usize> =
@@ -64,7 +66,7 @@ fn stack<T: Real, const K: usize, const R: usize, const C: usize>(
     ms: &[DMatrix<f64>],
     what: &str,
 ) -> Result<&'static [[[T; C]; R]; K], String> {
-    if ms.len() < K {
+    if ms.len() != K {
         return Err(format!("{what} has {} matrices, expected {K}", ms.len()));
     }
     let mut out = Box::new([[[T::ZERO; C]; R]; K]);
