@@ -135,7 +135,7 @@ pub fn solver_tolerances(scalar: Scalar) -> (f64, f64, f64) {
 }
 
 /// The box limit (35) in pu, or NO_BOUND when the box is off.
-fn spec_box(d: &Design) -> f64 {
+pub fn box_limit_pu(d: &Design) -> f64 {
     d.grid
         .controller
         .constraints
@@ -193,7 +193,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
     let disc = &d.discrete;
     let (nx, nu) = (qp.nx, qp.nu);
     let np = disc.a_pow.len();
-    let limit = spec_box(d);
+    let limit = box_limit_pu(d);
     let u_min = nalgebra::DVector::from_element(nu, -limit);
     let u_max = nalgebra::DVector::from_element(nu, limit);
     let clamp_nb = |v: nalgebra::DVector<f64>| v.map(|x| x.clamp(-NO_BOUND, NO_BOUND));

@@ -6,7 +6,6 @@ use nalgebra::DVector;
 use generated::controller_f64 as shipped;
 use generated::mpc::{self, Controller, ControllerData, SampleStatus, Status};
 use generator::design::Design;
-use generator::mpc::NO_BOUND;
 use generator::pipeline::Designed;
 use generator::reference::{self, ReferenceSettings};
 
@@ -228,12 +227,7 @@ impl LoopController for ClarabelMpc {
         if let Some(first) = self.record.first_mut() {
             *first = du.clone();
         }
-        let limit = d
-            .grid
-            .controller
-            .constraints
-            .current_box_pu
-            .unwrap_or(NO_BOUND);
+        let limit = generator::pipeline::box_limit_pu(d);
         StepOut {
             command: (&d.op.u_ss + du)
                 .iter()

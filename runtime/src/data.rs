@@ -108,12 +108,7 @@ pub fn build<T: Real + 'static, const NZ: usize, const NC: usize, const NP: usiz
     if let Some(last) = disc.a_pow.last() {
         a_pow_b.push(last * &disc.b);
     }
-    let limit = d
-        .grid
-        .controller
-        .constraints
-        .current_box_pu
-        .unwrap_or(NO_BOUND);
+    let limit = generator::pipeline::box_limit_pu(d);
     let tol = generator::pipeline::solver_tolerances(scalar);
     let t = T::from_f64;
     let data = Data::<T, NZ, NC, NP> {
