@@ -32,7 +32,7 @@ pub const MIN_FACETS: usize = 3;
 pub const MAX_FACETS: usize = 64;
 /// Quadratic slack weight γ relative to ρ: keeps H positive definite without changing the
 /// exact-penalty property (the gradient of γs² vanishes at s = 0).
-pub const SLACK_QUADRATIC_RATIO: f64 = 1e-3;
+pub const SLACK_QUADRATIC_RATIO: f64 = 1.0;
 
 const EL: &str = "controller";
 

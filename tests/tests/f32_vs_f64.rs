@@ -5,20 +5,21 @@
 //!
 //! Two regimes, with bounds computed from the shipped constants:
 //!
-//! * **Soft angle constraint inactive** (small-signal closed loop): the QP solution moves by
-//!   about ε₃₂ · cond(H) relative to its size under f32 rounding of the data and the
-//!   arithmetic, so |u₃₂ − u₆₄| ≤ 2.9 pu · ε₃₂ · cond(H) ≈ 1.6e-4 pu (cond(H) ≈ 4.7e2, 2.9 pu
-//!   the input range, ε₃₂ = 2⁻²³). Measured: ≈ 3e-6 pu.
+//! * **Soft angle constraint inactive** (small-signal closed loop): the f32 controller gets
+//!   the measurement rounded to f32 (relative ε₃₂ = 2⁻²³) and solves a QP whose input block
+//!   H_UU has condition number κ ≈ 4 (H is block diagonal: inputs | slack). The command
+//!   error is bounded by 4 · ε₃₂ · (‖K_unc‖∞ · ‖x̃‖∞ + 2.9 pu · κ): the unconstrained gain
+//!   applied to the rounding of the state, plus the QP's own rounding relative to the input
+//!   range, with a factor 4 for the accumulation in the length-NZ dot products. Measured:
+//!   ≈ 3e-6 pu.
 //! * **Soft angle constraint active**: the exact penalty makes the multipliers large — at the
 //!   slack, stationarity reads λ_s + Σλ_rows = ρ (ρ ≈ 4.7e4 for the shipped grid), so the
 //!   slack bound and the soft rows each carry up to ρ. f32 rounding of those terms leaves a
 //!   stationarity residual of about ε₃₂ · ρ each, which H⁻¹ (norm 1/λ_min(H), λ_min = 2r̄ =
 //!   0.2) maps into z: |u₃₂ − u₆₄| ≤ 2 · ε₃₂ · ρ / λ_min(H) ≈ 5.6e-2 pu (≈ 2 % of the range).
-//!   Measured: ≈ 1.6e-2 pu, at random states with the angle bound active (where the f32
-//!   solver also accepts the slack ≈ −5e-5, beyond its primal tolerance 1e-5).
-//!
-//! cond(H) alone does not describe the constrained case: ε₃₂ · cond(H) · 2.9 pu (1.6e-4) is
-//! exceeded a hundredfold there.
+//!   That is the worst case; with the slack's quadratic weight γ = ρ (so that the slack's
+//!   transformed cost ρ/√(2γ) stays of order √ρ instead of √(500ρ)) the measured error is
+//!   ≈ 5e-5 pu at random states with the angle bound active.
 
 #![cfg(test)]
 
@@ -29,9 +30,20 @@ use generated::controller_f32 as c32;
 use generated::controller_f64 as c64;
 use generated::mpc::Status;
 
-/// Smallest eigenvalue of H and cond(H), from the compiled Hessian.
+/// Smallest eigenvalue and condition number of the input block H_UU of H (N·NU × N·NU),
+/// from the compiled Hessian. H is block diagonal between the inputs and the slack, and the
+/// slack block (2γ) is scaled on its own, so the input block is what governs the inputs.
 fn eig_h() -> (f64, f64) {
-    let h = dmatrix(&c64::HESSIAN);
+    let n_inputs = c64::N_HORIZON * c64::NU;
+    let full = dmatrix(&c64::HESSIAN);
+    for i in 0..c64::NZ {
+        for j in 0..c64::NZ {
+            if (i < n_inputs) != (j < n_inputs) {
+                assert_eq!(full[(i, j)], 0.0, "H is block diagonal (inputs | slack)");
+            }
+        }
+    }
+    let h = full.view((0, 0), (n_inputs, n_inputs)).into_owned();
     let eig = h.symmetric_eigen().eigenvalues;
     let (lo, hi) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), e| {
         (lo.min(*e), hi.max(*e))
@@ -40,9 +52,13 @@ fn eig_h() -> (f64, f64) {
     (lo, hi / lo)
 }
 
-/// Small-signal bound: input range × ε₃₂ × cond(H).
-fn small_signal_bound(cond_h: f64) -> f64 {
-    2.9 * f64::from(f32::EPSILON) * cond_h
+/// Small-signal bound: 4 · ε₃₂ · (‖K_unc‖∞ · ‖x̃‖∞ + 2.9 pu · cond(H_UU)).
+fn small_signal_bound(cond_h: f64, state_inf: f64) -> f64 {
+    let gain_inf = c64::GAIN_UNCONSTRAINED
+        .iter()
+        .map(|row| row.iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    4.0 * f64::from(f32::EPSILON) * (gain_inf * state_inf + 2.9 * cond_h)
 }
 
 /// Constrained bound: 2 · ε₃₂ · ρ / λ_min(H).
@@ -84,12 +100,13 @@ fn f32_command_tracks_f64_within_the_documented_bound() {
     // ρ, the exact-penalty weight of the (single) soft family: f₀ on the slack.
     let rho = c64::LINEAR_TERM_CONSTANT[c64::N_HORIZON * c64::NU];
     assert_eq!(c64::N_SLACK, 1);
-    let (b_small, b_constrained) = (small_signal_bound(cond), constrained_bound(rho, lambda_min));
-    // The figures quoted in the module documentation.
-    assert!(
-        (b_small - 1.6e-4).abs() < 0.2e-4,
-        "small-signal bound {b_small:e}"
+    // The closed loops start from 0.1 and 0.5 rad: ‖x̃‖∞ ≤ 0.5 rad (speeds stay smaller).
+    let (b_small, b_constrained) = (
+        small_signal_bound(cond, 0.5),
+        constrained_bound(rho, lambda_min),
     );
+    // The figures quoted in the module documentation.
+    assert!((cond - 4.0).abs() < 0.5, "cond(H_UU) = {cond:e}");
     assert!(
         (b_constrained - 5.6e-2).abs() < 0.2e-2,
         "constrained bound {b_constrained:e}"
