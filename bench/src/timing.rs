@@ -86,6 +86,18 @@ pub struct Series {
     pub failures: usize,
 }
 
+impl Series {
+    /// Record one timed solve.
+    fn record(&mut self, dt: std::time::Duration, iterations: u32, ok: bool, u0: Vec<f64>) {
+        self.ns.push(dt.as_nanos() as u64);
+        self.iters.push(iterations);
+        if !ok {
+            self.failures += 1;
+        }
+        self.u0.push(u0);
+    }
+}
+
 /// The QP parameters: sequences of states p (deviation), each replayed in order.
 pub struct Workload {
     /// Name (closed / hard).
@@ -220,14 +232,12 @@ fn run_generated<T: Real, const NZ: usize, const NC: usize, const NP: usize>(
             let out = mpc::step(d, ctrl, black_box(&m), T::ZERO, true);
             let dt = t0.elapsed();
             let out = black_box(out);
-            series.ns.push(dt.as_nanos() as u64);
-            series.iters.push(out.iterations);
-            if !out.status.is_optimal() {
-                series.failures += 1;
-            }
-            series
-                .u0
-                .push((0..NU).map(|k| out.command[k].to_f64() - u_ss[k]).collect());
+            series.record(
+                dt,
+                out.iterations,
+                out.status.is_optimal(),
+                (0..NU).map(|k| out.command[k].to_f64() - u_ss[k]).collect(),
+            );
         }
     }
 }
@@ -254,12 +264,7 @@ fn run_clarabel_persistent(
             let t0 = Instant::now();
             let s = solver.solve(black_box(&f), black_box(&b));
             let dt = t0.elapsed();
-            series.ns.push(dt.as_nanos() as u64);
-            series.iters.push(s.iterations);
-            if !s.ok {
-                series.failures += 1;
-            }
-            series.u0.push(s.u0);
+            series.record(dt, s.iterations, s.ok, s.u0);
         }
     }
 }
@@ -272,12 +277,7 @@ fn run_clarabel_dense(designed: &Designed, work: &Workload, series: &mut Series)
             let t0 = Instant::now();
             let s = peers::clarabel_dense(&designed.design, black_box(&f), black_box(&w));
             let dt = t0.elapsed();
-            series.ns.push(dt.as_nanos() as u64);
-            series.iters.push(s.iterations);
-            if !s.ok {
-                series.failures += 1;
-            }
-            series.u0.push(s.u0);
+            series.record(dt, s.iterations, s.ok, s.u0);
         }
     }
 }
@@ -298,12 +298,7 @@ fn run_osqp(designed: &Designed, work: &Workload, series: &mut Series) -> Result
             let t0 = Instant::now();
             let s = solver.solve(black_box(&f), black_box(&u));
             let dt = t0.elapsed();
-            series.ns.push(dt.as_nanos() as u64);
-            series.iters.push(s.iterations);
-            if !s.ok {
-                series.failures += 1;
-            }
-            series.u0.push(s.u0);
+            series.record(dt, s.iterations, s.ok, s.u0);
         }
     }
     Ok(())

@@ -36,8 +36,8 @@ pub const SLACK_QUADRATIC_RATIO: f64 = 1.0;
 
 const EL: &str = "controller";
 
-/// Check the controller section (issue-3 bad inputs) against the model size.
-pub fn validate_spec(spec: &ControllerSpec, nx: usize, nu: usize) -> Result<(), GenError> {
+/// Check the controller section (sample time, horizon, weights, delays, facets, penalties).
+pub fn validate_spec(spec: &ControllerSpec) -> Result<(), GenError> {
     if !(spec.dt_s.is_finite() && spec.dt_s > 0.0) {
         return Err(GenError::invalid(
             EL,
@@ -141,7 +141,6 @@ pub fn validate_spec(spec: &ControllerSpec, nx: usize, nu: usize) -> Result<(), 
             ));
         }
     }
-    let _ = (nx, nu);
     Ok(())
 }
 

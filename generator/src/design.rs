@@ -111,7 +111,7 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
             "the controller needs at least one VSC-HVDC link (inspect works without)",
         ));
     }
-    constraints::validate_spec(&grid.controller, nx, nu)?;
+    constraints::validate_spec(&grid.controller)?;
     let spec = &grid.controller;
     let discrete = discretise::discretise(&continuous, spec)?;
     let other_method = match spec.discretisation {
