@@ -42,8 +42,8 @@ const _: () = assert!(NZ == N_HORIZON * NU + N_SLACK);
 const _: () = assert!(NP == MAX_DELAY_SAMPLES + CONTROL_DELAY_SAMPLES + 1);
 /// T: sample time, s.
 pub const DT_S: Real = 0.02;
-/// Largest plausible |θ − θ_ss| of a measurement, rad.
-pub const ANGLE_PLAUSIBLE_RAD: Real = 3.141592653589793;
+/// Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).
+pub const ANGLE_PLAUSIBLE_RAD: Real = 10000.0;
 /// Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.69911184307752;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.

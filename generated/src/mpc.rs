@@ -6,14 +6,22 @@
 //! # One sample
 //!
 //! 1. **Check the sample.** A sample is used only if every entry and its age are finite,
-//!    the age is in `[0, d_max·T]` (plus half a sub-sample of rounding), and the state is
-//!    plausible (|θ − θ_ss| ≤ `angle_plausible_rad`, |θ̇| ≤ `speed_plausible_rad_s`).
-//!    Otherwise it is treated as lost, and [`SampleStatus`] says why.
+//!    the age is in `[0, MAX_AGE_FACTOR·d_max·T]` (plus half a sub-sample of rounding), and
+//!    the state is plausible (|θ − θ_ss| ≤ `angle_plausible_rad` = 10⁴ rad, a range in which
+//!    f32 still resolves an angle, and |θ̇| ≤ `speed_plausible_rad_s`). Otherwise it is
+//!    treated as lost, and [`SampleStatus`] says why. The angle deviations are then reduced
+//!    by whole turns ([`unwrap_angles`]): every relative angle θ̃_i − θ̃_1 and the mean of θ̃
+//!    into [−π, π]. A turn of one machine's angle is an exact symmetry of the network
+//!    (V_g,i = |E_i| e^{jθ_i}), so a grid whose machines drift together by more than π is
+//!    never locked out, and angles may be passed in any representation modulo 2π.
 //! 2. **Estimate the current state x̃(t_k).** With a usable sample of age τ = (d + q/S)·T
 //!    (rounded to the sub-sample grid): `x(t_{k−d}) = Φ_q x̂ + Γ_q u_{k−d−1}`, then
 //!    `x(t_k) = A^d x(t_{k−d}) + Σ_{j<d} A^j B u_{k−1−j}`, with the inputs u that the
-//!    controller itself applied (its record). Without one: `x(t_k) = A x(t_{k−1}) + B u_{k−1}`
-//!    from the previous estimate, for at most `max_lost_samples` samples in a row.
+//!    controller itself applied (its record). Past d_max (sample status
+//!    [`SampleStatus::DelayBeyondDesign`]) the samples older than the record reaches are
+//!    extrapolated with `x ← A x + B u` holding the oldest recorded input.
+//!    Without a usable sample: `x(t_k) = A x(t_{k−1}) + B u_{k−1}` from the previous
+//!    estimate, for at most `max_lost_samples` samples in a row.
 //! 3. **Control delay c.** The QP parameter is `p = x̃(t_{k+c})`, predicted with the c
 //!    commands already sent; the command computed now takes effect at t_{k+c}.
 //! 4. **Solve** `min ½zᵀHz + (Fp + f₀)ᵀz s.t. z_lo ≤ z ≤ z_hi, G z ≤ w₀ + S p`, warm-started.
@@ -63,7 +71,7 @@ pub struct ControllerData<
     pub du_lower: &'a [T; NU],
     /// Upper input bound on ũ, NU (pu deviation).
     pub du_upper: &'a [T; NU],
-    /// Largest plausible |θ − θ_ss|, rad.
+    /// Largest accepted |θ − θ_ss| of a measurement (before the reduction by whole turns), rad.
     pub angle_plausible_rad: T,
     /// Largest plausible |θ̇|, rad/s.
     pub speed_plausible_rad_s: T,
@@ -97,6 +105,12 @@ pub struct ControllerData<
     pub settings: Settings<T>,
 }
 
+/// Samples are used up to `MAX_AGE_FACTOR·d_max·T` old (beyond d_max·T as
+/// [`SampleStatus::DelayBeyondDesign`]); older ones are [`SampleStatus::Stale`]. The bound
+/// is the measured end of graceful degradation on the shipped grid (`runtime delay-curve`,
+/// BENCHMARKS.md): up to it a constant delay still converges.
+pub const MAX_AGE_FACTOR: usize = 2;
+
 /// How the controller treated this sample's measurement.
 #[repr(u8)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -105,22 +119,35 @@ pub enum SampleStatus {
     Fresh = 0,
     /// The caller said no sample arrived.
     Lost = 1,
-    /// Older than d_max·T: not used (treated as lost).
+    /// Older than `MAX_AGE_FACTOR·d_max·T`: not used (treated as lost).
     Stale = 2,
     /// Non-finite or implausible value or age: rejected (treated as lost).
     Invalid = 3,
     /// Older than the last sample used (out of order or duplicate): not used (treated as lost).
     OutOfOrder = 4,
+    /// Used, but older than the design's d_max·T (at most `MAX_AGE_FACTOR·d_max·T`): the
+    /// delay is compensated with the input record as far as it reaches (d_max + c + 1
+    /// samples), and beyond it by the model holding the oldest recorded input.
+    DelayBeyondDesign = 5,
+}
+
+impl SampleStatus {
+    /// `true` when the measurement was used ([`SampleStatus::Fresh`] or
+    /// [`SampleStatus::DelayBeyondDesign`]).
+    pub const fn is_used(self) -> bool {
+        matches!(self, SampleStatus::Fresh | SampleStatus::DelayBeyondDesign)
+    }
 }
 
 /// What the command is, and why.
 #[repr(u8)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {
-    /// The QP was solved on a state from a fresh sample: the command is optimal.
+    /// The QP was solved on a state from a sample used this period ([`SampleStatus::Fresh`]
+    /// or [`SampleStatus::DelayBeyondDesign`]): the command is optimal.
     Solved = 0,
     /// The QP was solved on a state predicted from the last usable sample (this sample was
-    /// lost, stale or invalid; see [`SampleStatus`]).
+    /// lost, stale, invalid or out of order; see [`SampleStatus`]).
     Predicted = 1,
     /// The iteration cap was reached; the command is the solver's last candidate clipped to
     /// the input box.
@@ -273,21 +300,67 @@ fn clip<T: Real, const NU: usize>(du: &mut [T; NU], lo: &[T; NU], hi: &[T; NU]) 
     }
 }
 
-/// The rounded age in sub-samples, if the sample is usable.
-fn age_steps<T: Real>(age_s: T, dt_s: T, ns: usize, max_delay: usize) -> Option<usize> {
+/// The rounded age in sub-samples, if the sample is usable (at most `max_steps`).
+fn age_steps<T: Real>(age_s: T, dt_s: T, ns: usize, max_steps: usize) -> Option<usize> {
     if !(age_s.is_finite() && dt_s.is_finite()) || age_s < T::ZERO || dt_s <= T::ZERO {
         return None;
     }
     let ns_t = T::from_usize(ns);
     let steps = age_s / dt_s * ns_t + T::HALF;
-    // Accept every age that rounds to at most d_max·NS sub-samples.
-    let limit = T::from_usize(max_delay.saturating_mul(ns)) + T::ONE;
+    // Accept every age that rounds to at most `max_steps` sub-samples.
+    let limit = T::from_usize(max_steps) + T::ONE;
     // NaN compares as unordered: rejected with everything not below the limit.
     if steps.partial_cmp(&limit) != Some(core::cmp::Ordering::Less) {
         return None;
     }
     // 0 ≤ steps < limit, a small number: `as` truncates exactly (and saturates, never panics).
     Some(steps.to_usize())
+}
+
+/// `x` rounded to the nearest integer, for |x| ≤ 2⁵² (a whole number of turns).
+fn round_turns<T: Real>(x: T) -> T {
+    // |x| + ½ truncated toward zero: `to_usize` is exact on this range.
+    let n = T::from_usize((x.abs() + T::HALF).to_usize());
+    if x < T::ZERO { T::ZERO - n } else { n }
+}
+
+/// Remove the relative turns from the angle deviations θ̃ = `dev[..ng]` (rad), in place,
+/// keeping their common mode: first each θ̃_i by whole turns so that θ̃_i − θ̃_1 ∈ [−π, π],
+/// then all of them by the same whole number of turns that brings their mean nearest the
+/// mean given. Every step adds a multiple of 2π to one angle, an exact symmetry of the
+/// nonlinear network (the EMF phasors |E_i| e^{jθ_i} and the converter currents are
+/// unchanged), so the reduced state is the same physical state. The common mode is kept as
+/// given, not wrapped: with the converter currents in the synchronous frame a common
+/// rotation is a physical mode of the grid (the ±0.609 1/s pair of the shipped grid), and
+/// the controller must steer it back continuously. Angles whose relative deviations are
+/// within [−π, π] are left bit for bit unchanged. Returns `false` if an angle is not
+/// finite or |θ̃_i| > `range_rad` (`angle_plausible_rad`).
+pub fn unwrap_angles<T: Real>(dev: &mut [T], ng: usize, range_rad: T) -> bool {
+    let ng = ng.min(dev.len());
+    let Some(angles) = dev.get_mut(..ng) else {
+        return false;
+    };
+    if !angles.iter().all(|v| v.is_finite() && v.abs() <= range_rad) {
+        return false;
+    }
+    let turn = T::from_f64(core::f64::consts::TAU);
+    let reference = angles.first().copied().unwrap_or(T::ZERO);
+    let mut moved = T::ZERO;
+    for v in angles.iter_mut() {
+        let k = round_turns((*v - reference) / turn);
+        if k != T::ZERO {
+            *v -= k * turn;
+            moved += k;
+        }
+    }
+    // The mean moved by −2π·moved/NG: undo the whole turns of that.
+    let k = round_turns(moved / T::from_usize(ng.max(1)));
+    if k != T::ZERO {
+        for v in angles.iter_mut() {
+            *v += k * turn;
+        }
+    }
+    true
 }
 
 /// One controller sample.
@@ -320,30 +393,30 @@ pub fn step<
     }
     let ng = NX / 2;
     let d_limit = data.max_delay_samples;
+    let design_steps = d_limit.saturating_mul(NS);
+    let max_steps = design_steps.saturating_mul(MAX_AGE_FACTOR);
     // The last used sample is now one sample older.
     ctrl.last_used_age_steps = ctrl
         .last_used_age_steps
         .map(|a| a.saturating_add(NS))
-        .filter(|a| *a <= (d_limit + 1).saturating_mul(NS));
+        .filter(|a| *a <= max_steps.saturating_add(NS));
     // 1. Check the sample.
     let mut sample = SampleStatus::Lost;
     let mut deviation = [T::ZERO; NX];
     let mut steps = None;
     if arrived {
         let finite = all_finite(measurement) && age_s.is_finite();
-        let mut plausible = finite;
-        for (k, ((dv, m), xs)) in deviation
+        for ((dv, m), xs) in deviation
             .iter_mut()
             .zip(measurement.iter())
             .zip(data.x_ss.iter())
-            .enumerate()
         {
             *dv = *m - *xs;
-            let limit = if k < ng {
-                data.angle_plausible_rad
-            } else {
-                data.speed_plausible_rad_s
-            };
+        }
+        // The angles' range checked and whole turns removed; then the speeds' range.
+        let mut plausible = finite && unwrap_angles(&mut deviation, ng, data.angle_plausible_rad);
+        for dv in deviation.iter().skip(ng) {
+            let limit = data.speed_plausible_rad_s;
             if !matches!(
                 dv.abs().partial_cmp(&limit),
                 Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
@@ -354,11 +427,11 @@ pub fn step<
         if !finite || !plausible || age_s < T::ZERO {
             sample = SampleStatus::Invalid;
         } else {
-            steps = age_steps(age_s, data.dt_s, NS, d_limit);
-            sample = if steps.is_some() {
-                SampleStatus::Fresh
-            } else {
-                SampleStatus::Stale
+            steps = age_steps(age_s, data.dt_s, NS, max_steps);
+            sample = match steps {
+                Some(n) if n > design_steps => SampleStatus::DelayBeyondDesign,
+                Some(_) => SampleStatus::Fresh,
+                None => SampleStatus::Stale,
             };
             if let (Some(n), Some(last)) = (steps, ctrl.last_used_age_steps)
                 && n >= last
@@ -376,15 +449,30 @@ pub fn step<
     // 2. Estimate x̃(t_k).
     match steps {
         Some(n) => {
-            let (d, q) = (n / NS.max(1), n % NS.max(1));
+            let (whole, q) = (n / NS.max(1), n % NS.max(1));
+            // The record reaches back to interval k−1−d_max: older inputs are held at that one.
+            let d = whole.min(d_limit);
+            let oldest = applied(ctrl, d_limit);
+            let held = |ctrl: &Controller<T, NX, NU, NZ, NC, NP>, j: usize| {
+                if j <= d_limit {
+                    applied(ctrl, j)
+                } else {
+                    oldest
+                }
+            };
             let mut x = match (data.frac_a.get(q), data.frac_b.get(q)) {
                 (Some(fa), Some(fb)) => {
                     let mut x = mat_vec(fa, &deviation);
-                    add_assign(&mut x, &mat_vec(fb, &applied(ctrl, d)));
+                    add_assign(&mut x, &mat_vec(fb, &held(ctrl, whole)));
                     x
                 }
                 _ => deviation,
             };
+            // Past d_max: one sample at a time from t_{k−whole} to t_{k−d_max}.
+            for j in (d..whole).rev() {
+                x = mat_vec(data.a, &x);
+                add_assign(&mut x, &mat_vec(data.b, &held(ctrl, j)));
+            }
             if let Some(ad) = data.a_pow.get(d) {
                 x = mat_vec(ad, &x);
             }
@@ -457,7 +545,7 @@ pub fn step<
         let finite = all_finite(&du);
         match info.status {
             qp::Status::Solved if finite => {
-                out.status = if sample == SampleStatus::Fresh {
+                out.status = if sample.is_used() {
                     Status::Solved
                 } else {
                     Status::Predicted

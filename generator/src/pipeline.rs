@@ -35,8 +35,10 @@ impl Default for Options {
 
 /// Largest plausible speed deviation, as a fraction of ω_s (0.1 pu).
 pub const SPEED_PLAUSIBLE_PU: f64 = 0.1;
-/// Largest plausible angle deviation, rad.
-pub const ANGLE_PLAUSIBLE_RAD: f64 = std::f64::consts::PI;
+/// Largest accepted angle deviation |θ − θ_ss| of a measurement, rad, before the embedded
+/// controller reduces it by whole turns (`generated::mpc::unwrap_angles`): any angle is
+/// physical modulo 2π; the bound only keeps f32 resolving it (ulp(10⁴) ≈ 10⁻³ rad).
+pub const ANGLE_PLAUSIBLE_RAD: f64 = 1.0e4;
 
 /// The design and its iteration cap: everything but the text.
 #[derive(Clone, Debug)]
@@ -493,7 +495,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         ],
         scalars: vec![
             ("DT_S".into(), disc.dt_s, " T: sample time, s.".into()),
-            ("ANGLE_PLAUSIBLE_RAD".into(), ANGLE_PLAUSIBLE_RAD, " Largest plausible |θ − θ_ss| of a measurement, rad.".into()),
+            ("ANGLE_PLAUSIBLE_RAD".into(), ANGLE_PLAUSIBLE_RAD, " Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).".into()),
             ("SPEED_PLAUSIBLE_RAD_S".into(), SPEED_PLAUSIBLE_PU * d.grid.omega_s(), " Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).".into()),
         ],
         counts: vec![

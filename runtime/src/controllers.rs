@@ -62,6 +62,7 @@ pub fn sample_name(s: SampleStatus) -> &'static str {
         SampleStatus::Stale => "stale",
         SampleStatus::Invalid => "invalid",
         SampleStatus::OutOfOrder => "out_of_order",
+        SampleStatus::DelayBeyondDesign => "delay_beyond_design",
     }
 }
 

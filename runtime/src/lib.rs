@@ -8,6 +8,7 @@
 
 pub mod controllers;
 pub mod data;
+pub mod delay_curve;
 pub mod metrics;
 pub mod paper;
 pub mod plot;
@@ -45,6 +46,17 @@ pub fn run_scenario(
     scenario: &scenario::Scenario,
 ) -> Result<(sim::Trace, metrics::Metrics), RuntimeError> {
     let (designed, overridden) = design_for(grid_text, &scenario.design)?;
+    run_designed(grid_text, &designed, overridden, scenario)
+}
+
+/// [`run_scenario`] on a design already made by [`design_for`] from `grid_text` (`overridden`
+/// as it returned): for many runs of one design.
+pub fn run_designed(
+    grid_text: &str,
+    designed: &generator::pipeline::Designed,
+    overridden: bool,
+    scenario: &scenario::Scenario,
+) -> Result<(sim::Trace, metrics::Metrics), RuntimeError> {
     let d = &designed.design;
     let mut ctrl: Box<dyn controllers::LoopController> = match scenario.controller {
         scenario::ControllerChoice::Mpc | scenario::ControllerChoice::MpcIgnoringDelay => {
@@ -52,7 +64,7 @@ pub fn run_scenario(
             let shipped = generator::emit::fnv1a64(grid_text.as_bytes())
                 == generated::controller_f64::SOURCE_FNV1A64;
             if overridden || !shipped {
-                Box::new(controllers::GeneratedMpc::from_design(&designed, ignore)?)
+                Box::new(controllers::GeneratedMpc::from_design(designed, ignore)?)
             } else {
                 Box::new(controllers::GeneratedMpc::shipped(ignore))
             }

@@ -5,6 +5,8 @@
 //! - `runtime paper --out DIR [--grid grid.json]`: the paper's study (figures, metrics, summary).
 //! - `runtime record --out DIR [--grid grid.json]`: the firmware's input sequence and the
 //!   host's expected outputs (see `record.rs`; `--out firmware/data` regenerates them).
+//! - `runtime delay-curve SCENARIO.json --out DIR [--grid grid.json]`: final error against a
+//!   constant and a jittered delay from 0 to 3·d_max·T (`delay_curve.csv`, `delay_curve.md`).
 
 mod record;
 
@@ -15,7 +17,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use runtime::{metrics, paper, run_scenario, scenario::Scenario};
 
-const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]\n       runtime record --out DIR [--grid GRID.json]";
+const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]\n       runtime record --out DIR [--grid GRID.json]\n       runtime delay-curve SCENARIO.json --out DIR [--grid GRID.json]";
 
 struct Args {
     command: String,
@@ -105,6 +107,32 @@ fn run(args: &[String]) -> Result<()> {
                 s.max_iterations.0,
                 s.max_iterations.1,
                 s.f32_f64_status_differences,
+                a.out.display()
+            );
+        }
+        "delay-curve" => {
+            let path = a.scenario.context(USAGE)?;
+            let text =
+                std::fs::read_to_string(&path).with_context(|| format!("cannot read {path}"))?;
+            let scenario: Scenario = serde_json::from_str(&text)
+                .with_context(|| format!("{path} is not a valid scenario"))?;
+            let start = Instant::now();
+            let points = runtime::delay_curve::run(&grid_text, &scenario)?;
+            let table = runtime::delay_curve::table(&points);
+            std::fs::create_dir_all(&a.out)?;
+            std::fs::write(
+                a.out.join("delay_curve.csv"),
+                runtime::delay_curve::csv(&points),
+            )?;
+            std::fs::write(a.out.join("delay_curve.md"), &table)?;
+            print!("{table}");
+            println!(
+                "{}: {} points ({} runs) in {:.1} s; wrote {}/delay_curve.csv and {}/delay_curve.md",
+                scenario.name,
+                points.len(),
+                2 * points.len(),
+                start.elapsed().as_secs_f64(),
+                a.out.display(),
                 a.out.display()
             );
         }
