@@ -325,16 +325,17 @@ fn round_turns<T: Real>(x: T) -> T {
 }
 
 /// Remove the relative turns from the angle deviations θ̃ = `dev[..ng]` (rad), in place,
-/// keeping their common mode: first each θ̃_i by whole turns so that θ̃_i − θ̃_1 ∈ [−π, π],
-/// then all of them by the same whole number of turns that brings their mean nearest the
-/// mean given. Every step adds a multiple of 2π to one angle, an exact symmetry of the
-/// nonlinear network (the EMF phasors |E_i| e^{jθ_i} and the converter currents are
-/// unchanged), so the reduced state is the same physical state. The common mode is kept as
-/// given, not wrapped: with the converter currents in the synchronous frame a common
-/// rotation is a physical mode of the grid (the ±0.609 1/s pair of the shipped grid), and
-/// the controller must steer it back continuously. Angles whose relative deviations are
-/// within [−π, π] are left bit for bit unchanged. Returns `false` if an angle is not
-/// finite or |θ̃_i| > `range_rad` (`angle_plausible_rad`).
+/// keeping their common mode: with k_i the whole turns of θ̃_i − θ̃_1 (rounded) and s the
+/// median of the k_i, every θ̃_i becomes θ̃_i − (k_i − s)·2π. Then every relative angle
+/// θ̃_i − θ̃_1 is in [−π, π], and the machines in the majority representation (k_i = s) are
+/// left bit for bit unchanged. Each change adds a multiple of 2π to one angle, an exact
+/// symmetry of the nonlinear network (the EMF phasors |E_i| e^{jθ_i} and the converter
+/// currents are unchanged), so the reduced state is the same physical state. The common
+/// mode is kept as given, not wrapped: with the converter currents in the synchronous frame
+/// a common rotation of all machines is a physical mode of the grid (the ±0.609 1/s pair
+/// of the shipped grid), which the controller must steer back continuously. Returns
+/// `false` if an angle is not finite or |θ̃_i| > `range_rad` (`angle_plausible_rad`).
+/// Cost: NG² divisions.
 pub fn unwrap_angles<T: Real>(dev: &mut [T], ng: usize, range_rad: T) -> bool {
     let ng = ng.min(dev.len());
     let Some(angles) = dev.get_mut(..ng) else {
@@ -345,19 +346,22 @@ pub fn unwrap_angles<T: Real>(dev: &mut [T], ng: usize, range_rad: T) -> bool {
     }
     let turn = T::from_f64(core::f64::consts::TAU);
     let reference = angles.first().copied().unwrap_or(T::ZERO);
-    let mut moved = T::ZERO;
-    for v in angles.iter_mut() {
-        let k = round_turns((*v - reference) / turn);
-        if k != T::ZERO {
-            *v -= k * turn;
-            moved += k;
+    let turns = |v: T| round_turns((v - reference) / turn);
+    // The median of the k_i: the first k_j with at most NG/2 of the k_i on either side.
+    let mut median = T::ZERO;
+    for v in angles.iter() {
+        let k = turns(*v);
+        let below = angles.iter().filter(|w| turns(**w) < k).count();
+        let above = angles.iter().filter(|w| turns(**w) > k).count();
+        if 2 * below <= ng && 2 * above <= ng {
+            median = k;
+            break;
         }
     }
-    // The mean moved by −2π·moved/NG: undo the whole turns of that.
-    let k = round_turns(moved / T::from_usize(ng.max(1)));
-    if k != T::ZERO {
-        for v in angles.iter_mut() {
-            *v += k * turn;
+    for v in angles.iter_mut() {
+        let k = turns(*v) - median;
+        if k != T::ZERO {
+            *v -= k * turn;
         }
     }
     true

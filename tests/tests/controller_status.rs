@@ -119,10 +119,12 @@ fn non_finite_measurement_or_age_is_invalid() {
     // Negative age and implausible values are invalid too.
     let out = step(&c::DATA, &mut primed(), &meas(small_dev()), -0.001, true);
     assert_eq!(out.sample, SampleStatus::Invalid);
-    let mut far = small_dev();
-    far[0] = 4.0; // beyond ANGLE_PLAUSIBLE_RAD = π
-    let out = step(&c::DATA, &mut primed(), &meas(far), 0.0, true);
-    assert_eq!(out.sample, SampleStatus::Invalid);
+    for far_rad in [1.0001 * c::ANGLE_PLAUSIBLE_RAD, -2.0e4, 1e300] {
+        let mut far = small_dev();
+        far[2] = far_rad; // beyond ANGLE_PLAUSIBLE_RAD = 1e4 rad
+        let out = step(&c::DATA, &mut primed(), &meas(far), 0.0, true);
+        assert_eq!(out.sample, SampleStatus::Invalid, "θ̃₃ = {far_rad}");
+    }
     let mut fast = small_dev();
     fast[5] = 1.01 * c::SPEED_PLAUSIBLE_RAD_S;
     let out = step(&c::DATA, &mut primed(), &meas(fast), 0.0, true);
@@ -134,7 +136,14 @@ fn stale_samples_are_not_used() {
     let t = c::DT_S;
     let d_max = c::MAX_DELAY_SAMPLES as f64;
     let sub = t / c::NS as f64;
-    for age in [6.0 * t, 0.2, (d_max * c::NS as f64 + 0.6) * sub, 1e300] {
+    let bound = mpc::MAX_AGE_FACTOR as f64 * d_max;
+    assert_eq!(bound * t, 0.2, "the shipped bound: 2·d_max·T = 200 ms");
+    for age in [
+        (bound * c::NS as f64 + 0.6) * sub,
+        (bound + 1.0) * t,
+        0.25,
+        1e300,
+    ] {
         let out = step(&c::DATA, &mut Ctrl::new(), &meas(small_dev()), age, true);
         assert_eq!(out.sample, SampleStatus::Stale, "age {age}");
         assert_eq!(out.status, Status::FallbackSteady, "age {age}");
@@ -154,6 +163,193 @@ fn stale_samples_are_not_used() {
         assert_eq!(out.sample, SampleStatus::Fresh, "age {age}");
         assert_eq!(out.status, Status::Solved, "age {age}");
     }
+}
+
+#[test]
+fn past_d_max_samples_are_used_up_to_the_bound_and_say_so() {
+    let t = c::DT_S;
+    let d_max = c::MAX_DELAY_SAMPLES as f64;
+    let sub = t / c::NS as f64;
+    let bound = mpc::MAX_AGE_FACTOR as f64 * d_max;
+    for age in [
+        (d_max * c::NS as f64 + 0.6) * sub,
+        0.105,
+        (d_max + 1.0) * t,
+        0.15,
+        bound * t,
+        (bound * c::NS as f64 + 0.4) * sub,
+    ] {
+        let out = step(&c::DATA, &mut Ctrl::new(), &meas(small_dev()), age, true);
+        assert_eq!(out.sample, SampleStatus::DelayBeyondDesign, "age {age}");
+        assert!(out.sample.is_used());
+        assert_eq!(out.status, Status::Solved, "age {age}");
+        // With an estimate whose last sample is older still (primed, then 11 lost): used.
+        let mut ctrl = primed();
+        for _ in 0..11 {
+            step(&c::DATA, &mut ctrl, &meas(small_dev()), 0.0, false);
+        }
+        let out = step(&c::DATA, &mut ctrl, &meas(small_dev()), age, true);
+        assert_eq!(out.sample, SampleStatus::DelayBeyondDesign, "age {age}");
+        assert_eq!(out.status, Status::Solved, "age {age}");
+    }
+    assert!(SampleStatus::Fresh.is_used());
+    for s in [
+        SampleStatus::Lost,
+        SampleStatus::Stale,
+        SampleStatus::Invalid,
+        SampleStatus::OutOfOrder,
+    ] {
+        assert!(!s.is_used(), "{s:?}");
+    }
+}
+
+/// y = A x + B u with the shipped model (the plant the controller predicts with).
+fn linear_step(x: &[f64; c::NX], du: &[f64; c::NU]) -> [f64; c::NX] {
+    std::array::from_fn(|r| {
+        (0..c::NX).map(|k| c::DATA.a[r][k] * x[k]).sum::<f64>()
+            + (0..c::NU).map(|k| c::DATA.b[r][k] * du[k]).sum::<f64>()
+    })
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b.iter())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn past_d_max_the_estimate_is_exact_where_the_inputs_are_known() {
+    // On the controller's own linear model x_{k+1} = A x_k + B ũ_k, in closed loop with
+    // fresh samples for 20 steps (the record then holds non-zero commands) and 7 lost ones,
+    // a sample d_max + 1 samples old: the record reaches back to the interval after it, so
+    // the estimate is the true state (up to rounding).
+    assert_eq!(c::CONTROL_DELAY_SAMPLES, 0);
+    let d = c::MAX_DELAY_SAMPLES + 1;
+    let mut ctrl = Ctrl::new();
+    let mut xs: Vec<[f64; c::NX]> = vec![small_dev()];
+    for k in 0..20 {
+        let x = xs[k];
+        let out = step(&c::DATA, &mut ctrl, &meas(x), 0.0, true);
+        assert_eq!(out.status, Status::Solved);
+        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
+        assert!(
+            du.iter().any(|v| v.abs() > 1e-3),
+            "the commands are not u_ss"
+        );
+        xs.push(linear_step(&x, &du));
+    }
+    for _ in 0..7 {
+        let x = *xs.last().expect("a state");
+        let out = step(&c::DATA, &mut ctrl, &meas(x), 0.0, false);
+        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
+        xs.push(linear_step(&x, &du));
+    }
+    let now = xs.len() - 1;
+    let out = step(
+        &c::DATA,
+        &mut ctrl,
+        &meas(xs[now - d]),
+        d as f64 * c::DT_S,
+        true,
+    );
+    assert_eq!(out.sample, SampleStatus::DelayBeyondDesign);
+    let est = ctrl.estimate().expect("an estimate");
+    let err = max_abs_diff(est, &xs[now]);
+    eprintln!("age {d} T: |x̃ − x| = {err:.2e}");
+    assert!(err < 1e-12, "estimate {est:?} against {:?}", xs[now]);
+    // Older than the record: the missing inputs are held at the oldest recorded one, exact
+    // when they were that (here u_ss: a controller that has seen nothing issues ũ = 0).
+    for d in [
+        c::MAX_DELAY_SAMPLES + 2,
+        mpc::MAX_AGE_FACTOR * c::MAX_DELAY_SAMPLES,
+    ] {
+        let mut ctrl = Ctrl::new();
+        let mut x = small_dev();
+        let x0 = x;
+        for _ in 0..d {
+            let out = step(&c::DATA, &mut ctrl, &meas(x), 0.0, false);
+            assert_eq!(out.command, c::U_SS);
+            x = linear_step(&x, &[0.0; c::NU]);
+        }
+        let out = step(&c::DATA, &mut ctrl, &meas(x0), d as f64 * c::DT_S, true);
+        assert_eq!(out.sample, SampleStatus::DelayBeyondDesign, "age {d} T");
+        let est = ctrl.estimate().expect("an estimate");
+        let err = max_abs_diff(est, &x);
+        eprintln!("age {d} T, held input: |x̃ − x| = {err:.2e}");
+        assert!(err < 1e-12, "age {d} T: estimate {est:?} against {x:?}");
+    }
+}
+
+#[test]
+fn angles_count_modulo_whole_turns_of_each_machine() {
+    use std::f64::consts::TAU;
+    let reference = step(&c::DATA, &mut Ctrl::new(), &meas(small_dev()), 0.0, true);
+    // A whole turn of any machine's angle is the same physical state: same command.
+    for (machine, turns) in [(0, 1.0), (1, -1.0), (2, 3.0), (3, 40.0), (0, -2.0)] {
+        let mut dev = small_dev();
+        dev[machine] += turns * TAU;
+        let out = step(&c::DATA, &mut Ctrl::new(), &meas(dev), 0.0, true);
+        assert_eq!(
+            out.sample,
+            SampleStatus::Fresh,
+            "machine {machine}, {turns} turns"
+        );
+        assert_eq!(out.status, Status::Solved);
+        let diff = max_abs_diff(&out.command, &reference.command);
+        assert!(
+            diff < 1e-9,
+            "machine {machine}, {turns} turns: Δu = {diff:.2e}"
+        );
+    }
+    // A common drift of all machines by more than π (the lock-out of issue 14) is a
+    // plausible state: used, and kept as given (the common mode is a mode of the grid).
+    for drift in [3.5, -4.0, 2.0 * TAU, 100.0] {
+        let dev: [f64; c::NX] =
+            std::array::from_fn(|i| small_dev()[i] + if i < c::NX / 2 { drift } else { 0.0 });
+        let mut ctrl = Ctrl::new();
+        let out = step(&c::DATA, &mut ctrl, &meas(dev), 0.0, true);
+        assert_eq!(out.sample, SampleStatus::Fresh, "drift {drift}");
+        assert_eq!(out.status, Status::Solved, "drift {drift}");
+        let est = ctrl.estimate().expect("an estimate");
+        let given: [f64; c::NX] = std::array::from_fn(|i| meas(dev)[i] - c::X_SS[i]);
+        assert_eq!(
+            est.map(f64::to_bits),
+            given.map(f64::to_bits),
+            "drift {drift}"
+        );
+    }
+    // Wrapped angles, as a PMU reports them in (−π, π]: machine 2 just past the wrap.
+    let mut dev = [3.0, 3.2, 3.1, 2.9, 0.1, 0.0, -0.1, 0.0];
+    let unwrapped = step(&c::DATA, &mut Ctrl::new(), &meas(dev), 0.0, true);
+    dev[1] -= TAU;
+    let wrapped = step(&c::DATA, &mut Ctrl::new(), &meas(dev), 0.0, true);
+    assert_eq!(wrapped.sample, SampleStatus::Fresh);
+    let diff = max_abs_diff(&wrapped.command, &unwrapped.command);
+    assert!(diff < 1e-9, "wrapped machine 2: Δu = {diff:.2e}");
+}
+
+#[test]
+fn unwrap_angles_is_the_identity_near_the_operating_point() {
+    let mut rng = Rng(14);
+    for _ in 0..1000 {
+        // Relative angles within ±π (here |θ̃_i| ≤ 1.5 rad): nothing to reduce, bit for bit.
+        let mut reduced: [f64; c::NX] = std::array::from_fn(|i| {
+            let scale = if i < c::NX / 2 { 1.5 } else { 30.0 };
+            scale * rng.sym()
+        });
+        let before = reduced;
+        assert!(mpc::unwrap_angles(
+            &mut reduced,
+            c::NX / 2,
+            c::ANGLE_PLAUSIBLE_RAD
+        ));
+        assert_eq!(reduced.map(f64::to_bits), before.map(f64::to_bits));
+    }
+    let mut bad = [f64::NAN, 0.0, 0.0, 0.0];
+    assert!(!mpc::unwrap_angles(&mut bad, 4, c::ANGLE_PLAUSIBLE_RAD));
+    let mut bad = [0.0, 2e4, 0.0, 0.0];
+    assert!(!mpc::unwrap_angles(&mut bad, 4, c::ANGLE_PLAUSIBLE_RAD));
 }
 
 #[test]
