@@ -332,8 +332,9 @@ fn round_turns<T: Real>(x: T) -> T {
 /// symmetry of the nonlinear network (the EMF phasors |E_i| e^{jθ_i} and the converter
 /// currents are unchanged), so the reduced state is the same physical state. The common
 /// mode is kept as given, not wrapped: with the converter currents in the synchronous frame
-/// a common rotation of all machines is a physical mode of the grid (the ±0.609 1/s pair
-/// of the shipped grid), which the controller must steer back continuously. Returns
+/// a common rotation of all machines is not a symmetry but (nearly) a mode of the grid (the
+/// unstable ±0.609 1/s pair of the shipped grid), which the controller steers back
+/// continuously. Returns
 /// `false` if an angle is not finite or |θ̃_i| > `range_rad` (`angle_plausible_rad`).
 /// Cost: NG² divisions.
 pub fn unwrap_angles<T: Real>(dev: &mut [T], ng: usize, range_rad: T) -> bool {
