@@ -336,9 +336,10 @@ fn round_turns<T: Real>(x: T) -> T {
 /// unstable ±0.609 1/s pair of the shipped grid), which the controller steers back
 /// continuously. Returns
 /// `false` if an angle is not finite or |θ̃_i| > `range_rad` (`angle_plausible_rad`).
-/// Cost: NG² divisions.
-pub fn unwrap_angles<T: Real>(dev: &mut [T], ng: usize, range_rad: T) -> bool {
-    let ng = ng.min(dev.len());
+/// `dev` is the whole state (NX ≥ NG entries; the speeds are not touched). Cost: NG
+/// divisions and NG² comparisons.
+pub fn unwrap_angles<T: Real, const NX: usize>(dev: &mut [T; NX], ng: usize, range_rad: T) -> bool {
+    let ng = ng.min(NX);
     let Some(angles) = dev.get_mut(..ng) else {
         return false;
     };
@@ -347,22 +348,25 @@ pub fn unwrap_angles<T: Real>(dev: &mut [T], ng: usize, range_rad: T) -> bool {
     }
     let turn = T::from_f64(core::f64::consts::TAU);
     let reference = angles.first().copied().unwrap_or(T::ZERO);
-    let turns = |v: T| round_turns((v - reference) / turn);
+    let mut turns = [T::ZERO; NX];
+    for (k, v) in turns.iter_mut().zip(angles.iter()) {
+        *k = round_turns((*v - reference) / turn);
+    }
+    let turns = turns.get(..ng).unwrap_or(&[]);
     // The median of the k_i: the first k_j with at most NG/2 of the k_i on either side.
     let mut median = T::ZERO;
-    for v in angles.iter() {
-        let k = turns(*v);
-        let below = angles.iter().filter(|w| turns(**w) < k).count();
-        let above = angles.iter().filter(|w| turns(**w) > k).count();
+    for k in turns.iter() {
+        let below = turns.iter().filter(|w| **w < *k).count();
+        let above = turns.iter().filter(|w| **w > *k).count();
         if 2 * below <= ng && 2 * above <= ng {
-            median = k;
+            median = *k;
             break;
         }
     }
-    for v in angles.iter_mut() {
-        let k = turns(*v) - median;
-        if k != T::ZERO {
-            *v -= k * turn;
+    for (v, k) in angles.iter_mut().zip(turns.iter()) {
+        let shift = *k - median;
+        if shift != T::ZERO {
+            *v -= shift * turn;
         }
     }
     true
