@@ -21,6 +21,17 @@ pub const NS: usize = generated::controller_f64::NS;
 pub type Data<T, const NZ: usize, const NC: usize, const NP: usize> =
     ControllerData<'static, T, NX, NU, NZ, NC, NP, NS>;
 
+/// The data type for any grid's size (NX states, NU inputs, NS sub-sample steps too).
+pub type SizedData<
+    T,
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+> = ControllerData<'static, T, NX, NU, NZ, NC, NP, NS>;
+
 fn leak<T: 'static>(v: T) -> &'static T {
     Box::leak(Box::new(v))
 }
@@ -82,6 +93,22 @@ pub fn build<T: Real + 'static, const NZ: usize, const NC: usize, const NP: usiz
     designed: &Designed,
     scalar: Scalar,
 ) -> Result<&'static Data<T, NZ, NC, NP>, String> {
+    build_sized::<T, NX, NU, NZ, NC, NP, NS>(designed, scalar)
+}
+
+/// [`build`] for a grid of any size (e.g. the fault sweep's larger grids).
+pub fn build_sized<
+    T: Real + 'static,
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+>(
+    designed: &Designed,
+    scalar: Scalar,
+) -> Result<&'static SizedData<T, NX, NU, NZ, NC, NP, NS>, String> {
     let d = &designed.design;
     let disc = &d.discrete;
     let qp = &d.qp;
@@ -111,7 +138,7 @@ pub fn build<T: Real + 'static, const NZ: usize, const NC: usize, const NP: usiz
     let limit = generator::pipeline::box_limit_pu(d);
     let tol = generator::pipeline::solver_tolerances(scalar);
     let t = T::from_f64;
-    let data = Data::<T, NZ, NC, NP> {
+    let data = SizedData::<T, NX, NU, NZ, NC, NP, NS> {
         dt_s: t(disc.dt_s),
         horizon: qp.horizon,
         max_delay_samples: disc.max_delay_samples,

@@ -8,11 +8,13 @@
 
 pub mod controllers;
 pub mod data;
+pub mod heatmap;
 pub mod metrics;
 pub mod paper;
 pub mod plot;
 pub mod scenario;
 pub mod sim;
+pub mod sweep;
 
 use thiserror::Error;
 

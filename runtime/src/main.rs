@@ -5,6 +5,9 @@
 //! - `runtime paper --out DIR [--grid grid.json]`: the paper's study (figures, metrics, summary).
 //! - `runtime record --out DIR [--grid grid.json]`: the firmware's input sequence and the
 //!   host's expected outputs (see `record.rs`; `--out firmware/data` regenerates them).
+//! - `runtime sweep SPEC.json --out DIR`: the fault sweep (`runtime::sweep`, `docs/sweep.md`):
+//!   critical clearing times per bus with and without the controller, survival under delay
+//!   and loss; CSV, PNG heat maps, summary.md. The grid is the spec's `grid`.
 
 mod record;
 
@@ -12,10 +15,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
-use runtime::{metrics, paper, run_scenario, scenario::Scenario};
+use std::io::IsTerminal;
 
-const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]\n       runtime record --out DIR [--grid GRID.json]";
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use runtime::{metrics, paper, run_scenario, scenario::Scenario, sweep};
+
+const USAGE: &str = "usage: runtime simulate SCENARIO.json --out DIR [--grid GRID.json]\n       runtime paper --out DIR [--grid GRID.json]\n       runtime record --out DIR [--grid GRID.json]\n       runtime sweep SPEC.json --out DIR";
 
 struct Args {
     command: String,
@@ -50,8 +56,58 @@ fn parse(args: &[String]) -> Result<Args> {
     })
 }
 
+/// `runtime sweep SPEC --out DIR`: design the spec's grid, run the sweep on all cores with a
+/// progress bar (hidden when stderr is not a terminal), then write the results.
+fn run_sweep(spec_path: &str, out: &std::path::Path) -> Result<()> {
+    let text =
+        std::fs::read_to_string(spec_path).with_context(|| format!("cannot read {spec_path}"))?;
+    let spec = sweep::SweepSpec::from_json(&text, spec_path)?;
+    let dir = std::path::Path::new(spec_path)
+        .parent()
+        .unwrap_or(std::path::Path::new("."));
+    let grid_path = dir.join(&spec.grid);
+    let grid_text = std::fs::read_to_string(&grid_path)
+        .with_context(|| format!("{spec_path}: `grid` = {}: cannot read", grid_path.display()))?;
+    let start = Instant::now();
+    let designed = generator::pipeline::design(&grid_text)
+        .with_context(|| format!("designing {}", grid_path.display()))?;
+    let design_s = start.elapsed().as_secs_f64();
+    let buses = spec.validate(&designed.design)?;
+    let total = sweep::planned_runs(&spec, buses.len()) as u64;
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    if let Ok(style) =
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs (≤) {eta} left")
+    {
+        bar.set_style(style);
+    }
+    let tick = || bar.inc(1);
+    let result = sweep::run(&spec, &grid_text, &designed, &tick)?;
+    bar.finish_and_clear();
+    let written = sweep::write(&spec, &result, out)?;
+    println!(
+        "{}: {} runs on {} threads in {:.1} s (design {:.1} s); wrote {} in {}",
+        spec.name,
+        result.runs,
+        rayon::current_num_threads(),
+        start.elapsed().as_secs_f64() - design_s,
+        design_s,
+        written.join(", "),
+        out.display()
+    );
+    print!("{}", sweep::cct_csv(&result));
+    Ok(())
+}
+
 fn run(args: &[String]) -> Result<()> {
     let a = parse(args)?;
+    if a.command == "sweep" {
+        let path = a.scenario.context(USAGE)?;
+        return run_sweep(&path, &a.out);
+    }
     let grid_text =
         std::fs::read_to_string(&a.grid).with_context(|| format!("cannot read {}", a.grid))?;
     match a.command.as_str() {

@@ -40,7 +40,7 @@ const FONT_PATHS: [&str; 3] = [
 ];
 
 /// Register a TrueType font for the chart text (`HVDC_MPC_FONT` overrides the search).
-fn ensure_font() -> Result<(), RuntimeError> {
+pub(crate) fn ensure_font() -> Result<(), RuntimeError> {
     let candidates: Vec<String> = std::env::var("HVDC_MPC_FONT")
         .into_iter()
         .chain(FONT_PATHS.iter().map(|s| s.to_string()))
@@ -72,7 +72,7 @@ fn colour(k: usize) -> RGBColor {
     C[k % C.len()]
 }
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> RuntimeError {
+pub(crate) fn plot_err<E: std::fmt::Debug>(e: E) -> RuntimeError {
     RuntimeError::Plot(format!("{e:?}"))
 }
 
