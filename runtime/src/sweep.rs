@@ -7,10 +7,11 @@
 //! **Survived** (see [`Criterion`]): the run completes with a finite state; at every sample
 //! t_k every machine's angle relative to the centre of inertia (COI, weights H_i·S_i) stays
 //! within `max_relative_angle_rad` (default π) of its value at the operating point (no pole
-//! slip); and over the last `final_window_s` of the run (default 1 s) every machine's speed
-//! deviation |θ̇_i| stays within `final_speed_rad_s` (default π rad/s = 0.5 Hz: the
-//! frequency is back near nominal, which rules out machines that stay together but run away,
-//! as they do after long faults without control).
+//! slip); and over the last `final_window_s` of the run (default 1 s) the COI speed
+//! deviation |Σ w_i θ̇_i| stays within `final_coi_speed_rad_s` (default 2π rad/s, 1 Hz: the
+//! model has no governors or load damping, so after a fault the grid's frequency can drift
+//! while the machines stay in step; this bound separates a slow drift from machines that stay
+//! together but run away, as they do after long faults without control).
 
 use std::path::Path;
 
@@ -154,8 +155,9 @@ fn mpc_only() -> Vec<ControllerChoice> {
 pub struct Criterion {
     /// Bound on |(θ_i − θ_COI) − (θ_i,ss − θ_COI,ss)| at every sample, rad (default π).
     pub max_relative_angle_rad: f64,
-    /// Bound on every |θ̇_i| over the last `final_window_s`, rad/s (default π, 0.5 Hz).
-    pub final_speed_rad_s: f64,
+    /// Bound on the COI speed deviation over the last `final_window_s`, rad/s (default 2π,
+    /// 1 Hz).
+    pub final_coi_speed_rad_s: f64,
     /// The final window, s (default 1).
     pub final_window_s: f64,
 }
@@ -164,7 +166,7 @@ impl Default for Criterion {
     fn default() -> Self {
         Criterion {
             max_relative_angle_rad: std::f64::consts::PI,
-            final_speed_rad_s: std::f64::consts::PI,
+            final_coi_speed_rad_s: 2.0 * std::f64::consts::PI,
             final_window_s: 1.0,
         }
     }
@@ -296,8 +298,8 @@ impl SweepSpec {
             1e3,
         )?;
         finite_in(
-            "criterion.final_speed_rad_s",
-            self.criterion.final_speed_rad_s,
+            "criterion.final_coi_speed_rad_s",
+            self.criterion.final_coi_speed_rad_s,
             0.0,
             1e6,
         )?;
@@ -376,8 +378,10 @@ pub struct Outcome {
     /// max over samples and machines of the relative-angle deviation from the COI, rad
     /// (infinite if the plant state became non-finite).
     pub max_relative_angle_rad: f64,
-    /// max over machines and the final window of |θ̇_i|, rad/s.
-    pub final_speed_rad_s: f64,
+    /// max over the final window of the COI speed deviation |Σ w_i θ̇_i|, rad/s.
+    pub final_coi_speed_rad_s: f64,
+    /// Samples the controller rejected as `invalid` (non-finite or implausible).
+    pub invalid_samples: usize,
 }
 
 impl Outcome {
@@ -385,7 +389,8 @@ impl Outcome {
         Outcome {
             survived: false,
             max_relative_angle_rad: f64::INFINITY,
-            final_speed_rad_s: f64::INFINITY,
+            final_coi_speed_rad_s: f64::INFINITY,
+            invalid_samples: 0,
         }
     }
 }
@@ -440,19 +445,19 @@ pub fn judge(design: &Design, trace: &crate::sim::Trace, criterion: &Criterion) 
         .map(|r| &r.x)
         .chain(std::iter::once(&trace.x_final));
     for x in window {
-        for v in &x[ng..2 * ng] {
-            final_speed = if v.is_finite() {
-                final_speed.max(v.abs())
-            } else {
-                f64::INFINITY
-            };
-        }
+        let coi: f64 = x[ng..2 * ng].iter().zip(&w).map(|(v, wi)| v * wi).sum();
+        final_speed = if coi.is_finite() {
+            final_speed.max(coi.abs())
+        } else {
+            f64::INFINITY
+        };
     }
     Outcome {
         survived: worst <= criterion.max_relative_angle_rad
-            && final_speed <= criterion.final_speed_rad_s,
+            && final_speed <= criterion.final_coi_speed_rad_s,
         max_relative_angle_rad: worst,
-        final_speed_rad_s: final_speed,
+        final_coi_speed_rad_s: final_speed,
+        invalid_samples: trace.rows.iter().filter(|r| r.sample == "invalid").count(),
     }
 }
 
@@ -661,6 +666,27 @@ pub struct CctResult {
     pub lost_s: Option<f64>,
     /// Runs spent.
     pub runs: usize,
+    /// The run at `lost_s` (why it was lost), if any.
+    pub lost_outcome: Option<Outcome>,
+}
+
+impl CctResult {
+    /// Which part of the criterion the run at `lost_s` broke: `angle` (synchronism),
+    /// `frequency`, `both`, or "" if none was lost.
+    pub fn lost_by(&self, c: &Criterion) -> &'static str {
+        match self.lost_outcome {
+            None => "",
+            Some(o) => match (
+                o.max_relative_angle_rad > c.max_relative_angle_rad,
+                o.final_coi_speed_rad_s > c.final_coi_speed_rad_s,
+            ) {
+                (true, true) => "both",
+                (true, false) => "angle",
+                (false, true) => "frequency",
+                (false, false) => "",
+            },
+        }
+    }
 }
 
 /// One cell of the survival grid.
@@ -713,11 +739,16 @@ fn search_cct(
     let c = &ctx.spec.clearing;
     let h = ctx.spec.plant_step_s;
     let mut runs = 0;
+    let mut lost_outcome: Option<(f64, Outcome)> = None;
     let mut at = |t: f64| -> Result<bool, RuntimeError> {
         runs += 1;
         let r = ctx.run(bus, t, choice, &ctx.spec.measurement);
         progress();
-        Ok(r?.survived)
+        let o = r?;
+        if !o.survived && lost_outcome.is_none_or(|(lt, _)| t < lt) {
+            lost_outcome = Some((t, o));
+        }
+        Ok(o.survived)
     };
     let (lo, hi) = (to_steps(c.min_s, h), to_steps(c.max_s, h));
     let (status, survived_s, lost_s) = if !at(lo)? {
@@ -746,6 +777,7 @@ fn search_cct(
         survived_s,
         lost_s,
         runs,
+        lost_outcome: lost_outcome.map(|(_, o)| o),
     })
 }
 
@@ -879,7 +911,8 @@ fn opt(v: Option<f64>) -> String {
 
 /// `cct.csv`: one row per bus and controller.
 pub fn cct_csv(r: &SweepResult) -> String {
-    let mut s = String::from("bus,controller,status,cct_s,lost_s,runs\n");
+    let mut s =
+        String::from("bus,controller,status,cct_s,lost_s,lost_by,lost_invalid_samples,runs\n");
     for c in &r.cct {
         let status = match c.status {
             CctStatus::Bracketed => "bracketed",
@@ -887,12 +920,15 @@ pub fn cct_csv(r: &SweepResult) -> String {
             CctStatus::SurvivedAtMax => "survived_at_max",
         };
         s += &format!(
-            "{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             c.bus,
             c.controller,
             status,
             opt(c.survived_s),
             opt(c.lost_s),
+            c.lost_by(&r.criterion),
+            c.lost_outcome
+                .map_or(String::new(), |o| o.invalid_samples.to_string()),
             c.runs
         );
     }
@@ -920,7 +956,7 @@ pub fn survival_csv(r: &SweepResult) -> String {
 pub fn summary(spec: &SweepSpec, r: &SweepResult) -> String {
     let mut s = format!("# Fault sweep `{}`\n\nGrid: {}\n\n", r.name, r.grid_name);
     s += &format!(
-        "Three-phase fault (r = {} pu, x = {} pu) at each bus from t = {} s, cleared after t_c; runs of {} s, plant step {} ms; CCT by bisection on [{}, {}] s to {} s. Survived: finite state, every machine's angle relative to the centre of inertia within {:.4} rad of its operating-point value at every sample, and every machine's speed deviation within {:.4} rad/s over the last {} s. {} runs.\n\n",
+        "Three-phase fault (r = {} pu, x = {} pu) at each bus from t = {} s, cleared after t_c; runs of {} s, plant step {} ms; CCT by bisection on [{}, {}] s to {} s. Survived: finite state, every machine's angle relative to the centre of inertia within {:.4} rad of its operating-point value at every sample, and the centre of inertia's speed deviation within {:.4} rad/s over the last {} s. {} runs.\n\n",
         spec.fault.r_pu,
         spec.fault.x_pu,
         spec.fault.start_s,
@@ -930,7 +966,7 @@ pub fn summary(spec: &SweepSpec, r: &SweepResult) -> String {
         spec.clearing.max_s,
         spec.clearing.resolution_s,
         r.criterion.max_relative_angle_rad,
-        r.criterion.final_speed_rad_s,
+        r.criterion.final_coi_speed_rad_s,
         r.criterion.final_window_s,
         r.runs
     );
@@ -961,12 +997,12 @@ pub fn summary(spec: &SweepSpec, r: &SweepResult) -> String {
                 .cct
                 .iter()
                 .find(|c| c.bus == *b && c.controller == *n)
-                .map_or(String::from("—"), cct_cell);
+                .map_or(String::from("—"), |c| cct_cell(c, &r.criterion));
             s += &format!(" {cell} |");
         }
         s += "\n";
     }
-    s += "\n(`< a`: lost already at the shortest clearing time a; `≥ b`: survived the longest, b; otherwise the longest clearing time that survived, the next lost one being at most the resolution longer.)\n";
+    s += "\n(`< a`: lost already at the shortest clearing time a; `≥ b`: survived the longest, b; otherwise the longest clearing time that survived, the next lost one being at most the resolution longer. In parentheses, what the shortest lost run broke: `angle` (synchronism), `frequency` (the COI speed bound at the end) or `both`.)\n";
     if let Some(sv) = &spec.survival {
         s += &format!(
             "\n## Survival under delay and loss\n\nFault at bus {}, cleared after {} s; constant delay × independent loss probability, seeds 1–{} per cell{}.\n",
@@ -981,10 +1017,10 @@ pub fn summary(spec: &SweepSpec, r: &SweepResult) -> String {
         );
         if let Some(o) = &r.survival_open_loop {
             s += &format!(
-                "Open loop at this fault: {} (max relative angle deviation {:.3} rad, final speed deviation {:.3} rad/s).\n",
+                "Open loop at this fault: {} (max relative angle deviation {:.3} rad, final COI speed deviation {:.3} rad/s).\n",
                 if o.survived { "survived" } else { "lost" },
                 o.max_relative_angle_rad,
-                o.final_speed_rad_s
+                o.final_coi_speed_rad_s
             );
         }
         for &c in &sv.controllers {
@@ -1017,11 +1053,15 @@ pub fn summary(spec: &SweepSpec, r: &SweepResult) -> String {
     s
 }
 
-fn cct_cell(c: &CctResult) -> String {
+fn cct_cell(c: &CctResult, criterion: &Criterion) -> String {
+    let by = match c.lost_by(criterion) {
+        "" => String::new(),
+        why => format!(" ({why})"),
+    };
     match c.status {
-        CctStatus::LostAtMin => format!("< {}", opt(c.lost_s)),
+        CctStatus::LostAtMin => format!("< {}{by}", opt(c.lost_s)),
         CctStatus::SurvivedAtMax => format!("≥ {}", opt(c.survived_s)),
-        CctStatus::Bracketed => opt(c.survived_s),
+        CctStatus::Bracketed => format!("{}{by}", opt(c.survived_s)),
     }
 }
 
