@@ -312,4 +312,15 @@ fn shipped_sweep_specs_parse_and_validate() {
     let text = std::fs::read_to_string(root.join("ieee39_2links.json")).expect("ieee39");
     let spec = SweepSpec::from_json(&text, "ieee39_2links.json").expect("parses");
     assert_eq!(spec.grid, "../ieee39_2links/grid.json");
+    // Every ```json block of docs/sweep.md is a valid spec for the shipped grid.
+    let doc = std::fs::read_to_string(root.join("../../docs/sweep.md")).expect("docs/sweep.md");
+    let mut blocks = 0;
+    for part in doc.split("```json").skip(1) {
+        let block = part.split("```").next().expect("closed block");
+        let spec = SweepSpec::from_json(block, "docs/sweep.md").expect("doc block parses");
+        spec.validate(&designed().design)
+            .expect("doc block is valid");
+        blocks += 1;
+    }
+    assert!(blocks >= 1);
 }
