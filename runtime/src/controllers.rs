@@ -103,18 +103,36 @@ impl GeneratedMpc {
 
 impl LoopController for GeneratedMpc {
     fn step(&mut self, m: &Measurement) -> StepOut {
-        let mut x = [f64::NAN; shipped::NX];
-        for (a, b) in x.iter_mut().zip(m.x.iter()) {
-            *a = *b;
-        }
-        let age = if self.ignore_delay { 0.0 } else { m.age_s };
-        let out = mpc::step(self.data, &mut self.controller, &x, age, m.arrived);
-        StepOut {
-            command: out.command.to_vec(),
-            status: status_name(out.status),
-            sample: sample_name(out.sample),
-            iterations: out.iterations,
-        }
+        generated_step(self.data, &mut self.controller, m, self.ignore_delay)
+    }
+}
+
+/// One `generated::mpc::step` at any size on a loop measurement (missing entries NaN; age 0
+/// if `ignore_delay`).
+pub fn generated_step<
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+>(
+    data: &ControllerData<'_, f64, NX, NU, NZ, NC, NP, NS>,
+    controller: &mut Controller<f64, NX, NU, NZ, NC, NP>,
+    m: &Measurement,
+    ignore_delay: bool,
+) -> StepOut {
+    let mut x = [f64::NAN; NX];
+    for (a, b) in x.iter_mut().zip(m.x.iter()) {
+        *a = *b;
+    }
+    let age = if ignore_delay { 0.0 } else { m.age_s };
+    let out = mpc::step(data, controller, &x, age, m.arrived);
+    StepOut {
+        command: out.command.to_vec(),
+        status: status_name(out.status),
+        sample: sample_name(out.sample),
+        iterations: out.iterations,
     }
 }
 

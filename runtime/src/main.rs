@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -88,7 +88,10 @@ fn run_sweep(spec_path: &str, out: &std::path::Path) -> Result<()> {
     let result = sweep::run(&spec, &grid_text, &designed, &tick)?;
     bar.finish_and_clear();
     let written = sweep::write(&spec, &result, out)?;
-    println!(
+    // Written (not println!) so that a closed pipe is an error, not a panic.
+    let mut stdout = std::io::stdout().lock();
+    writeln!(
+        stdout,
         "{}: {} runs on {} threads in {:.1} s (design {:.1} s); wrote {} in {}",
         spec.name,
         result.runs,
@@ -97,8 +100,8 @@ fn run_sweep(spec_path: &str, out: &std::path::Path) -> Result<()> {
         design_s,
         written.join(", "),
         out.display()
-    );
-    print!("{}", sweep::cct_csv(&result));
+    )?;
+    write!(stdout, "{}", sweep::cct_csv(&result))?;
     Ok(())
 }
 

@@ -19,14 +19,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use generated::controller_f64 as shipped;
-use generated::mpc::{self, Controller};
+use generated::mpc::Controller;
 use generator::design::Design;
 use generator::pipeline::Designed;
 
 use crate::RuntimeError;
-use crate::controllers::{
-    self, GeneratedMpc, LoopController, OpenLoop, StepOut, sample_name, status_name,
-};
+use crate::controllers::{self, GeneratedMpc, LoopController, OpenLoop, StepOut};
 use crate::data::{SizedData, build_sized};
 use crate::scenario::{ControllerChoice, Fault, Initial, MeasurementSpec, Scenario};
 use crate::sim::{Measurement, Plant, simulate};
@@ -485,18 +483,7 @@ impl<
 > LoopController for SizedMpc<NX, NU, NZ, NC, NP, NS>
 {
     fn step(&mut self, m: &Measurement) -> StepOut {
-        let mut x = [f64::NAN; NX];
-        for (a, b) in x.iter_mut().zip(m.x.iter()) {
-            *a = *b;
-        }
-        let age = if self.ignore_delay { 0.0 } else { m.age_s };
-        let out = mpc::step(self.data, &mut self.controller, &x, age, m.arrived);
-        StepOut {
-            command: out.command.to_vec(),
-            status: status_name(out.status),
-            sample: sample_name(out.sample),
-            iterations: out.iterations,
-        }
+        controllers::generated_step(self.data, &mut self.controller, m, self.ignore_delay)
     }
 }
 
