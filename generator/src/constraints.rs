@@ -8,8 +8,9 @@
 //! - (10) |I_h| ≤ I_AC,max: inscribed polygon (hard, on ũ only), stages 0 … N−1;
 //! - (11) |V_h + Z I_h| ≤ U_DC, with V_h from (25) and V_g,i ≈ V_g,ss,i (1 + j θ̃_i):
 //!   inscribed polygon, soft (it depends on the state), stages 0 … N−1;
-//! - (9) DC power balance: the linearised sum of the two ends' AC powers is held at its
-//!   operating-point value (the link losses), an equality, stages 0 … N−1;
+//! - (9) DC power balance: per link, the linearised sum of the two ends' AC powers is held
+//!   at its operating-point value (−the link losses), an equality, one row per link and
+//!   stage 0 … N−1 ([`crate::dc::balance_rows`]);
 //! - (12) the DC current limit is not in the QP: the plant saturates it.
 
 use nalgebra::{DMatrix, DVector};
@@ -329,22 +330,7 @@ pub fn build_problem(
     // (9): linearised DC power balance per link, an equality.
     if c.dc_power_balance && !grid.hvdc.is_empty() {
         let links = grid.hvdc.len();
-        let mut ex = DMatrix::zeros(links, nx);
-        let mut eu = DMatrix::zeros(links, nu);
-        for l in 0..links {
-            for end in [2 * l, 2 * l + 1] {
-                let ci = ih[end].conj();
-                for i in 0..ng {
-                    ex[(l, i)] += (net.mh1[(end, i)] * j * vg[i] * ci).re;
-                }
-                for nn in 0..nh {
-                    eu[(l, nn)] += (net.mh2[(end, nn)] * ci).re;
-                    eu[(l, nh + nn)] += (net.mh2[(end, nn)] * j * ci).re;
-                }
-                eu[(l, end)] += vh[end].re;
-                eu[(l, nh + end)] += vh[end].im;
-            }
-        }
+        let (ex, eu) = crate::dc::balance_rows(grid, op);
         families.push(ConstraintFamily {
             name: "DC power balance (9)".into(),
             ex,

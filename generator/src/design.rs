@@ -60,6 +60,8 @@ pub struct Design {
     pub penalties: Vec<PenaltyChoice>,
     /// The condensed QP.
     pub qp: CondensedQp,
+    /// Each link's DC circuit (the runtime's plant integrates it).
+    pub dc: Vec<crate::dc::DcLink>,
 }
 
 /// A deterministic SplitMix64 generator for the sampled region (same samples every run).
@@ -100,6 +102,7 @@ pub fn sample_region(grid: &Grid, nx: usize, samples: usize, seed: u64) -> Vec<D
 /// Run the pipeline on a grid.
 pub fn design(grid: Grid) -> Result<Design, GenError> {
     let op = operating_point::compute(&grid)?;
+    let dc = crate::dc::dc_links(&grid, &op);
     let continuous = linearise::linearise(&op);
     let nx = continuous.a.nrows();
     let nu = continuous.b.ncols();
@@ -153,6 +156,7 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
         problem,
         penalties: choices,
         qp,
+        dc,
     })
 }
 

@@ -215,6 +215,166 @@ pub struct HvdcLink {
     /// Scheduled reactive injection at `to_bus`, MVAr (default 0).
     #[serde(default)]
     pub q_to_mvar: f64,
+    /// H_dc, s: energy stored in the DC capacitance at `u_dc_pu`, over the link's rating
+    /// U_DC·I_DC,max (default [`DEFAULT_DC_ENERGY_TIME_CONSTANT_S`] when neither this nor
+    /// `c_dc_uf` is given; not with `c_dc_uf`).
+    #[serde(default)]
+    pub dc_energy_time_constant_s: Option<f64>,
+    /// C, µF: the DC capacitance of the link (all of it, lumped), with `u_dc_rated_kv`.
+    #[serde(default)]
+    pub c_dc_uf: Option<f64>,
+    /// The rated DC voltage in kV that `u_dc_pu` stands for (needed with `c_dc_uf`).
+    #[serde(default)]
+    pub u_dc_rated_kv: Option<f64>,
+    /// R_dc, pu (system base, DC voltage in the pu of `u_dc_pu`): DC line resistance
+    /// (default 0).
+    #[serde(default)]
+    pub r_dc_pu: f64,
+    /// k, MW per pu of |I_h|: converter loss proportional to the AC current, per end
+    /// (default 0). The constant (no-load) part is what the operating point leaves.
+    #[serde(default)]
+    pub loss_per_current_mw_per_pu: f64,
+    /// The end whose station controls the DC voltage (default `to`).
+    #[serde(default)]
+    pub dc_voltage_control: LinkEnd,
+    /// ω_b, rad/s: the double closed-loop pole of that station's DC-voltage loop (default
+    /// [`DEFAULT_DC_VOLTAGE_BANDWIDTH_RAD_S`]).
+    #[serde(default = "default_dc_bandwidth")]
+    pub dc_voltage_bandwidth_rad_s: f64,
+    /// Under-voltage protection threshold, pu (default [`DEFAULT_TRIP_LOW_RATIO`]·`u_dc_pu`).
+    #[serde(default)]
+    pub u_dc_trip_low_pu: Option<f64>,
+    /// Over-voltage protection threshold, pu (default [`DEFAULT_TRIP_HIGH_RATIO`]·`u_dc_pu`).
+    #[serde(default)]
+    pub u_dc_trip_high_pu: Option<f64>,
+}
+
+/// One end of a link.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkEnd {
+    /// The converter at `from_bus`.
+    From,
+    /// The converter at `to_bus` (default).
+    #[default]
+    To,
+}
+
+/// Default H_dc, s (a VSC link's capacitors store a few tens of ms of rated power).
+pub const DEFAULT_DC_ENERGY_TIME_CONSTANT_S: f64 = 0.02;
+/// Default bandwidth of the DC-voltage loop, rad/s (about 8 Hz: fast against the
+/// electromechanical modes below 2 Hz, slow against the 1 ms plant step).
+pub const DEFAULT_DC_VOLTAGE_BANDWIDTH_RAD_S: f64 = 50.0;
+/// Default under-voltage trip threshold, as a fraction of `u_dc_pu`.
+pub const DEFAULT_TRIP_LOW_RATIO: f64 = 0.8;
+/// Default over-voltage trip threshold, as a fraction of `u_dc_pu`.
+pub const DEFAULT_TRIP_HIGH_RATIO: f64 = 1.2;
+
+fn default_dc_bandwidth() -> f64 {
+    DEFAULT_DC_VOLTAGE_BANDWIDTH_RAD_S
+}
+
+impl HvdcLink {
+    /// The stored DC energy at `u_dc_pu`, pu·s on the system base `base_mva`:
+    /// H_dc·U_DC·I_DC,max, or ½ C U_rated² (µF·kV² = J) / (S_base·10⁶).
+    pub fn dc_energy_pu_s(&self, base_mva: f64) -> f64 {
+        match (self.c_dc_uf, self.u_dc_rated_kv) {
+            (Some(c_uf), Some(kv)) => 0.5 * c_uf * kv * kv / (base_mva * 1e6),
+            _ => {
+                self.dc_energy_time_constant_s
+                    .unwrap_or(DEFAULT_DC_ENERGY_TIME_CONSTANT_S)
+                    * self.u_dc_pu
+                    * self.i_dc_max_pu
+            }
+        }
+    }
+    /// The under-voltage trip threshold, pu.
+    pub fn trip_low_pu(&self) -> f64 {
+        self.u_dc_trip_low_pu
+            .unwrap_or(DEFAULT_TRIP_LOW_RATIO * self.u_dc_pu)
+    }
+    /// The over-voltage trip threshold, pu.
+    pub fn trip_high_pu(&self) -> f64 {
+        self.u_dc_trip_high_pu
+            .unwrap_or(DEFAULT_TRIP_HIGH_RATIO * self.u_dc_pu)
+    }
+
+    /// Check the DC-circuit fields (element name `el`).
+    fn validate_dc(&self, el: &str) -> Result<(), GenError> {
+        match (
+            self.dc_energy_time_constant_s,
+            self.c_dc_uf,
+            self.u_dc_rated_kv,
+        ) {
+            (Some(_), Some(c), _) => {
+                return Err(GenError::invalid(
+                    el,
+                    "c_dc_uf",
+                    c,
+                    "give the DC capacitance once: either dc_energy_time_constant_s or c_dc_uf with u_dc_rated_kv",
+                ));
+            }
+            (_, Some(c), Some(kv)) => {
+                positive(el, "c_dc_uf", c)?;
+                positive(el, "u_dc_rated_kv", kv)?;
+            }
+            (_, Some(_), None) => {
+                return Err(GenError::invalid(
+                    el,
+                    "u_dc_rated_kv",
+                    "null",
+                    "c_dc_uf needs the rated DC voltage u_dc_rated_kv",
+                ));
+            }
+            (_, None, Some(kv)) => {
+                return Err(GenError::invalid(
+                    el,
+                    "u_dc_rated_kv",
+                    kv,
+                    "only used with c_dc_uf, which is missing",
+                ));
+            }
+            (Some(tc), None, None) => positive(el, "dc_energy_time_constant_s", tc)?,
+            (None, None, None) => {}
+        }
+        non_negative(el, "r_dc_pu", self.r_dc_pu)?;
+        non_negative(
+            el,
+            "loss_per_current_mw_per_pu",
+            self.loss_per_current_mw_per_pu,
+        )?;
+        positive(
+            el,
+            "dc_voltage_bandwidth_rad_s",
+            self.dc_voltage_bandwidth_rad_s,
+        )?;
+        let (low, high) = (self.trip_low_pu(), self.trip_high_pu());
+        positive(el, "u_dc_trip_low_pu", low)?;
+        finite(el, "u_dc_trip_high_pu", high)?;
+        if low >= self.u_dc_pu {
+            return Err(GenError::invalid(
+                el,
+                "u_dc_trip_low_pu",
+                low,
+                format!(
+                    "the under-voltage threshold must be below u_dc_pu = {}",
+                    self.u_dc_pu
+                ),
+            ));
+        }
+        if high <= self.u_dc_pu {
+            return Err(GenError::invalid(
+                el,
+                "u_dc_trip_high_pu",
+                high,
+                format!(
+                    "the over-voltage threshold must be above u_dc_pu = {}",
+                    self.u_dc_pu
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// How the operating point is determined.
@@ -404,7 +564,8 @@ pub struct ConstraintSpec {
     pub voltage_polygon_facets: Option<usize>,
     /// Exact-penalty weight of the voltage slack (default `null`: chosen by the generator).
     pub voltage_penalty: Option<f64>,
-    /// (9): the DC link's linearised active-power balance as an equality (default false).
+    /// (9): each DC link's linearised active-power balance as an equality, one row per
+    /// link and stage (default true; the paper's study, and the shipped grid.json, set false).
     pub dc_power_balance: bool,
 }
 
@@ -417,7 +578,7 @@ impl Default for ConstraintSpec {
             current_polygon_facets: None,
             voltage_polygon_facets: None,
             voltage_penalty: None,
-            dc_power_balance: false,
+            dc_power_balance: true,
         }
     }
 }
@@ -668,6 +829,7 @@ impl Grid {
             finite(&el, "p_mw", h.p_mw)?;
             finite(&el, "q_from_mvar", h.q_from_mvar)?;
             finite(&el, "q_to_mvar", h.q_to_mvar)?;
+            h.validate_dc(&el)?;
         }
         if let OperatingPointSpec::Explicit {
             theta_rad,

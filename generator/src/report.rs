@@ -286,6 +286,34 @@ pub struct DesignReport {
     pub hessian_condition_number: f64,
     /// The soft-constraint penalties and how they were chosen.
     pub penalties: Vec<PenaltyReport>,
+    /// Whether (9) is in the QP.
+    pub dc_power_balance: bool,
+    /// Each link's DC circuit and the imbalance the linearised (9) allows.
+    pub dc_links: Vec<DcLinkReport>,
+}
+
+/// One link's DC circuit (see `generator::dc`).
+#[derive(Clone, Debug, Serialize)]
+pub struct DcLinkReport {
+    /// Link id.
+    pub id: String,
+    /// C, pu (W = ½ C U²).
+    pub c_pu: f64,
+    /// Stored energy at U_DC,ref, MJ.
+    pub energy_ref_mj: f64,
+    /// −(P_from + P_to) at the operating point: the link's losses, MW.
+    pub loss_ss_mw: f64,
+    /// The constant (no-load) part of the losses, MW.
+    pub loss_no_load_mw: f64,
+    /// Protection thresholds (low, high), pu.
+    pub trip_pu: (f64, f64),
+    /// DC-voltage loop bandwidth, rad/s, and the controlling end (converter index).
+    pub bandwidth_rad_s: f64,
+    /// The converter end index that controls U_DC.
+    pub control_end: usize,
+    /// Largest |P_from + P_to − (P_from + P_to)_ss − linearised| over the corners of the
+    /// design region (`generator::dc::edge_imbalance_pu`), MW.
+    pub edge_imbalance_mw: f64,
 }
 
 /// One soft family's penalty.
@@ -365,6 +393,25 @@ pub fn design_report(d: &crate::design::Design) -> DesignReport {
                 },
             })
             .collect(),
+        dc_power_balance: d.grid.controller.constraints.dc_power_balance,
+        dc_links: {
+            let base = d.grid.system.base_mva;
+            let edge = crate::dc::edge_imbalance_pu(&d.grid, &d.op);
+            d.dc.iter()
+                .zip(edge)
+                .map(|(l, e)| DcLinkReport {
+                    id: l.id.clone(),
+                    c_pu: l.c_pu,
+                    energy_ref_mj: l.energy_ref_pu_s() * base,
+                    loss_ss_mw: -l.balance_ss_pu * base,
+                    loss_no_load_mw: l.loss_no_load_pu * base,
+                    trip_pu: (l.trip_low_pu, l.trip_high_pu),
+                    bandwidth_rad_s: l.bandwidth_rad_s,
+                    control_end: l.control_end,
+                    edge_imbalance_mw: e * base,
+                })
+                .collect()
+        },
     }
 }
 
@@ -405,6 +452,35 @@ impl DesignReport {
                 "  soft {}: rho = {:.4} (hard-problem multiplier sum up to {:.4} over {}/{} feasible samples; {})\n",
                 p.family, p.rho, p.max_multiplier_sum, p.feasible_samples, p.samples, p.rule
             ));
+        }
+        s.push_str(&format!(
+            "  DC power balance (9) in the QP: {}\n",
+            if self.dc_power_balance {
+                "yes, one equality per link and stage"
+            } else {
+                "no (the paper's setting)"
+            }
+        ));
+        for l in &self.dc_links {
+            s.push_str(&format!(
+                "  DC link {}: C = {:.4} pu ({:.2} MJ at U_ref), losses {:.3} MW at the operating point ({:.3} MW no-load), trips below {:.4} / above {:.4} pu, DC-voltage loop {} rad/s at converter end {}; (9) linearised leaves up to {:.2} MW of imbalance at the design region's corners\n",
+                l.id,
+                l.c_pu,
+                l.energy_ref_mj,
+                l.loss_ss_mw,
+                l.loss_no_load_mw,
+                l.trip_pu.0,
+                l.trip_pu.1,
+                l.bandwidth_rad_s,
+                l.control_end,
+                l.edge_imbalance_mw
+            ));
+            if l.loss_no_load_mw < 0.0 {
+                s.push_str(&format!(
+                    "    note: the operating point has the link deliver {:.3} MW more into the AC network than it takes: no real link can; the DC circuit holds it as a DC equilibrium with a negative no-load loss\n",
+                    -l.loss_ss_mw
+                ));
+            }
         }
         s
     }

@@ -65,19 +65,49 @@ pub fn sample_name(s: SampleStatus) -> &'static str {
     }
 }
 
+/// NC of a design of the shipped grid with (9) on: one equality row per link and stage
+/// on top of the shipped rows (the shipped grid.json has (9) off).
+pub const NC_WITH_BALANCE: usize = shipped::NC + shipped::N_HORIZON * (shipped::NH / 2);
+
+/// `generated::mpc::step` on constants of one size.
+struct Sized<const NZ: usize, const NC: usize, const NP: usize> {
+    data: &'static ControllerData<
+        'static,
+        f64,
+        { shipped::NX },
+        { shipped::NU },
+        NZ,
+        NC,
+        NP,
+        { shipped::NS },
+    >,
+    controller: Box<Controller<f64, { shipped::NX }, { shipped::NU }, NZ, NC, NP>>,
+}
+
+/// One step of a sized controller.
+trait SizedStep {
+    fn step(
+        &mut self,
+        x: &[f64; shipped::NX],
+        age_s: f64,
+        arrived: bool,
+    ) -> mpc::Output<f64, { shipped::NU }>;
+}
+
+impl<const NZ: usize, const NC: usize, const NP: usize> SizedStep for Sized<NZ, NC, NP> {
+    fn step(
+        &mut self,
+        x: &[f64; shipped::NX],
+        age_s: f64,
+        arrived: bool,
+    ) -> mpc::Output<f64, { shipped::NU }> {
+        mpc::step(self.data, &mut self.controller, x, age_s, arrived)
+    }
+}
+
 /// The generated MPC: `generated::mpc::step` on generated constants.
 pub struct GeneratedMpc {
-    data: &'static Data,
-    controller: Box<
-        Controller<
-            f64,
-            { shipped::NX },
-            { shipped::NU },
-            { shipped::NZ },
-            { shipped::NC },
-            { shipped::NP },
-        >,
-    >,
+    inner: Box<dyn SizedStep>,
     ignore_delay: bool,
 }
 
@@ -85,17 +115,36 @@ impl GeneratedMpc {
     /// The checked-in controller generated from the shipped grid.json.
     pub fn shipped(ignore_delay: bool) -> Self {
         GeneratedMpc {
-            data: &shipped::DATA,
-            controller: Box::new(Controller::new()),
+            inner: Box::new(Sized {
+                data: &shipped::DATA,
+                controller: Box::new(Controller::new()),
+            }),
             ignore_delay,
         }
     }
-    /// The same generated code on constants of another design of the same dimensions
-    /// (e.g. another δ_max), produced in-process by the generator's pipeline.
+    /// The same generated code on constants of another design produced in-process by the
+    /// generator's pipeline: of the shipped dimensions (e.g. another δ_max), or with the
+    /// DC power balance (9) added ([`NC_WITH_BALANCE`] rows).
     pub fn from_design(designed: &Designed, ignore_delay: bool) -> Result<Self, RuntimeError> {
+        let inner: Box<dyn SizedStep> = if designed.design.qp.nc() == NC_WITH_BALANCE
+            && NC_WITH_BALANCE != shipped::NC
+        {
+            Box::new(Sized {
+                data: crate::data::build::<f64, { shipped::NZ }, NC_WITH_BALANCE, { shipped::NP }>(
+                    designed,
+                    generator::grid::Scalar::F64,
+                )
+                .map_err(RuntimeError::Dimensions)?,
+                controller: Box::new(Controller::new()),
+            })
+        } else {
+            Box::new(Sized {
+                data: leak_data(designed)?,
+                controller: Box::new(Controller::new()),
+            })
+        };
         Ok(GeneratedMpc {
-            data: leak_data(designed)?,
-            controller: Box::new(Controller::new()),
+            inner,
             ignore_delay,
         })
     }
@@ -108,7 +157,7 @@ impl LoopController for GeneratedMpc {
             *a = *b;
         }
         let age = if self.ignore_delay { 0.0 } else { m.age_s };
-        let out = mpc::step(self.data, &mut self.controller, &x, age, m.arrived);
+        let out = self.inner.step(&x, age, m.arrived);
         StepOut {
             command: out.command.to_vec(),
             status: status_name(out.status),

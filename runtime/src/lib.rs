@@ -1,13 +1,15 @@
 //! The runtime: the generated controller in closed loop against the nonlinear grid.
 //!
 //! The plant is the generator's own model ([`generator::model::PlantModel`], eqs. (2)–(7)),
-//! integrated with RK4 at 1 ms; converters are ideal current sources with the DC-current
-//! limit (12) as a saturation; faults re-solve the network, while the controller's model
+//! integrated with RK4 at 1 ms; converters are current sources with the DC-current
+//! limit (12) as a saturation, and each link has its DC circuit ([`dc`]: the DC voltage as
+//! a state, the DC-voltage station's loop, the protection); faults re-solve the network, while the controller's model
 //! stays as generated. Measurements arrive every T, delayed by a known τ_k (8), possibly
 //! lost or disturbed.
 
 pub mod controllers;
 pub mod data;
+pub mod dc;
 pub mod metrics;
 pub mod paper;
 pub mod plot;
@@ -78,6 +80,10 @@ pub fn design_for(
     let mut changed = false;
     if let Some(a) = overrides.angle_max_rad {
         value["controller"]["constraints"]["angle_max_rad"] = serde_json::json!(a);
+        changed = true;
+    }
+    if let Some(b) = overrides.dc_power_balance {
+        value["controller"]["constraints"]["dc_power_balance"] = serde_json::json!(b);
         changed = true;
     }
     if let Some(c) = overrides.control_delay_samples {

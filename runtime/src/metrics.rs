@@ -40,6 +40,15 @@ pub struct Metrics {
     pub median_iterations: u32,
     /// Largest QP iterations.
     pub max_iterations: u32,
+    /// max over links and plant steps of |U_DC − U_DC,ref|, pu.
+    pub max_dc_voltage_deviation_pu: f64,
+    /// The same relative to U_DC,ref (max over links).
+    pub max_dc_voltage_deviation_rel: f64,
+    /// max over links and samples of |P_from + P_to − (P_from + P_to)_ss|, MW (the
+    /// imbalance the AC side sees, at the sample instants).
+    pub max_dc_imbalance_mw: f64,
+    /// Protection trips of the DC links (empty if none).
+    pub dc_trips: Vec<crate::dc::DcEvent>,
 }
 
 /// Compute the metrics.
@@ -119,6 +128,23 @@ pub fn metrics(trace: &Trace) -> Metrics {
         iters.push(r.iterations);
     }
     iters.sort_unstable();
+    let max_dc_rel = trace
+        .dc_peak_deviation_pu
+        .iter()
+        .zip(trace.u_dc_ref_pu.iter())
+        .map(|(d, r)| d / r)
+        .fold(0.0, f64::max);
+    let balance_ss = &trace.dc_balance_ss_mw;
+    let max_imbalance = trace
+        .rows
+        .iter()
+        .flat_map(|r| {
+            balance_ss
+                .iter()
+                .enumerate()
+                .map(move |(l, b)| (r.p_mw[2 * l] + r.p_mw[2 * l + 1] - b).abs())
+        })
+        .fold(0.0, f64::max);
     Metrics {
         name: trace.name.clone(),
         max_angle_deviation_rad: peak,
@@ -133,6 +159,14 @@ pub fn metrics(trace: &Trace) -> Metrics {
         sample_counts,
         median_iterations: iters.get(iters.len() / 2).copied().unwrap_or(0),
         max_iterations: iters.last().copied().unwrap_or(0),
+        max_dc_voltage_deviation_pu: trace
+            .dc_peak_deviation_pu
+            .iter()
+            .copied()
+            .fold(0.0, f64::max),
+        max_dc_voltage_deviation_rel: max_dc_rel,
+        max_dc_imbalance_mw: max_imbalance,
+        dc_trips: trace.dc_events.clone(),
     }
 }
 
@@ -156,6 +190,9 @@ pub fn csv(trace: &Trace) -> String {
     for m in 0..nh {
         s.push_str(&format!(",p_h{}_mw,q_h{}_mvar", m + 1, m + 1));
     }
+    for l in 0..trace.u_dc_ref_pu.len() {
+        s.push_str(&format!(",u_dc{}_pu", l + 1));
+    }
     s.push_str(",status,sample,iterations\n");
     for r in &trace.rows {
         s.push_str(&format!("{}", r.t_s));
@@ -164,6 +201,9 @@ pub fn csv(trace: &Trace) -> String {
         }
         for m in 0..nh {
             s.push_str(&format!(",{},{}", r.p_mw[m], r.q_mvar[m]));
+        }
+        for v in &r.u_dc_pu {
+            s.push_str(&format!(",{v}"));
         }
         s.push_str(&format!(",{},{},{}\n", r.status, r.sample, r.iterations));
     }

@@ -71,6 +71,8 @@ pub struct DesignOverrides {
     pub angle_max_rad: Option<f64>,
     /// Control-signal delay, samples.
     pub control_delay_samples: Option<usize>,
+    /// (9) in the QP (`controller.constraints.dc_power_balance`).
+    pub dc_power_balance: Option<bool>,
 }
 
 /// Measurement delay, loss and disturbance.

@@ -35,6 +35,8 @@ pub struct TraceRow {
     pub sample: &'static str,
     /// QP iterations.
     pub iterations: u32,
+    /// U_DC of each link at t_k, pu (see [`crate::dc`]).
+    pub u_dc_pu: Vec<f64>,
 }
 
 /// A simulation result.
@@ -56,6 +58,16 @@ pub struct Trace {
     pub x_final: Vec<f64>,
     /// Wall time of the loop itself (plant + controller + measurements), s.
     pub loop_time_s: f64,
+    /// U_DC,ref of each link, pu.
+    pub u_dc_ref_pu: Vec<f64>,
+    /// (P_from + P_to) of each link at the operating point, MW.
+    pub dc_balance_ss_mw: Vec<f64>,
+    /// max |U_DC − U_DC,ref| of each link over every plant step, pu.
+    pub dc_peak_deviation_pu: Vec<f64>,
+    /// Protection trips, in time order.
+    pub dc_events: Vec<crate::dc::DcEvent>,
+    /// Each link's energy ledger over the run.
+    pub dc_energy: Vec<crate::dc::DcEnergy>,
 }
 
 /// A measurement as delivered to the controller.
@@ -260,6 +272,11 @@ pub fn simulate(
     let n_samples = (scenario.duration_s / dt).round() as usize;
     let c = design.discrete.control_delay_samples;
     let mut plant = Plant::new(design, &scenario.faults);
+    let dc = crate::dc::DcCircuit::new(design);
+    let mut dc_state = dc.initial();
+    let u_dc_ref: Vec<f64> = dc.links().iter().map(|l| l.u_ref_pu).collect();
+    let mut dc_peak = vec![0.0f64; u_dc_ref.len()];
+    let mut dc_events = Vec::new();
     let mut rng = SplitMix(scenario.measurement.seed);
     let mut uniform = move || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
     let mut issued: VecDeque<DVector<f64>> = VecDeque::new();
@@ -301,7 +318,7 @@ pub fn simulate(
             op.u_ss.clone()
         };
         let model = plant.model_at(t)?.clone();
-        let u = saturate_dc(design, &model, &x, &acting);
+        let u = dc.applied_input(&model, &x, &acting, &dc_state);
         let v = model.converter_voltages(&x, &u);
         let i = model.converter_currents(&u);
         let s: Vec<C64> = (0..nh).map(|e| v[e] * i[e].conj()).collect();
@@ -315,13 +332,25 @@ pub fn simulate(
             status: out.status,
             sample: out.sample,
             iterations: out.iterations,
+            u_dc_pu: dc.voltages_pu(&dc_state),
         });
         for j in 0..substeps {
             let ts = t + j as f64 * h;
             let model = plant.model_at(ts)?;
-            let u = saturate_dc(design, model, &x, &acting);
-            x = rk4(model, &x, &u, h);
-            if !x.iter().all(|v| v.is_finite()) {
+            (x, dc_state) = dc.step(model, &x, &acting, &dc_state, h);
+            dc.protect(&mut dc_state, ts + h, &mut dc_events);
+            for ((p, u), r) in dc_peak
+                .iter_mut()
+                .zip(dc.voltages_pu(&dc_state))
+                .zip(u_dc_ref.iter())
+            {
+                *p = p.max((u - r).abs());
+            }
+            if !x
+                .iter()
+                .chain(dc_state.links.iter().flatten())
+                .all(|v| v.is_finite())
+            {
                 return Err(RuntimeError::Plant(format!(
                     "the plant state became non-finite at t = {ts} s"
                 )));
@@ -342,5 +371,10 @@ pub fn simulate(
         current_box_pu: c.current_box_pu,
         x_final: x.iter().copied().collect(),
         loop_time_s: started.elapsed().as_secs_f64(),
+        dc_energy: dc.energy(&dc_state),
+        u_dc_ref_pu: u_dc_ref,
+        dc_balance_ss_mw: dc.links().iter().map(|l| l.balance_ss_pu * base).collect(),
+        dc_peak_deviation_pu: dc_peak,
+        dc_events,
     })
 }

@@ -1,0 +1,294 @@
+//! The DC circuit of each link in the plant: the stored energy as a state, the DC-voltage
+//! station's own fast loop, the protection, and an energy ledger.
+//!
+//! Per link l (parameters from [`generator::dc::DcLink`], signs there): P_from, P_to are
+//! the active powers the two ends inject into the AC network, and
+//!
+//! ```text
+//! dW/dt = C U_DC dU_DC/dt = −(P_from + P_to + P_loss),   W = ½ C U_DC²
+//! ```
+//!
+//! The state is ΔW = W − W_ref (U_DC = √(2W/C)): integrating the energy keeps the
+//! ledger's balance ΔW + E_from + E_to + E_loss = 0 exact under RK4 (a linear invariant).
+//!
+//! **DC-voltage control.** The station at `dc_voltage_control` (default the `to` end) runs
+//! a PI loop on the stored energy that trims its active power:
+//! ΔP = 2ω_b ΔW + ω_b² ∫ΔW dt, so the linearised loop d²ΔW/dt² + 2ω_b dΔW/dt + ω_b² ΔW =
+//! −d(P_from + P_to + P_loss)/dt has a double pole at −ω_b. The trim is a current
+//! ΔI = ΔP V_h / |V_h|² in phase with that end's bus voltage (V_h at the untrimmed
+//! current), the trimmed current is clipped to the box (35) (the station's current limit
+//! in the study), then the DC-current saturation (12) of [`crate::sim::saturate_dc`] acts
+//! on both ends.
+//!
+//! **Protection.** When U_DC leaves [`u_dc_trip_low_pu`, `u_dc_trip_high_pu`] at the end
+//! of a plant step, the link trips: both converters block (zero current, no power, no
+//! loss) for the rest of the run, U_DC stays where it is, and a [`DcEvent`] is recorded.
+
+use nalgebra::DVector;
+use serde::Serialize;
+
+use generator::dc::{DcLink, link_powers};
+use generator::design::Design;
+use generator::model::PlantModel;
+
+use crate::sim::saturate_dc;
+
+/// U_DC below this fraction of U_ref is taken as this fraction in I_dc = P/U (the link
+/// trips long before: the default under-voltage threshold is 0.8).
+const MIN_VOLTAGE_FRACTION: f64 = 1e-3;
+
+/// Per-link DC states: ΔW (pu·s), ∫ΔW dt (pu·s²), and the energies since t = 0 (pu·s)
+/// injected into the AC network by the from end and the to end, and lost.
+pub type LinkState = [f64; 5];
+
+/// The DC side of the plant at one instant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DcState {
+    /// One [`LinkState`] per link.
+    pub links: Vec<LinkState>,
+    /// Whether each link has tripped.
+    pub tripped: Vec<bool>,
+}
+
+/// A protection trip.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct DcEvent {
+    /// Time of the trip (end of the plant step where U_DC crossed the threshold), s.
+    pub t_s: f64,
+    /// The link's id.
+    pub link: String,
+    /// `over_voltage` or `under_voltage`.
+    pub kind: &'static str,
+    /// U_DC at the trip, pu.
+    pub u_dc_pu: f64,
+    /// The threshold it crossed, pu.
+    pub threshold_pu: f64,
+}
+
+/// A link's energy ledger over a run, pu·s (= MJ / S_base).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct DcEnergy {
+    /// The link's id.
+    pub link: String,
+    /// W(t_end) − W(0).
+    pub stored_change_pu_s: f64,
+    /// ∫ P_from dt: injected into the AC network by the from end.
+    pub from_end_pu_s: f64,
+    /// ∫ P_to dt.
+    pub to_end_pu_s: f64,
+    /// ∫ P_loss dt.
+    pub loss_pu_s: f64,
+}
+
+/// The DC circuits of a design's links.
+pub struct DcCircuit<'a> {
+    design: &'a Design,
+}
+
+fn trim_pu(link: &DcLink, s: &LinkState) -> f64 {
+    let w = link.bandwidth_rad_s;
+    2.0 * w * s[0] + w * w * s[1]
+}
+
+fn add(s: &DcState, k: &[LinkState], a: f64) -> DcState {
+    DcState {
+        links: s
+            .links
+            .iter()
+            .zip(k.iter())
+            .map(|(x, d)| {
+                let mut o = *x;
+                for (o, d) in o.iter_mut().zip(d.iter()) {
+                    *o += a * d;
+                }
+                o
+            })
+            .collect(),
+        tripped: s.tripped.clone(),
+    }
+}
+
+impl<'a> DcCircuit<'a> {
+    /// The DC circuits of `design.dc`.
+    pub fn new(design: &'a Design) -> Self {
+        DcCircuit { design }
+    }
+
+    /// The links.
+    pub fn links(&self) -> &[DcLink] {
+        &self.design.dc
+    }
+
+    /// Every link at U_ref, integrator and ledger at zero, not tripped.
+    pub fn initial(&self) -> DcState {
+        let n = self.design.dc.len();
+        DcState {
+            links: vec![[0.0; 5]; n],
+            tripped: vec![false; n],
+        }
+    }
+
+    /// U_DC of each link, pu.
+    pub fn voltages_pu(&self, s: &DcState) -> Vec<f64> {
+        self.design
+            .dc
+            .iter()
+            .zip(s.links.iter())
+            .map(|(l, st)| l.voltage_pu(l.energy_ref_pu_s() + st[0]))
+            .collect()
+    }
+
+    /// The currents the AC network sees for a command: the DC-voltage stations' trims
+    /// added and clipped to the box (35), the saturation (12), tripped links at zero.
+    pub fn applied_input(
+        &self,
+        plant: &PlantModel,
+        x: &DVector<f64>,
+        command: &DVector<f64>,
+        s: &DcState,
+    ) -> DVector<f64> {
+        let nh = plant.nh();
+        let mut u = command.clone();
+        let v = plant.converter_voltages(x, command);
+        let limit = self.design.grid.controller.constraints.current_box_pu;
+        for (l, link) in self.design.dc.iter().enumerate() {
+            if s.tripped.get(l).copied().unwrap_or(false) {
+                continue;
+            }
+            let Some(st) = s.links.get(l) else { continue };
+            let m = link.control_end;
+            let dp = trim_pu(link, st);
+            let vm2 = v[m].norm_sqr();
+            if dp != 0.0 && vm2 > 0.0 {
+                let di = v[m] * (dp / vm2);
+                u[m] += di.re;
+                u[nh + m] += di.im;
+                if let Some(b) = limit {
+                    u[m] = u[m].clamp(-b, b);
+                    u[nh + m] = u[nh + m].clamp(-b, b);
+                }
+            }
+        }
+        let mut u = saturate_dc(self.design, plant, x, &u);
+        for (l, tripped) in s.tripped.iter().enumerate() {
+            if *tripped {
+                for m in [2 * l, 2 * l + 1] {
+                    u[m] = 0.0;
+                    u[nh + m] = 0.0;
+                }
+            }
+        }
+        u
+    }
+
+    /// d/dt of each link's state for the applied input `u`.
+    fn derivative(
+        &self,
+        plant: &PlantModel,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        s: &DcState,
+    ) -> Vec<LinkState> {
+        let nh = plant.nh();
+        self.design
+            .dc
+            .iter()
+            .enumerate()
+            .map(|(l, link)| {
+                let (Some(st), false) = (s.links.get(l), s.tripped.get(l).copied().unwrap_or(true))
+                else {
+                    return [0.0; 5];
+                };
+                let [sf, sto] = link_powers(plant, x, u, l);
+                let (pf, pt) = (sf.re, sto.re);
+                let u_dc = link
+                    .voltage_pu(link.energy_ref_pu_s() + st[0])
+                    .max(MIN_VOLTAGE_FRACTION * link.u_ref_pu);
+                let mag = |m: usize| u[m].hypot(u[nh + m]);
+                let var = link.loss_variable_pu(pf, pt, mag(2 * l), mag(2 * l + 1), u_dc);
+                // In deviations from the operating point, so that the equilibrium is exact.
+                let dw = -((pf + pt - link.balance_ss_pu) + (var - link.loss_variable_ss_pu));
+                [dw, st[0], pf, pt, link.loss_no_load_pu + var]
+            })
+            .collect()
+    }
+
+    /// One RK4 step of length h (s) of the AC state `x` and the DC state together, for a
+    /// command held over the step.
+    pub fn step(
+        &self,
+        plant: &PlantModel,
+        x: &DVector<f64>,
+        command: &DVector<f64>,
+        s: &DcState,
+        h: f64,
+    ) -> (DVector<f64>, DcState) {
+        let stage = |x: &DVector<f64>, s: &DcState| {
+            let u = self.applied_input(plant, x, command, s);
+            (plant.f(x, &u), self.derivative(plant, x, &u, s))
+        };
+        let (k1x, k1s) = stage(x, s);
+        let (k2x, k2s) = stage(&(x + &k1x * (h / 2.0)), &add(s, &k1s, h / 2.0));
+        let (k3x, k3s) = stage(&(x + &k2x * (h / 2.0)), &add(s, &k2s, h / 2.0));
+        let (k4x, k4s) = stage(&(x + &k3x * h), &add(s, &k3s, h));
+        let xn = x + (k1x + k2x * 2.0 + k3x * 2.0 + k4x) * (h / 6.0);
+        let mut sn = s.clone();
+        for (l, o) in sn.links.iter_mut().enumerate() {
+            let (Some(a), Some(b), Some(c), Some(d)) =
+                (k1s.get(l), k2s.get(l), k3s.get(l), k4s.get(l))
+            else {
+                continue;
+            };
+            for i in 0..o.len() {
+                o[i] += (a[i] + 2.0 * b[i] + 2.0 * c[i] + d[i]) * (h / 6.0);
+            }
+        }
+        (xn, sn)
+    }
+
+    /// Trip every link whose U_DC is outside its thresholds at time `t_s`.
+    pub fn protect(&self, s: &mut DcState, t_s: f64, events: &mut Vec<DcEvent>) {
+        let u = self.voltages_pu(s);
+        for (l, link) in self.design.dc.iter().enumerate() {
+            let (Some(tripped), Some(&u_dc)) = (s.tripped.get_mut(l), u.get(l)) else {
+                continue;
+            };
+            if *tripped {
+                continue;
+            }
+            let crossed = if u_dc > link.trip_high_pu {
+                Some(("over_voltage", link.trip_high_pu))
+            } else if u_dc < link.trip_low_pu {
+                Some(("under_voltage", link.trip_low_pu))
+            } else {
+                None
+            };
+            if let Some((kind, threshold_pu)) = crossed {
+                *tripped = true;
+                events.push(DcEvent {
+                    t_s,
+                    link: link.id.clone(),
+                    kind,
+                    u_dc_pu: u_dc,
+                    threshold_pu,
+                });
+            }
+        }
+    }
+
+    /// The energy ledger of each link.
+    pub fn energy(&self, s: &DcState) -> Vec<DcEnergy> {
+        self.design
+            .dc
+            .iter()
+            .zip(s.links.iter())
+            .map(|(l, st)| DcEnergy {
+                link: l.id.clone(),
+                stored_change_pu_s: st[0],
+                from_end_pu_s: st[2],
+                to_end_pu_s: st[3],
+                loss_pu_s: st[4],
+            })
+            .collect()
+    }
+}
