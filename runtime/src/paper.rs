@@ -92,8 +92,35 @@ pub fn scenarios() -> Vec<Scenario> {
     s.measurement.loss_probability = 0.2;
     s.measurement.seed = 7;
     v.push(s);
+    // Setting (b) of the DC study: the same runs with the default design, (9) in the QP.
+    let with_balance: Vec<Scenario> = v
+        .iter()
+        .filter(|s| DC_STUDY_RUNS.contains(&s.name.as_str()))
+        .map(|s| {
+            let mut b = s.clone();
+            b.name = format!("{BALANCE_PREFIX}{}", s.name);
+            b.design.dc_power_balance = Some(true);
+            b
+        })
+        .collect();
+    v.extend(with_balance);
     v
 }
+
+/// The runs of the DC study: the paper's closed-loop scenarios and the fault. Each runs
+/// as (a) the paper's controller without (9) (the shipped grid.json) and (b) with (9),
+/// named with [`BALANCE_PREFIX`].
+pub const DC_STUDY_RUNS: [&str; 6] = [
+    "mpc_dmax_1",
+    "mpc_dmax_0.2",
+    "mpc_dmax_0.1",
+    "mpc_delay_20ms",
+    "mpc_delay_100ms",
+    "fault_bus8_100ms",
+];
+
+/// Name prefix of setting (b), the design with the DC power balance (9).
+pub const BALANCE_PREFIX: &str = "dc_balance_";
 
 fn angle_series(trace: &Trace, machines: &[usize], with_ss: bool) -> Vec<Series> {
     let mut out = Vec::new();
@@ -253,6 +280,51 @@ pub fn run(grid_text: &str, out: &Path) -> Result<BTreeMap<String, Metrics>, Run
             &out.join(file),
         )?;
     }
+    for (file, run, title) in [
+        (
+            "fig6c_dc_voltage.png",
+            "mpc_dmax_1",
+            "Fig. 6 companion: DC voltage, δmax = 1 rad, (a) without (9), (b) with (9)",
+        ),
+        (
+            "fig8b_dc_voltage_fault.png",
+            "fault_bus8_100ms",
+            "DC voltage through the bus-8 fault, (a) without (9), (b) with (9)",
+        ),
+    ] {
+        let mut series = Vec::new();
+        for (k, (name, label)) in [
+            (run.to_string(), "(a) paper's controller, no (9)"),
+            (format!("{BALANCE_PREFIX}{run}"), "(b) default, with (9)"),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let t = get(name)?;
+            series.push(Series {
+                label: format!("U_DC {label}"),
+                points: t
+                    .rows
+                    .iter()
+                    .filter_map(|r| r.u_dc_pu.first().map(|u| (r.t_s, *u)))
+                    .collect(),
+                dashed: k == 1,
+                colour: k,
+            });
+        }
+        if let Some(u_ref) = get(run)?.u_dc_ref_pu.first() {
+            series.push(hline("U_DC,ref", get(run)?, *u_ref, 2));
+        }
+        plot::draw(
+            &Chart {
+                title: title.into(),
+                x_label: "time (s)".into(),
+                y_label: "U_DC (pu)".into(),
+                series,
+            },
+            &out.join(file),
+        )?;
+    }
     let mut series = Vec::new();
     for (k, name) in [
         "mpc_dmax_1",
@@ -380,6 +452,63 @@ pub fn summary(all: &BTreeMap<String, Metrics>) -> String {
     }
     if let Some(m) = g("lossy_20pct_delay_100ms") {
         s.push_str(&format!("- **Variant, 20 % lost samples with 100 ms delay**: final ‖x−xss‖ = {:.1e}; statuses {:?}.\n", m.final_state_error, m.status_counts));
+    }
+    s.push_str(&dc_summary(all));
+    s
+}
+
+fn trips(m: &Metrics) -> String {
+    if m.dc_trips.is_empty() {
+        "none".into()
+    } else {
+        m.dc_trips
+            .iter()
+            .map(|e| format!("{} {} at {:.3} s ({:.3} pu)", e.link, e.kind, e.t_s, e.u_dc_pu))
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// The DC study: (a) the paper's controller without (9), (b) the default with (9), on the
+/// plant with the DC circuit.
+fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
+    let mut s = String::new();
+    s.push_str("\n## The DC side: can the link do what the controller commands?\n\n");
+    s.push_str("Every run above has the plant's DC circuit (runtime::dc: the DC voltage as a state with the link's capacitance, the DC-voltage station's PI loop at the to end trimming its active power, over/under-voltage protection). The runs above are setting (a), the paper's controller: the shipped grid.json keeps the paper's `dc_power_balance: false`, so the MPC commands the two ends independently. Setting (b) is the format's default, (9) in the QP (runs prefixed `dc_balance_`).\n\n");
+    s.push_str("| run | setting | peak abs(U_DC − U_ref) pu (% of U_ref) | max abs(P_from + P_to − ss) MW | trips | final ‖x−xss‖ | max abs(θ−θss) rad |\n|---|---|---|---|---|---|---|\n");
+    let mut tripped_a = Vec::new();
+    let mut worst_a: (f64, &str) = (0.0, "");
+    for run in DC_STUDY_RUNS {
+        for (setting, name) in [
+            ("(a) no (9)", run.to_string()),
+            ("(b) with (9)", format!("{BALANCE_PREFIX}{run}")),
+        ] {
+            if let Some(m) = all.get(&name) {
+                s.push_str(&format!(
+                    "| {run} | {setting} | {:.4} ({:.2} %) | {:.2} | {} | {:.2e} | {:.4} |\n",
+                    m.max_dc_voltage_deviation_pu,
+                    100.0 * m.max_dc_voltage_deviation_rel,
+                    m.max_dc_imbalance_mw,
+                    trips(m),
+                    m.final_state_error,
+                    m.max_angle_deviation_rad
+                ));
+                if setting.starts_with("(a)") {
+                    if !m.dc_trips.is_empty() {
+                        tripped_a.push(run);
+                    }
+                    if m.max_dc_voltage_deviation_rel > worst_a.0 {
+                        worst_a = (m.max_dc_voltage_deviation_rel, run);
+                    }
+                }
+            }
+        }
+    }
+    s.push('\n');
+    if tripped_a.is_empty() {
+        s.push_str(&format!("**The paper's controller does not trip the link** in these runs, and keeps U_DC within {:.2} % of U_ref (worst: {}); the protection thresholds are the ones in grid.json. It does so only because the DC-voltage station does not follow the MPC's active-power command at its end: the trim it adds is the imbalance column, which the MPC's prediction does not know about.\n", 100.0 * worst_a.0, worst_a.1));
+    } else {
+        s.push_str(&format!("**The paper's controller trips the link** in {}: the imbalance it commands moves U_DC past the protection threshold.\n", tripped_a.join(", ")));
     }
     s
 }

@@ -141,11 +141,13 @@ fn angle_bound_binds_after_a_speed_kick() {
     // of the δ_max = 1 run (0.06 vs 0.12 rad past 0.1 rad: factor 0.6 allowed), tiny next to
     // the open loop's, and once the kick's energy is spent (t ≥ 1.2 s) the bound holds up to
     // the model mismatch.
+    // The controller's command (the applied current at the DC-voltage station's end also
+    // carries that station's trim, `runtime::dc`).
     let start: Vec<f64> = b01
         .rows
         .iter()
         .take_while(|r| r.t_s < 0.1 - 1e-9)
-        .flat_map(|r| r.u.iter().map(|u| u.abs()))
+        .flat_map(|r| r.command.iter().map(|u| u.abs()))
         .collect();
     let at_box = start.iter().filter(|u| **u > BOX_PU - 1e-9).count();
     let excess_free = mf.max_angle_deviation_rad - 0.1;
@@ -423,6 +425,7 @@ fn control_delay_override_needs_the_online_mpc() {
     let overrides = runtime::scenario::DesignOverrides {
         angle_max_rad: None,
         control_delay_samples: Some(1),
+        dc_power_balance: None,
     };
     let (designed, overridden) = runtime::design_for(GRID, &overrides).expect("design c = 1");
     assert!(overridden);

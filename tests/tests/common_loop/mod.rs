@@ -46,6 +46,7 @@ pub fn design(angle_max_rad: Option<f64>) -> &'static Variant {
         let o = runtime::scenario::DesignOverrides {
             angle_max_rad: overrides,
             control_delay_samples: None,
+            dc_power_balance: None,
         };
         let (designed, overridden) = runtime::design_for(GRID, &o).expect("design");
         if slot == 0 {
