@@ -463,7 +463,12 @@ fn trips(m: &Metrics) -> String {
     } else {
         m.dc_trips
             .iter()
-            .map(|e| format!("{} {} at {:.3} s ({:.3} pu)", e.link, e.kind, e.t_s, e.u_dc_pu))
+            .map(|e| {
+                format!(
+                    "{} {} at {:.3} s ({:.3} pu)",
+                    e.link, e.kind, e.t_s, e.u_dc_pu
+                )
+            })
             .collect::<Vec<_>>()
             .join("; ")
     }
