@@ -138,6 +138,16 @@ impl<'a> DcCircuit<'a> {
             .collect()
     }
 
+    /// The DC-voltage stations' active-power trims ΔP (pu, injected), 0 for a tripped link.
+    pub fn trims_pu(&self, s: &DcState) -> Vec<f64> {
+        self.design
+            .dc
+            .iter()
+            .zip(s.links.iter().zip(s.tripped.iter()))
+            .map(|(l, (st, tripped))| if *tripped { 0.0 } else { trim_pu(l, st) })
+            .collect()
+    }
+
     /// The currents the AC network sees for a command: the DC-voltage stations' trims
     /// added and clipped to the box (35), the saturation (12), tripped links at zero.
     pub fn applied_input(

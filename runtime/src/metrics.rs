@@ -47,6 +47,9 @@ pub struct Metrics {
     /// max over links and samples of |P_from + P_to − (P_from + P_to)_ss|, MW (the
     /// imbalance the AC side sees, at the sample instants).
     pub max_dc_imbalance_mw: f64,
+    /// max over links and samples of the DC-voltage station's trim, MW: the active power
+    /// its end delivers beyond (or short of) the command.
+    pub max_dc_trim_mw: f64,
     /// Protection trips of the DC links (empty if none).
     pub dc_trips: Vec<crate::dc::DcEvent>,
 }
@@ -166,6 +169,12 @@ pub fn metrics(trace: &Trace) -> Metrics {
             .fold(0.0, f64::max),
         max_dc_voltage_deviation_rel: max_dc_rel,
         max_dc_imbalance_mw: max_imbalance,
+        max_dc_trim_mw: trace
+            .rows
+            .iter()
+            .flat_map(|r| r.dc_trim_mw.iter())
+            .map(|p| p.abs())
+            .fold(0.0, f64::max),
         dc_trips: trace.dc_events.clone(),
     }
 }

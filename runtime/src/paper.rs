@@ -480,7 +480,7 @@ fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
     let mut s = String::new();
     s.push_str("\n## The DC side: can the link do what the controller commands?\n\n");
     s.push_str("Every run above has the plant's DC circuit (runtime::dc: the DC voltage as a state with the link's capacitance, the DC-voltage station's PI loop at the to end trimming its active power, over/under-voltage protection). The runs above are setting (a), the paper's controller: the shipped grid.json keeps the paper's `dc_power_balance: false`, so the MPC commands the two ends independently. Setting (b) is the format's default, (9) in the QP (runs prefixed `dc_balance_`).\n\n");
-    s.push_str("| run | setting | peak abs(U_DC − U_ref) pu (% of U_ref) | max abs(P_from + P_to − ss) MW | trips | final ‖x−xss‖ | max abs(θ−θss) rad |\n|---|---|---|---|---|---|---|\n");
+    s.push_str("| run | setting | peak abs(U_DC − U_ref) pu (% of U_ref) | max abs(P_from + P_to − ss) MW | max abs(station trim) MW | trips | final ‖x−xss‖ | max abs(θ−θss) rad |\n|---|---|---|---|---|---|---|---|\n");
     let mut tripped_a = Vec::new();
     let mut worst_a: (f64, &str) = (0.0, "");
     for run in DC_STUDY_RUNS {
@@ -490,10 +490,11 @@ fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
         ] {
             if let Some(m) = all.get(&name) {
                 s.push_str(&format!(
-                    "| {run} | {setting} | {:.4} ({:.2} %) | {:.2} | {} | {:.2e} | {:.4} |\n",
+                    "| {run} | {setting} | {:.4} ({:.2} %) | {:.2} | {:.2} | {} | {:.2e} | {:.4} |\n",
                     m.max_dc_voltage_deviation_pu,
                     100.0 * m.max_dc_voltage_deviation_rel,
                     m.max_dc_imbalance_mw,
+                    m.max_dc_trim_mw,
                     trips(m),
                     m.final_state_error,
                     m.max_angle_deviation_rad
@@ -511,7 +512,7 @@ fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
     }
     s.push('\n');
     if tripped_a.is_empty() {
-        s.push_str(&format!("**The paper's controller does not trip the link** in these runs, and keeps U_DC within {:.2} % of U_ref (worst: {}); the protection thresholds are the ones in grid.json. It does so only because the DC-voltage station does not follow the MPC's active-power command at its end: the trim it adds is the imbalance column, which the MPC's prediction does not know about.\n", 100.0 * worst_a.0, worst_a.1));
+        s.push_str(&format!("**The paper's controller does not trip the link** in these runs, and keeps U_DC within {:.2} % of U_ref (worst: {}); the protection thresholds are the ones in grid.json. It does so only because the DC-voltage station does not follow the MPC's active-power command at its end: it adds the trim of the table, which the MPC's prediction does not know about. With (9) the commanded powers balance to first order and the trim shrinks accordingly.\n", 100.0 * worst_a.0, worst_a.1));
     } else {
         s.push_str(&format!("**The paper's controller trips the link** in {}: the imbalance it commands moves U_DC past the protection threshold.\n", tripped_a.join(", ")));
     }

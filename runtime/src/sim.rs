@@ -37,6 +37,9 @@ pub struct TraceRow {
     pub iterations: u32,
     /// U_DC of each link at t_k, pu (see [`crate::dc`]).
     pub u_dc_pu: Vec<f64>,
+    /// The DC-voltage station's active-power trim of each link at t_k, MW (before the
+    /// clipping to the box).
+    pub dc_trim_mw: Vec<f64>,
 }
 
 /// A simulation result.
@@ -333,6 +336,7 @@ pub fn simulate(
             sample: out.sample,
             iterations: out.iterations,
             u_dc_pu: dc.voltages_pu(&dc_state),
+            dc_trim_mw: dc.trims_pu(&dc_state).iter().map(|p| p * base).collect(),
         });
         for j in 0..substeps {
             let ts = t + j as f64 * h;

@@ -48,10 +48,10 @@ fn run(grid: &Value, s: &Scenario) -> Trace {
         .0
 }
 
-/// The ledger of every link closes: |ΔW + E_from + E_to + E_loss| ≤ 1e-9 · (|ΔW| + |E_from|
-/// + |E_to| + |E_loss|). RK4 preserves this linear invariant up to rounding (measured
-/// ~1e-15 relative), so 1e-9 catches any inconsistency between the stored energy's
-/// derivative and the port powers or losses.
+/// The ledger of every link closes: the residual ΔW + E_from + E_to + E_loss is at most
+/// 1e-9 of the energy moved, abs(ΔW) + abs(E_from) + abs(E_to) + abs(E_loss). RK4 preserves
+/// this linear invariant up to rounding (measured ~1e-15 relative), so 1e-9 catches any
+/// inconsistency between the stored energy's derivative and the port powers or losses.
 const LEDGER_CLOSURE_REL: f64 = 1e-9;
 
 fn assert_ledger_closes(t: &Trace) -> f64 {
@@ -371,8 +371,10 @@ fn two_links() -> Value {
     second["dc_voltage_control"] = json!("from");
     g["hvdc"].as_array_mut().expect("array").push(second);
     let op = &mut g["operating_point"];
-    op["i_re_pu"] = json!([2.4017, -1.7471, -0.5, 0.5]);
-    op["i_im_pu"] = json!([-0.2561, 1.5707, 0.0, 0.0]);
+    for (key, extra) in [("i_re_pu", [-0.5, 0.5]), ("i_im_pu", [0.0, 0.0])] {
+        let list = op[key].as_array_mut().expect("currents");
+        list.extend(extra.iter().map(|v| json!(v)));
+    }
     g["controller"]["constraints"]["dc_power_balance"] = json!(true);
     g["controller"]["solver"]["region_samples"] = json!(40);
     g
