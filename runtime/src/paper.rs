@@ -107,15 +107,19 @@ pub fn scenarios() -> Vec<Scenario> {
     v
 }
 
-/// The runs of the DC study: the paper's closed-loop scenarios and the fault. Each runs
+/// The runs of the DC study: the paper's closed-loop scenarios, the speed-kick variants
+/// (where the bounds bind) and the fault. Each runs
 /// as (a) the paper's controller without (9) (the shipped grid.json) and (b) with (9),
 /// named with [`BALANCE_PREFIX`].
-pub const DC_STUDY_RUNS: [&str; 6] = [
+pub const DC_STUDY_RUNS: [&str; 9] = [
     "mpc_dmax_1",
     "mpc_dmax_0.2",
     "mpc_dmax_0.1",
     "mpc_delay_20ms",
     "mpc_delay_100ms",
+    "kick_mpc_dmax_1",
+    "kick_mpc_dmax_0.2",
+    "kick_mpc_dmax_0.1",
     "fault_bus8_100ms",
 ];
 
@@ -503,7 +507,7 @@ fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
                     if !m.dc_trips.is_empty() {
                         tripped_a.push(run);
                     }
-                    if m.max_dc_voltage_deviation_rel > worst_a.0 {
+                    if m.dc_trips.is_empty() && m.max_dc_voltage_deviation_rel > worst_a.0 {
                         worst_a = (m.max_dc_voltage_deviation_rel, run);
                     }
                 }
@@ -514,7 +518,22 @@ fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
     if tripped_a.is_empty() {
         s.push_str(&format!("**The paper's controller does not trip the link** in these runs, and keeps U_DC within {:.2} % of U_ref (worst: {}); the protection thresholds are the ones in grid.json. It does so only because the DC-voltage station does not follow the MPC's active-power command at its end: it adds the trim of the table, which the MPC's prediction does not know about. With (9) the commanded powers balance to first order and the trim shrinks accordingly.\n", 100.0 * worst_a.0, worst_a.1));
     } else {
-        s.push_str(&format!("**The paper's controller trips the link** in {}: the imbalance it commands moves U_DC past the protection threshold.\n", tripped_a.join(", ")));
+        let detail: Vec<String> = tripped_a
+            .iter()
+            .filter_map(|run| {
+                let a = all.get(*run)?;
+                let b = all.get(&format!("{BALANCE_PREFIX}{run}"));
+                Some(format!(
+                    "{run} ({}; afterwards max abs(θ−θss) {:.3} rad; with (9): trips {}, max abs(θ−θss) {})",
+                    trips(a),
+                    a.max_angle_deviation_rad,
+                    b.map(trips).unwrap_or_else(|| "not run".into()),
+                    b.map(|m| format!("{:.3} rad", m.max_angle_deviation_rad))
+                        .unwrap_or_else(|| "-".into())
+                ))
+            })
+            .collect();
+        s.push_str(&format!("**The paper's controller trips the link** in {}: the imbalance it commands moves U_DC past the protection threshold (U_DC swings by up to 20 % before the trip; the station's current reaches the box (35) at times, where its trim is clipped), and the grid then runs without the link. In every other run it keeps U_DC within {:.2} % of U_ref (worst: {}), but only because the DC-voltage station does not follow the MPC's active-power command at its end (the trim of the table, which the MPC's prediction does not know about).\n", detail.join("; "), 100.0 * worst_a.0, worst_a.1));
     }
     s
 }

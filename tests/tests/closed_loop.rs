@@ -135,14 +135,33 @@ fn angle_bound_binds_after_a_speed_kick() {
     assert!(m02.angle_bound_violation_rad < ANGLE_BOUND_TOL);
     assert!(m02.max_angle_deviation_rad < mf.max_angle_deviation_rad);
     // δ_max = 0.1 rad cannot be held from θ₁ = 0.1 rad, θ̇₁ = +1 rad/s: the start is already
-    // on the bound and moving out, and the controller is at the box from the first sample
-    // on (all four components at ±2.9 pu for the first 0.1 s), so the first swings overshoot
-    // whatever it does. It still does what the bound asks: the overshoot is well below that
-    // of the δ_max = 1 run (0.06 vs 0.12 rad past 0.1 rad: factor 0.6 allowed), tiny next to
-    // the open loop's, and once the kick's energy is spent (t ≥ 1.2 s) the bound holds up to
-    // the model mismatch.
-    // The controller's command (the applied current at the DC-voltage station's end also
-    // carries that station's trim, `runtime::dc`).
+    // on the bound and moving out. The paper's controller (no (9)) drives all four current
+    // components to the box and commands more imbalance than the DC-voltage station can
+    // take up there (its trim is clipped to the box): U_DC falls below the under-voltage
+    // threshold, the link trips, and without it the grid loses synchronism. This is the
+    // DC study's finding (`runtime paper`, summary.md), kept here as a regression check.
+    let excess_free = mf.max_angle_deviation_rad - 0.1;
+    let excess_open = mo.max_angle_deviation_rad - 0.1;
+    eprintln!(
+        "δ_max = 0.1 from the kick, paper's controller: trips {:?}, max |θ−θss| {:.3} rad",
+        m01.dc_trips, m01.max_angle_deviation_rad
+    );
+    assert_eq!(m01.dc_trips.len(), 1, "{:?}", m01.dc_trips);
+    assert_eq!(m01.dc_trips[0].kind, "under_voltage");
+    assert!(m01.max_angle_deviation_rad > 1.0);
+    // With (9) (the default design) the link stays in and the controller does what the
+    // bound asks: the overshoot is well below that of the δ_max = 1 run (0.06 vs 0.12 rad
+    // past 0.1 rad: factor 0.6 allowed), tiny next to the open loop's, and once the kick's
+    // energy is spent (t ≥ 1.2 s) the bound holds up to the model mismatch.
+    let with_balance = |name: &str| {
+        let mut s = paper(name);
+        s.design.dc_power_balance = Some(true);
+        let (t, m) = runtime::run_scenario(GRID, &s).expect("run with (9)");
+        check_box(&t);
+        show(&t, &m);
+        (t, m)
+    };
+    let (b01, m01) = with_balance("kick_mpc_dmax_0.1");
     let start: Vec<f64> = b01
         .rows
         .iter()
@@ -150,18 +169,18 @@ fn angle_bound_binds_after_a_speed_kick() {
         .flat_map(|r| r.command.iter().map(|u| u.abs()))
         .collect();
     let at_box = start.iter().filter(|u| **u > BOX_PU - 1e-9).count();
-    let excess_free = mf.max_angle_deviation_rad - 0.1;
-    let excess_open = mo.max_angle_deviation_rad - 0.1;
     let k_late = b01.rows.iter().position(|r| r.t_s >= 1.2).expect("1.2 s");
     let late = max_angle_deviation(&b01, k_late) - 0.1;
     eprintln!(
-        "δ_max = 0.1 from the kick: violation {:.4} rad (δ_max = 1 run: {excess_free:.4} past \
-         0.1 rad, open loop {excess_open:.3}); {at_box}/{} input components at the box in the \
-         first 0.1 s; after 1.2 s: {late:.4} rad past the bound",
+        "δ_max = 0.1 from the kick, with (9): violation {:.4} rad (δ_max = 1 run: {excess_free:.4} past \
+         0.1 rad, open loop {excess_open:.3}); {at_box}/{} command components at the box in the \
+         first 0.1 s; after 1.2 s: {late:.4} rad past the bound; trips {:?}",
         m01.angle_bound_violation_rad,
-        start.len()
+        start.len(),
+        m01.dc_trips
     );
-    assert_eq!(at_box, start.len(), "the controller is not at its limit");
+    assert!(m01.dc_trips.is_empty());
+    assert!(at_box > 0, "the controller is not at its limit");
     assert!(m01.angle_bound_violation_rad < 0.6 * excess_free);
     assert!(m01.angle_bound_violation_rad < 0.05 * excess_open);
     assert!(m01.max_angle_deviation_rad < m02.max_angle_deviation_rad);
