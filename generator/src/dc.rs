@@ -164,8 +164,9 @@ pub fn balance_rows(grid: &Grid, op: &OperatingPoint) -> (DMatrix<f64>, DMatrix<
 /// the angle bound is off; at most 2¹⁰ sign patterns, the first machines varied), and the
 /// link's four current components at ±the box limit around zero (the input box (35); the
 /// AC limit I_AC,max/√2 when the box is off). This is the nonlinear imbalance an input that
-/// satisfies the linearised (9) exactly still leaves there.
-pub fn edge_imbalance_pu(grid: &Grid, op: &OperatingPoint) -> Vec<f64> {
+/// satisfies the linearised (9) exactly still leaves there. Returned per link as (the
+/// angle corners with the currents at u_ss, the angle and current corners together).
+pub fn edge_imbalance_pu(grid: &Grid, op: &OperatingPoint) -> Vec<(f64, f64)> {
     let (ex, eu) = balance_rows(grid, op);
     let nx = op.x_ss.len();
     let nu = op.u_ss.len();
@@ -183,12 +184,16 @@ pub fn edge_imbalance_pu(grid: &Grid, op: &OperatingPoint) -> Vec<f64> {
         let ss = sf.re + st.re;
         let comps = [2 * l, 2 * l + 1, nh + 2 * l, nh + 2 * l + 1];
         let mut worst = 0.0f64;
+        let mut worst_angles = 0.0f64;
         for a in 0..(1usize << varied) {
             let mut x = op.x_ss.clone();
             for i in 0..varied {
                 x[i] += if a >> i & 1 == 1 { delta } else { -delta };
             }
             let dx = &x - &op.x_ss;
+            let [pf, pt] = link_powers(&op.plant, &x, &op.u_ss, l);
+            let linear = (ex.row(l) * &dx)[0];
+            worst_angles = worst_angles.max((pf.re + pt.re - ss - linear).abs());
             for b in 0..16usize {
                 let mut u = op.u_ss.clone();
                 for (k, &m) in comps.iter().enumerate() {
@@ -201,7 +206,7 @@ pub fn edge_imbalance_pu(grid: &Grid, op: &OperatingPoint) -> Vec<f64> {
                 worst = worst.max(r);
             }
         }
-        out.push(worst);
+        out.push((worst_angles, worst.max(worst_angles)));
     }
     out
 }

@@ -314,6 +314,8 @@ pub struct DcLinkReport {
     /// Largest |P_from + P_to − (P_from + P_to)_ss − linearised| over the corners of the
     /// design region (`generator::dc::edge_imbalance_pu`), MW.
     pub edge_imbalance_mw: f64,
+    /// The same over the angle corners alone, currents at u_ss, MW.
+    pub edge_imbalance_angles_mw: f64,
 }
 
 /// One soft family's penalty.
@@ -408,7 +410,8 @@ pub fn design_report(d: &crate::design::Design) -> DesignReport {
                     trip_pu: (l.trip_low_pu, l.trip_high_pu),
                     bandwidth_rad_s: l.bandwidth_rad_s,
                     control_end: l.control_end,
-                    edge_imbalance_mw: e * base,
+                    edge_imbalance_mw: e.1 * base,
+                    edge_imbalance_angles_mw: e.0 * base,
                 })
                 .collect()
         },
@@ -463,7 +466,7 @@ impl DesignReport {
         ));
         for l in &self.dc_links {
             s.push_str(&format!(
-                "  DC link {}: C = {:.4} pu ({:.2} MJ at U_ref), losses {:.3} MW at the operating point ({:.3} MW no-load), trips below {:.4} / above {:.4} pu, DC-voltage loop {} rad/s at converter end {}; (9) linearised leaves up to {:.2} MW of imbalance at the design region's corners\n",
+                "  DC link {}: C = {:.4} pu ({:.2} MJ at U_ref), losses {:.3} MW at the operating point ({:.3} MW no-load), trips below {:.4} / above {:.4} pu, DC-voltage loop {} rad/s at converter end {}; (9) linearised leaves up to {:.2} MW of imbalance at the design region's corners (angles at ±δmax and the link's currents at ± the box; {:.2} MW with the currents at u_ss)\n",
                 l.id,
                 l.c_pu,
                 l.energy_ref_mj,
@@ -473,7 +476,8 @@ impl DesignReport {
                 l.trip_pu.1,
                 l.bandwidth_rad_s,
                 l.control_end,
-                l.edge_imbalance_mw
+                l.edge_imbalance_mw,
+                l.edge_imbalance_angles_mw
             ));
             if l.loss_no_load_mw < 0.0 {
                 s.push_str(&format!(

@@ -37,6 +37,9 @@ use crate::sim::saturate_dc;
 /// trips long before: the default under-voltage threshold is 0.8).
 const MIN_VOLTAGE_FRACTION: f64 = 1e-3;
 
+/// Largest 2·ω_b·h accepted (see [`DcCircuit::check_step`]).
+pub const MAX_BANDWIDTH_STEP: f64 = 0.5;
+
 /// Per-link DC states: ΔW (pu·s), ∫ΔW dt (pu·s²), and the energies since t = 0 (pu·s)
 /// injected into the AC network by the from end and the to end, and lost.
 pub type LinkState = [f64; 5];
@@ -117,6 +120,20 @@ impl<'a> DcCircuit<'a> {
     /// The links.
     pub fn links(&self) -> &[DcLink] {
         &self.design.dc
+    }
+
+    /// Check that the plant step resolves every DC-voltage loop: 2·ω_b·h ≤
+    /// [`MAX_BANDWIDTH_STEP`] (RK4 is accurate well inside its stability limit |λh| < 2.78).
+    pub fn check_step(&self, h_s: f64) -> Result<(), String> {
+        for l in &self.design.dc {
+            if 2.0 * l.bandwidth_rad_s * h_s > MAX_BANDWIDTH_STEP {
+                return Err(format!(
+                    "link {}: dc_voltage_bandwidth_rad_s = {} is too fast for plant_step_s = {h_s} (2·ω_b·h must be at most {MAX_BANDWIDTH_STEP}); use a smaller plant step",
+                    l.id, l.bandwidth_rad_s
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Every link at U_ref, integrator and ledger at zero, not tripped.

@@ -81,6 +81,13 @@ fn run(args: &[String]) -> Result<()> {
                 m.status_counts
             );
             println!(
+                "DC: max |U_DC − U_ref| {:.4} pu ({:.2} %), max station trim {:.1} MW, trips {:?}",
+                m.max_dc_voltage_deviation_pu,
+                100.0 * m.max_dc_voltage_deviation_rel,
+                m.max_dc_trim_mw,
+                m.dc_trips
+            );
+            println!(
                 "wrote {}/trace.csv and {}/metrics.json",
                 a.out.display(),
                 a.out.display()

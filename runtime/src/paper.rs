@@ -483,7 +483,7 @@ fn trips(m: &Metrics) -> String {
 fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
     let mut s = String::new();
     s.push_str("\n## The DC side: can the link do what the controller commands?\n\n");
-    s.push_str("Every run above has the plant's DC circuit (runtime::dc: the DC voltage as a state with the link's capacitance, the DC-voltage station's PI loop at the to end trimming its active power, over/under-voltage protection). The runs above are setting (a), the paper's controller: the shipped grid.json keeps the paper's `dc_power_balance: false`, so the MPC commands the two ends independently. Setting (b) is the format's default, (9) in the QP (runs prefixed `dc_balance_`).\n\n");
+    s.push_str("Every run above has the plant's DC circuit (runtime::dc: the DC voltage as a state with the link's capacitance, the DC-voltage station's PI loop at the to end trimming its active power, over/under-voltage protection). The runs above are setting (a), the paper's controller: the shipped grid.json keeps the paper's `dc_power_balance: false`, so the MPC commands the two ends independently. Setting (b) is the format's default, (9) in the QP (runs prefixed `dc_balance_`). U_DC of both settings: fig6c_dc_voltage.png (the paper's run, next to Fig. 6) and fig8b_dc_voltage_fault.png.\n\n");
     s.push_str("| run | setting | peak abs(U_DC − U_ref) pu (% of U_ref) | max abs(P_from + P_to − ss) MW | max abs(station trim) MW | trips | final ‖x−xss‖ | max abs(θ−θss) rad |\n|---|---|---|---|---|---|---|---|\n");
     let mut tripped_a = Vec::new();
     let mut worst_a: (f64, &str) = (0.0, "");

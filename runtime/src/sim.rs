@@ -276,6 +276,7 @@ pub fn simulate(
     let c = design.discrete.control_delay_samples;
     let mut plant = Plant::new(design, &scenario.faults);
     let dc = crate::dc::DcCircuit::new(design);
+    dc.check_step(h).map_err(RuntimeError::Scenario)?;
     let mut dc_state = dc.initial();
     let u_dc_ref: Vec<f64> = dc.links().iter().map(|l| l.u_ref_pu).collect();
     let mut dc_peak = vec![0.0f64; u_dc_ref.len()];

@@ -13,6 +13,7 @@
 //! * **Bad DC data** (non-positive capacitance or voltage, thresholds in the wrong order,
 //!   capacitance given twice or half) is rejected with the element and field named; the µF
 //!   form and the time-constant form of the same capacitance give the same C.
+//! * **A DC-voltage loop too fast for the plant step** is refused with the link and field named.
 //! * **Two links.** With a second link 6–10 on the shipped grid, (9) has one row per link
 //!   and stage; each row is link l's own P_from + P_to to second order (halving); in closed
 //!   loop (online MPC) each link's row holds at every sample and each ledger closes.
@@ -469,4 +470,23 @@ fn two_links_each_have_their_own_balance() {
             .fold(0.0, f64::max)
     );
     assert!(worst.iter().all(|w| *w < 1e-6), "{worst:?}");
+}
+
+#[test]
+fn a_dc_voltage_loop_too_fast_for_the_plant_step_is_refused() {
+    let mut g = shipped();
+    g["hvdc"][0]["dc_voltage_bandwidth_rad_s"] = json!(300.0);
+    let mut s = paper("mpc_dmax_1");
+    s.duration_s = 0.1;
+    let e = runtime::run_scenario(&g.to_string(), &s)
+        .err()
+        .expect("300 rad/s at 1 ms must be refused")
+        .to_string();
+    assert!(
+        e.contains("HVDC1") && e.contains("dc_voltage_bandwidth_rad_s = 300"),
+        "{e}"
+    );
+    // A finer plant step resolves it.
+    s.plant_step_s = 0.0005;
+    assert!(run(&g, &s).dc_events.is_empty());
 }
