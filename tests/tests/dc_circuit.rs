@@ -479,8 +479,7 @@ fn a_dc_voltage_loop_too_fast_for_the_plant_step_is_refused() {
     let mut s = paper("mpc_dmax_1");
     s.duration_s = 0.1;
     let e = runtime::run_scenario(&g.to_string(), &s)
-        .err()
-        .expect("300 rad/s at 1 ms must be refused")
+        .expect_err("300 rad/s at 1 ms must be refused")
         .to_string();
     assert!(
         e.contains("HVDC1") && e.contains("dc_voltage_bandwidth_rad_s = 300"),
