@@ -160,6 +160,7 @@ fn hline(label: &str, trace: &Trace, y: f64, colour: usize) -> Series {
 
 /// Run the study and write figures, `metrics.json` and `summary.md` into `out`.
 pub fn run(grid_text: &str, out: &Path) -> Result<BTreeMap<String, Metrics>, RuntimeError> {
+    let grid = generator::grid::Grid::from_json(grid_text)?;
     std::fs::create_dir_all(out)?;
     let mut traces: BTreeMap<String, Trace> = BTreeMap::new();
     let mut all: BTreeMap<String, Metrics> = BTreeMap::new();
@@ -284,16 +285,24 @@ pub fn run(grid_text: &str, out: &Path) -> Result<BTreeMap<String, Metrics>, Run
             &out.join(file),
         )?;
     }
-    for (file, run, title) in [
+    for (file, run, title, thresholds) in [
         (
             "fig6c_dc_voltage.png",
             "mpc_dmax_1",
             "Fig. 6 companion: DC voltage, δmax = 1 rad, (a) without (9), (b) with (9)",
+            false,
+        ),
+        (
+            "fig6d_dc_voltage_kick.png",
+            "kick_mpc_dmax_0.1",
+            "DC voltage, speed kick, δmax = 0.1 rad, (a) without (9), (b) with (9)",
+            true,
         ),
         (
             "fig8b_dc_voltage_fault.png",
             "fault_bus8_100ms",
             "DC voltage through the bus-8 fault, (a) without (9), (b) with (9)",
+            false,
         ),
     ] {
         let mut series = Vec::new();
@@ -318,6 +327,10 @@ pub fn run(grid_text: &str, out: &Path) -> Result<BTreeMap<String, Metrics>, Run
         }
         if let Some(u_ref) = get(run)?.u_dc_ref_pu.first() {
             series.push(hline("U_DC,ref", get(run)?, *u_ref, 2));
+        }
+        if thresholds && let Some(link) = grid.hvdc.first() {
+            series.push(hline("trip thresholds", get(run)?, link.trip_low_pu(), 3));
+            series.push(hline("", get(run)?, link.trip_high_pu(), 3));
         }
         plot::draw(
             &Chart {
@@ -483,7 +496,7 @@ fn trips(m: &Metrics) -> String {
 fn dc_summary(all: &BTreeMap<String, Metrics>) -> String {
     let mut s = String::new();
     s.push_str("\n## The DC side: can the link do what the controller commands?\n\n");
-    s.push_str("Every run above has the plant's DC circuit (runtime::dc: the DC voltage as a state with the link's capacitance, the DC-voltage station's PI loop at the to end trimming its active power, over/under-voltage protection). The runs above are setting (a), the paper's controller: the shipped grid.json keeps the paper's `dc_power_balance: false`, so the MPC commands the two ends independently. Setting (b) is the format's default, (9) in the QP (runs prefixed `dc_balance_`). U_DC of both settings: fig6c_dc_voltage.png (the paper's run, next to Fig. 6) and fig8b_dc_voltage_fault.png.\n\n");
+    s.push_str("Every run above has the plant's DC circuit (runtime::dc: the DC voltage as a state with the link's capacitance, the DC-voltage station's PI loop at the to end trimming its active power, over/under-voltage protection). The runs above are setting (a), the paper's controller: the shipped grid.json keeps the paper's `dc_power_balance: false`, so the MPC commands the two ends independently. Setting (b) is the format's default, (9) in the QP (runs prefixed `dc_balance_`). U_DC of both settings: fig6c_dc_voltage.png (the paper's run, next to Fig. 6), fig6d_dc_voltage_kick.png (the kick with δmax = 0.1 rad, with the trip thresholds) and fig8b_dc_voltage_fault.png.\n\n");
     s.push_str("| run | setting | peak abs(U_DC − U_ref) pu (% of U_ref) | max abs(P_from + P_to − ss) MW | max abs(station trim) MW | trips | final ‖x−xss‖ | max abs(θ−θss) rad |\n|---|---|---|---|---|---|---|---|\n");
     let mut tripped_a = Vec::new();
     let mut worst_a: (f64, &str) = (0.0, "");
