@@ -70,7 +70,7 @@ pub fn sample_name(s: SampleStatus) -> &'static str {
 pub const NC_WITH_BALANCE: usize = shipped::NC + shipped::N_HORIZON * (shipped::NH / 2);
 
 /// `generated::mpc::step` on constants of one size.
-struct Sized<const NZ: usize, const NC: usize, const NP: usize> {
+struct SizedMpc<const NZ: usize, const NC: usize, const NP: usize> {
     data: &'static ControllerData<
         'static,
         f64,
@@ -94,7 +94,7 @@ trait SizedStep {
     ) -> mpc::Output<f64, { shipped::NU }>;
 }
 
-impl<const NZ: usize, const NC: usize, const NP: usize> SizedStep for Sized<NZ, NC, NP> {
+impl<const NZ: usize, const NC: usize, const NP: usize> SizedStep for SizedMpc<NZ, NC, NP> {
     fn step(
         &mut self,
         x: &[f64; shipped::NX],
@@ -115,7 +115,7 @@ impl GeneratedMpc {
     /// The checked-in controller generated from the shipped grid.json.
     pub fn shipped(ignore_delay: bool) -> Self {
         GeneratedMpc {
-            inner: Box::new(Sized {
+            inner: Box::new(SizedMpc {
                 data: &shipped::DATA,
                 controller: Box::new(Controller::new()),
             }),
@@ -129,7 +129,7 @@ impl GeneratedMpc {
         let inner: Box<dyn SizedStep> = if designed.design.qp.nc() == NC_WITH_BALANCE
             && NC_WITH_BALANCE != shipped::NC
         {
-            Box::new(Sized {
+            Box::new(SizedMpc {
                 data: crate::data::build::<f64, { shipped::NZ }, NC_WITH_BALANCE, { shipped::NP }>(
                     designed,
                     generator::grid::Scalar::F64,
@@ -138,7 +138,7 @@ impl GeneratedMpc {
                 controller: Box::new(Controller::new()),
             })
         } else {
-            Box::new(Sized {
+            Box::new(SizedMpc {
                 data: leak_data(designed)?,
                 controller: Box::new(Controller::new()),
             })
