@@ -197,7 +197,7 @@ pub struct HvdcLink {
     pub to_bus: u32,
     /// I_AC,max, pu on the system base: converter AC current limit (10).
     pub i_ac_max_pu: f64,
-    /// U_DC, pu: DC voltage, the bound on |V_h + Z I_h| (11).
+    /// U_DC, pu: DC voltage, the set-point of the DC circuit and the bound on |V_h + Z I_h| (11).
     pub u_dc_pu: f64,
     /// I_DC,max, pu: DC current limit (12), enforced by the plant as a saturation.
     pub i_dc_max_pu: f64,
