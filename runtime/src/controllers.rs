@@ -66,19 +66,39 @@ pub fn sample_name(s: SampleStatus) -> &'static str {
     }
 }
 
+/// NC of a design of the shipped grid with (9) on: one equality row per link and stage
+/// on top of the shipped rows (the shipped grid.json has (9) off).
+pub const NC_WITH_BALANCE: usize = shipped::NC + shipped::N_HORIZON * (shipped::NH / 2);
+
+/// `generated::mpc::step` on constants of one size.
+struct SizedMpc<const NZ: usize, const NC: usize, const NP: usize> {
+    data: &'static ControllerData<
+        'static,
+        f64,
+        { shipped::NX },
+        { shipped::NU },
+        NZ,
+        NC,
+        NP,
+        { shipped::NS },
+    >,
+    controller: Box<Controller<f64, { shipped::NX }, { shipped::NU }, NZ, NC, NP>>,
+}
+
+/// One step of a sized controller.
+trait SizedStep {
+    fn step(&mut self, m: &Measurement, ignore_delay: bool) -> StepOut;
+}
+
+impl<const NZ: usize, const NC: usize, const NP: usize> SizedStep for SizedMpc<NZ, NC, NP> {
+    fn step(&mut self, m: &Measurement, ignore_delay: bool) -> StepOut {
+        generated_step(self.data, &mut self.controller, m, ignore_delay)
+    }
+}
+
 /// The generated MPC: `generated::mpc::step` on generated constants.
 pub struct GeneratedMpc {
-    data: &'static Data,
-    controller: Box<
-        Controller<
-            f64,
-            { shipped::NX },
-            { shipped::NU },
-            { shipped::NZ },
-            { shipped::NC },
-            { shipped::NP },
-        >,
-    >,
+    inner: Box<dyn SizedStep>,
     ignore_delay: bool,
 }
 
@@ -86,17 +106,36 @@ impl GeneratedMpc {
     /// The checked-in controller generated from the shipped grid.json.
     pub fn shipped(ignore_delay: bool) -> Self {
         GeneratedMpc {
-            data: &shipped::DATA,
-            controller: Box::new(Controller::new()),
+            inner: Box::new(SizedMpc {
+                data: &shipped::DATA,
+                controller: Box::new(Controller::new()),
+            }),
             ignore_delay,
         }
     }
-    /// The same generated code on constants of another design of the same dimensions
-    /// (e.g. another δ_max), produced in-process by the generator's pipeline.
+    /// The same generated code on constants of another design produced in-process by the
+    /// generator's pipeline: of the shipped dimensions (e.g. another δ_max), or with the
+    /// DC power balance (9) added ([`NC_WITH_BALANCE`] rows).
     pub fn from_design(designed: &Designed, ignore_delay: bool) -> Result<Self, RuntimeError> {
+        let inner: Box<dyn SizedStep> = if designed.design.qp.nc() == NC_WITH_BALANCE
+            && NC_WITH_BALANCE != shipped::NC
+        {
+            Box::new(SizedMpc {
+                data: crate::data::build::<f64, { shipped::NZ }, NC_WITH_BALANCE, { shipped::NP }>(
+                    designed,
+                    generator::grid::Scalar::F64,
+                )
+                .map_err(RuntimeError::Dimensions)?,
+                controller: Box::new(Controller::new()),
+            })
+        } else {
+            Box::new(SizedMpc {
+                data: leak_data(designed)?,
+                controller: Box::new(Controller::new()),
+            })
+        };
         Ok(GeneratedMpc {
-            data: leak_data(designed)?,
-            controller: Box::new(Controller::new()),
+            inner,
             ignore_delay,
         })
     }
@@ -104,7 +143,7 @@ impl GeneratedMpc {
 
 impl LoopController for GeneratedMpc {
     fn step(&mut self, m: &Measurement) -> StepOut {
-        generated_step(self.data, &mut self.controller, m, self.ignore_delay)
+        self.inner.step(m, self.ignore_delay)
     }
 }
 

@@ -30,6 +30,8 @@ fn row(t_s: f64, x: Vec<f64>) -> TraceRow {
         status: "open_loop",
         sample: "ignored",
         iterations: 0,
+        u_dc_pu: vec![],
+        dc_trim_mw: vec![],
     }
 }
 
@@ -47,6 +49,11 @@ fn trace(x_ss: &[f64], n: usize, f: impl Fn(f64) -> Vec<f64>) -> Trace {
         angle_max_rad: None,
         current_box_pu: None,
         loop_time_s: 0.0,
+        u_dc_ref_pu: vec![],
+        dc_balance_ss_mw: vec![],
+        dc_peak_deviation_pu: vec![],
+        dc_events: vec![],
+        dc_energy: vec![],
     }
 }
 
