@@ -105,7 +105,7 @@ pub enum LinalgError {
         value: f64,
     },
     /// An eigenvalue computation did not converge.
-    #[error("eigenvalue computation for {what} did not converge")]
+    #[error("eigenvalue computation for {what} did not converge within its iteration limit")]
     EigenNoConvergence {
         /// Which matrix.
         what: &'static str,
@@ -187,6 +187,18 @@ const DARE_STABILITY_MARGIN: f64 = 1e-10;
 const UNIT_CIRCLE_TOL: f64 = 1e-6;
 /// Relative singular-value threshold of the PBH rank tests.
 const PBH_TOL: f64 = 1e-7;
+/// Iteration budget of the QR-type iterations (Schur, symmetric eigen, SVD) per unit of
+/// the matrix dimension. nalgebra reads a budget of 0 as "iterate forever"; convergence
+/// normally takes 2–3 sweeps per eigenvalue, so 100·n (at least [`EIGEN_MIN_ITER`]) only
+/// ends iterations that would not converge (non-finite or absurdly scaled entries).
+pub const EIGEN_ITER_PER_DIM: usize = 100;
+/// Smallest iteration budget of the QR-type iterations.
+pub const EIGEN_MIN_ITER: usize = 1000;
+
+/// The iteration budget of a QR-type iteration on an n × n (or n × m, n the larger) matrix.
+pub fn eigen_iteration_limit(n: usize) -> usize {
+    EIGEN_MIN_ITER.max(EIGEN_ITER_PER_DIM.saturating_mul(n))
+}
 
 fn check_finite(m: &DMatrix<f64>, what: &'static str) -> Result<(), LinalgError> {
     if m.iter().all(|v| v.is_finite()) {
@@ -249,16 +261,27 @@ fn symmetric_eigenvalues(
     m: &DMatrix<f64>,
     what: &'static str,
 ) -> Result<nalgebra::DVector<f64>, LinalgError> {
-    SymmetricEigen::try_new(symmetric_part(m), f64::EPSILON, 0)
+    check_finite(m, what)?;
+    let limit = eigen_iteration_limit(m.nrows());
+    SymmetricEigen::try_new(symmetric_part(m), f64::EPSILON, limit)
         .map(|e| e.eigenvalues)
         .ok_or(LinalgError::EigenNoConvergence { what })
 }
 
-fn complex_eigenvalues(
+/// Eigenvalues of a square real matrix, by the real Schur form with a bounded iteration.
+///
+/// `m`: n × n. Returns the n complex eigenvalues (conjugate pairs adjacent).
+///
+/// Errors: `m` not square or not finite, or the QR iteration not converging within
+/// [`eigen_iteration_limit`]`(n)` sweeps ([`LinalgError::EigenNoConvergence`]).
+pub fn complex_eigenvalues(
     m: &DMatrix<f64>,
     what: &'static str,
 ) -> Result<Vec<Complex<f64>>, LinalgError> {
-    nalgebra::Schur::try_new(m.clone(), f64::EPSILON, 0)
+    check_square(m, what)?;
+    check_finite(m, what)?;
+    let limit = eigen_iteration_limit(m.nrows());
+    nalgebra::Schur::try_new(m.clone(), f64::EPSILON, limit)
         .map(|s| s.complex_eigenvalues().iter().copied().collect())
         .ok_or(LinalgError::EigenNoConvergence { what })
 }
@@ -527,16 +550,23 @@ fn riccati_residual(
     Ok((res.norm() / scale, k))
 }
 
-/// Smallest singular value of a complex matrix, or NaN if the SVD does not converge.
-fn min_singular_value(m: DMatrix<Complex<f64>>) -> f64 {
-    nalgebra::SVD::try_new(m, false, false, f64::EPSILON, 0)
+/// Smallest singular value of a complex matrix.
+///
+/// Errors: non-finite entries, or the SVD not converging within
+/// [`eigen_iteration_limit`] of the larger dimension.
+fn min_singular_value(m: DMatrix<Complex<f64>>, what: &'static str) -> Result<f64, LinalgError> {
+    if !m.iter().all(|v| v.re.is_finite() && v.im.is_finite()) {
+        return Err(LinalgError::NotFinite { what });
+    }
+    let limit = eigen_iteration_limit(m.nrows().max(m.ncols()));
+    nalgebra::SVD::try_new(m, false, false, f64::EPSILON, limit)
         .map(|s| {
             s.singular_values
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min)
         })
-        .unwrap_or(f64::NAN)
+        .ok_or(LinalgError::EigenNoConvergence { what })
 }
 
 /// Structural conditions for a stabilising DARE solution, checked by PBH rank tests on
@@ -568,7 +598,7 @@ fn structural_check(
         let mut ctrl = DMatrix::<Complex<f64>>::zeros(n, n + m);
         ctrl.view_mut((0, 0), (n, n)).copy_from(&shifted);
         ctrl.view_mut((0, n), (n, m)).copy_from(&b.map(to_c));
-        let sigma = min_singular_value(ctrl);
+        let sigma = min_singular_value(ctrl, "PBH controllability matrix [A − λI, B]")?;
         if sigma <= PBH_TOL * scale_b {
             return Ok(Some(LinalgError::NotStabilisable {
                 re: lambda.re,
@@ -590,7 +620,7 @@ fn structural_check(
         }
         obs.view_mut((0, 0), (n, n)).copy_from(&shifted);
         obs.view_mut((n, 0), (n, n)).copy_from(&q.map(to_c));
-        let sigma = min_singular_value(obs);
+        let sigma = min_singular_value(obs, "PBH observability matrix [A − λI; Q]")?;
         if sigma <= PBH_TOL * scale_q {
             return Ok(Some(LinalgError::UndetectableUnitCircleMode {
                 re: lambda.re,

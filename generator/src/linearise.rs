@@ -4,6 +4,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::error::GenError;
+use crate::linalg;
 use crate::operating_point::OperatingPoint;
 
 /// x̃̇ = Â x̃ + B̂ ũ, deviations from (x_ss, u_ss).
@@ -44,9 +46,14 @@ pub struct Mode {
 }
 
 /// Eigenvalues of a real matrix with frequency and damping, sorted by real part (descending).
-pub fn modes(a: &DMatrix<f64>) -> Vec<Mode> {
-    let mut v: Vec<Mode> = a
-        .complex_eigenvalues()
+///
+/// Errors: `a` not finite, or the eigenvalue iteration not converging within its limit.
+pub fn modes(a: &DMatrix<f64>) -> Result<Vec<Mode>, GenError> {
+    let eigenvalues = linalg::complex_eigenvalues(a, "Â").map_err(|e| GenError::Numerical {
+        stage: "modal analysis",
+        message: e.to_string(),
+    })?;
+    let mut v: Vec<Mode> = eigenvalues
         .iter()
         .map(|l| {
             let mag = l.norm();
@@ -63,5 +70,5 @@ pub fn modes(a: &DMatrix<f64>) -> Vec<Mode> {
             .then(b.im.abs().total_cmp(&a.im.abs()))
             .then(b.im.total_cmp(&a.im))
     });
-    v
+    Ok(v)
 }

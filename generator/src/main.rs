@@ -43,11 +43,11 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     let grid = load(path)?;
     let op = operating_point::compute(&grid)?;
     let model = linearise::linearise(&op);
-    let rep = report::model_report(&grid, &op, &model);
+    let rep = report::model_report(&grid, &op, &model)?;
     let design = if grid.hvdc.is_empty() {
         None
     } else {
-        Some(report::design_report(&design::design(grid)?))
+        Some(report::design_report(&design::design(grid)?)?)
     };
     if json {
         let value = serde_json::json!({ "model": rep, "design": design });
@@ -122,7 +122,7 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let designed =
         pipeline::design(&text).with_context(|| format!("{} is not a usable grid", args.grid))?;
     let d = &designed.design;
-    print!("{}", report::design_report(d).to_text());
+    print!("{}", report::design_report(d)?.to_text());
     // The preamble names the input as given, but never an absolute path.
     let source_name = if Path::new(&args.grid).is_absolute() {
         Path::new(&args.grid)

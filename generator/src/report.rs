@@ -6,6 +6,7 @@
 
 use serde::Serialize;
 
+use crate::error::GenError;
 use crate::grid::Grid;
 use crate::linearise::{self, ContinuousModel};
 use crate::operating_point::OperatingPoint;
@@ -107,7 +108,13 @@ fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
 }
 
 /// Assemble the model report.
-pub fn model_report(grid: &Grid, op: &OperatingPoint, model: &ContinuousModel) -> ModelReport {
+///
+/// Errors: the modal analysis failing ([`linearise::modes`]).
+pub fn model_report(
+    grid: &Grid,
+    op: &OperatingPoint,
+    model: &ContinuousModel,
+) -> Result<ModelReport, GenError> {
     let base = grid.system.base_mva;
     let ng = grid.generators.len();
     let nh = grid.n_converters();
@@ -156,7 +163,7 @@ pub fn model_report(grid: &Grid, op: &OperatingPoint, model: &ContinuousModel) -
             }
         })
         .collect();
-    let modes = linearise::modes(&model.a);
+    let modes = linearise::modes(&model.a)?;
     // A real part counts as positive above a threshold relative to the spectrum's scale
     // (the rigid-rotation pair of a grid without converters comes out as ±1e-7 numerically).
     let scale = modes.iter().map(|m| m.re.hypot(m.im)).fold(0.0, f64::max);
@@ -164,7 +171,7 @@ pub fn model_report(grid: &Grid, op: &OperatingPoint, model: &ContinuousModel) -
         .iter()
         .filter(|m| m.re > UNSTABLE_RELATIVE_THRESHOLD * (1.0 + scale))
         .count();
-    ModelReport {
+    Ok(ModelReport {
         name: grid.name.clone(),
         operating_point_kind: match grid.operating_point {
             crate::grid::OperatingPointSpec::PowerFlow => "power_flow".into(),
@@ -187,7 +194,7 @@ pub fn model_report(grid: &Grid, op: &OperatingPoint, model: &ContinuousModel) -
         unstable_eigenvalues: unstable,
         a_continuous: rows(&model.a),
         b_continuous: rows(&model.b),
-    }
+    })
 }
 
 fn matrix_text(out: &mut String, name: &str, m: &[Vec<f64>]) {
@@ -305,14 +312,22 @@ pub struct PenaltyReport {
     pub rule: String,
 }
 
-fn magnitudes(a: &nalgebra::DMatrix<f64>) -> Vec<f64> {
-    let mut v: Vec<f64> = a.complex_eigenvalues().iter().map(|l| l.norm()).collect();
+fn magnitudes(a: &nalgebra::DMatrix<f64>) -> Result<Vec<f64>, GenError> {
+    let eigenvalues =
+        crate::linalg::complex_eigenvalues(a, "A").map_err(|e| GenError::Numerical {
+            stage: "design report",
+            message: e.to_string(),
+        })?;
+    let mut v: Vec<f64> = eigenvalues.iter().map(|l| l.norm()).collect();
     v.sort_by(|x, y| y.total_cmp(x));
-    v
+    Ok(v)
 }
 
 /// Assemble the design report.
-pub fn design_report(d: &crate::design::Design) -> DesignReport {
+///
+/// Errors: an eigenvalue iteration of the report not converging (not expected after a
+/// successful design).
+pub fn design_report(d: &crate::design::Design) -> Result<DesignReport, GenError> {
     use crate::grid::Discretisation;
     let (zoh, euler) = match d.discrete.method {
         Discretisation::Zoh => (&d.discrete.a, &d.other_discretisation.1),
@@ -328,15 +343,15 @@ pub fn design_report(d: &crate::design::Design) -> DesignReport {
             .iter()
             .filter(|v| **v < crate::mpc::NO_BOUND)
             .count();
-    DesignReport {
+    Ok(DesignReport {
         dt_s: d.discrete.dt_s,
         horizon: qp.horizon,
         discretisation: match d.discrete.method {
             Discretisation::Zoh => "zoh".into(),
             Discretisation::Euler => "euler".into(),
         },
-        discrete_eigenvalue_magnitudes_zoh: magnitudes(zoh),
-        discrete_eigenvalue_magnitudes_euler: magnitudes(euler),
+        discrete_eigenvalue_magnitudes_zoh: magnitudes(zoh)?,
+        discrete_eigenvalue_magnitudes_euler: magnitudes(euler)?,
         lqr_closed_loop_spectral_radius: d.terminal.closed_loop_spectral_radius,
         dare_residual: d.terminal.residual,
         qp_variables: qp.nz,
@@ -365,7 +380,7 @@ pub fn design_report(d: &crate::design::Design) -> DesignReport {
                 },
             })
             .collect(),
-    }
+    })
 }
 
 impl DesignReport {

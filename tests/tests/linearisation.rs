@@ -211,7 +211,7 @@ fn kundur_modes_without_hvdc() {
     }
 
     // linearise::modes reports the same spectrum.
-    let m = linearise::modes(&a);
+    let m = linearise::modes(&a).expect("modes");
     let mut f_modes: Vec<f64> = m
         .iter()
         .filter(|m| m.im > 1e-3)
@@ -260,6 +260,6 @@ fn paper_explicit_point_has_exactly_one_unstable_eigenvalue() {
     // Hamiltonian-like structure of (θ, θ̇) with D = 0: λ and −λ come in pairs.
     assert!(ev.iter().any(|m| (m + l).norm() < 1e-6 * scale), "{ev:?}");
     // linearise::modes sorts it first.
-    let modes = linearise::modes(&a);
+    let modes = linearise::modes(&a).expect("modes");
     assert!((modes[0].re - l.re).abs() < 1e-9 && modes[0].damping_ratio == -1.0);
 }
