@@ -52,6 +52,7 @@ fn run<const N: usize, const M: usize>(
     a: &nalgebra::DMatrix<f64>,
     b: &nalgebra::DMatrix<f64>,
     steps: usize,
+    progress: &dyn Fn(usize, usize),
 ) -> Counts {
     let mut counts = Counts {
         iterations: Vec::new(),
@@ -61,9 +62,11 @@ fn run<const N: usize, const M: usize>(
         return counts;
     };
     let mut ws: Box<Workspace<f64, N, M>> = Box::default();
+    let total = 2 * cold.len() + sequences.len() * steps;
     let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
         let (status, iterations) = padded.solve(qp_data, p, ws);
         counts.iterations.push(iterations);
+        progress(counts.iterations.len(), total);
         if status != qp::Status::Solved {
             counts.unsolved += 1;
         }
@@ -215,6 +218,7 @@ pub fn choose_cap(
     b: &nalgebra::DMatrix<f64>,
     angle_bound_rad: f64,
     user_cap: Option<usize>,
+    progress: &dyn Fn(usize, usize),
 ) -> IterationCap {
     let ng = qp_data.nx / 2;
     let mut sequences = Vec::new();
@@ -228,11 +232,17 @@ pub fn choose_cap(
     let steps = 100;
     let (nz, nc) = (qp_data.nz, qp_data.nc());
     let counts = if nz <= 64 && nc <= 256 {
-        Some(run::<64, 256>(qp_data, samples, &sequences, a, b, steps))
+        Some(run::<64, 256>(
+            qp_data, samples, &sequences, a, b, steps, progress,
+        ))
     } else if nz <= 128 && nc <= 512 {
-        Some(run::<128, 512>(qp_data, samples, &sequences, a, b, steps))
+        Some(run::<128, 512>(
+            qp_data, samples, &sequences, a, b, steps, progress,
+        ))
     } else if nz <= 256 && nc <= 1024 {
-        Some(run::<256, 1024>(qp_data, samples, &sequences, a, b, steps))
+        Some(run::<256, 1024>(
+            qp_data, samples, &sequences, a, b, steps, progress,
+        ))
     } else {
         None
     };

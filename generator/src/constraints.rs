@@ -36,40 +36,84 @@ pub const SLACK_QUADRATIC_RATIO: f64 = 1.0;
 
 const EL: &str = "controller";
 
-/// Check the controller section (sample time, horizon, weights, delays, facets, penalties).
-pub fn validate_spec(spec: &ControllerSpec) -> Result<(), GenError> {
-    if !(spec.dt_s.is_finite() && spec.dt_s > 0.0) {
-        return Err(GenError::invalid(
-            EL,
-            "dt_s",
-            spec.dt_s,
-            "sample time must be positive",
-        ));
-    }
-    if spec.horizon == 0 || spec.horizon > MAX_HORIZON {
-        return Err(GenError::invalid(
-            EL,
-            "horizon",
-            spec.horizon,
-            format!("horizon must be between 1 and {MAX_HORIZON} samples"),
-        ));
-    }
-    if !(spec.r_input.is_finite() && spec.r_input > 0.0) {
-        return Err(GenError::invalid(
-            EL,
-            "r_input",
-            spec.r_input,
-            "R̄ = r·I must be positive definite (r > 0)",
-        ));
-    }
+/// Check the ranges of the controller section (sample time, horizon, weights, delays,
+/// solver options, facets, bounds, penalties) that do not depend on the model; the
+/// documented limits are in [`crate::grid::limits`]. `omega_s`: ω_s = 2π f, rad/s (the
+/// sampled speed region is at most 0.1 pu of it). Called by [`Grid::validate`].
+pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError> {
+    use crate::grid::{limits, show_limit, show_value};
+    let range = |el: &str, field: &'static str, v: f64, lo: f64, hi: f64, why: &str| {
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(GenError::invalid(
+                el,
+                field,
+                show_value(v),
+                format!(
+                    "{why}: must be between {} and {}",
+                    show_limit(lo),
+                    show_limit(hi)
+                ),
+            ))
+        }
+    };
+    let count = |el: &str, field: &'static str, v: usize, lo: usize, hi: usize, why: &str| {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(GenError::invalid(
+                el,
+                field,
+                v,
+                format!("{why} must be between {lo} and {hi}"),
+            ))
+        }
+    };
+    let (lo, hi) = limits::DT_S;
+    range(
+        EL,
+        "dt_s",
+        spec.dt_s,
+        lo,
+        hi,
+        "the sample time must be positive",
+    )?;
+    count(
+        EL,
+        "horizon",
+        spec.horizon,
+        1,
+        MAX_HORIZON,
+        "the horizon (samples)",
+    )?;
+    let (w_lo, w_hi) = limits::WEIGHT;
+    range(
+        EL,
+        "r_input",
+        spec.r_input,
+        w_lo,
+        w_hi,
+        "R̄ = r·I must be positive definite (r > 0)",
+    )?;
     for (field, v) in [("q_angle", spec.q_angle), ("q_speed", spec.q_speed)] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(GenError::invalid(
                 EL,
                 field,
-                v,
+                show_value(v),
                 "Q̄ must be positive semidefinite (≥ 0)",
             ));
+        }
+        if v != 0.0 {
+            range(
+                EL,
+                field,
+                v,
+                w_lo,
+                w_hi,
+                "a state weight is 0 or well scaled",
+            )?;
         }
     }
     let d = &spec.delay;
@@ -92,22 +136,50 @@ pub fn validate_spec(spec: &ControllerSpec) -> Result<(), GenError> {
             format!("must be smaller than the horizon N = {}", spec.horizon),
         ));
     }
-    if d.subsample_steps == 0 || d.subsample_steps > 64 {
-        return Err(GenError::invalid(
-            "controller.delay",
-            "subsample_steps",
-            d.subsample_steps,
-            "must be between 1 and 64",
-        ));
+    count(
+        "controller.delay",
+        "subsample_steps",
+        d.subsample_steps,
+        1,
+        64,
+        "sub-sample steps",
+    )?;
+    count(
+        "controller.delay",
+        "max_lost_samples",
+        d.max_lost_samples,
+        1,
+        limits::MAX_LOST_SAMPLES,
+        "K (samples)",
+    )?;
+    let s = &spec.solver;
+    if let Some(m) = s.max_iterations {
+        count(
+            "controller.solver",
+            "max_iterations",
+            m,
+            1,
+            limits::MAX_ITERATIONS,
+            "the iteration cap",
+        )?;
     }
-    if d.max_lost_samples == 0 {
-        return Err(GenError::invalid(
-            "controller.delay",
-            "max_lost_samples",
-            0,
-            "must be at least 1",
-        ));
-    }
+    let (lo, hi) = limits::REGION_SAMPLES;
+    count(
+        "controller.solver",
+        "region_samples",
+        s.region_samples,
+        lo,
+        hi,
+        "the number of sampled states (enough to establish the exact penalty, few enough to stay fast)",
+    )?;
+    range(
+        "controller.solver",
+        "region_speed_rad_s",
+        s.region_speed_rad_s,
+        limits::MIN_REGION_SPEED_RAD_S,
+        limits::SPEED_PLAUSIBLE_PU * omega_s,
+        "the sampled speed region must be a plausible one (at most 0.1 pu of ω_s, rad/s)",
+    )?;
     let c = &spec.constraints;
     for (field, facets) in [
         ("current_polygon_facets", c.current_polygon_facets),
@@ -136,9 +208,36 @@ pub fn validate_spec(spec: &ControllerSpec) -> Result<(), GenError> {
             return Err(GenError::invalid(
                 "controller.constraints",
                 field,
-                v,
+                show_value(v),
                 "must be positive",
             ));
+        }
+    }
+    if let Some(v) = c.angle_max_rad {
+        let (lo, hi) = limits::ANGLE_MAX_RAD;
+        range(
+            "controller.constraints",
+            "angle_max_rad",
+            v,
+            lo,
+            hi,
+            "the angle bound (rad)",
+        )?;
+    }
+    let (lo, hi) = limits::PENALTY;
+    for (field, v) in [
+        ("angle_penalty", c.angle_penalty),
+        ("voltage_penalty", c.voltage_penalty),
+    ] {
+        if let Some(v) = v {
+            range(
+                "controller.constraints",
+                field,
+                v,
+                lo,
+                hi,
+                "an exact-penalty weight",
+            )?;
         }
     }
     Ok(())

@@ -97,8 +97,20 @@ pub fn sample_region(grid: &Grid, nx: usize, samples: usize, seed: u64) -> Vec<D
         .collect()
 }
 
+/// Progress of the long, sampled stages: called with (stage, done, total) after each
+/// sampled solve. The library never prints; the binary draws a bar on a terminal.
+pub type Progress<'a> = &'a dyn Fn(&str, usize, usize);
+
+/// A [`Progress`] that ignores everything.
+pub fn no_progress(_stage: &str, _done: usize, _total: usize) {}
+
 /// Run the pipeline on a grid.
 pub fn design(grid: Grid) -> Result<Design, GenError> {
+    design_with_progress(grid, &no_progress)
+}
+
+/// [`design`], reporting the progress of the exact-penalty sampling to `progress`.
+pub fn design_with_progress(grid: Grid, progress: Progress) -> Result<Design, GenError> {
     let op = operating_point::compute(&grid)?;
     let continuous = linearise::linearise(&op);
     let nx = continuous.a.nrows();
@@ -111,7 +123,7 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
             "the controller needs at least one VSC-HVDC link (inspect works without)",
         ));
     }
-    constraints::validate_spec(&grid.controller)?;
+    constraints::validate_spec(&grid.controller, grid.omega_s())?;
     let spec = &grid.controller;
     let discrete = discretise::discretise(&continuous, spec)?;
     let other_method = match spec.discretisation {
@@ -130,8 +142,8 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
     let terminal = lqr::terminal_weight(&discrete.a, &discrete.b, &q, &r)?;
     let placeholder =
         constraints::build_problem(&grid, &op, &discrete, &terminal.p, Penalties::default())?;
-    check_size(&placeholder)?;
-    let (penalties, choices) = choose_penalties(&grid, &placeholder)?;
+    check_size(&placeholder, spec.solver.region_samples)?;
+    let (penalties, choices) = choose_penalties(&grid, &placeholder, progress)?;
     let problem = constraints::build_problem(&grid, &op, &discrete, &terminal.p, penalties)?;
     let qp = condense::condense(&problem)?;
     if qp.condition_number > 1e10 || !qp.condition_number.is_finite() {
@@ -156,7 +168,20 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
     })
 }
 
-fn check_size(problem: &MpcProblem) -> Result<(), GenError> {
+/// Largest estimated design work [`design_work`] accepted: about 30 s of the exact-penalty
+/// and iteration-cap stages on one core of the reference machine (measured: N = 30 with
+/// 300 samples, 1.6e9, 28 s; N = 50 with 60 samples, 1.5e9, 26 s; N = 10 with 300
+/// samples, 6e7, 2 s).
+pub const MAX_DESIGN_WORK: f64 = 1.6e9;
+
+/// The estimated work of the sampled stages (exact penalty and iteration cap), which
+/// dominate the generator's time: `region_samples · NZ² · (NZ + NC)`, one dense QP solve
+/// per sampled state.
+pub fn design_work(region_samples: usize, nz: usize, nc: usize) -> f64 {
+    region_samples as f64 * (nz as f64).powi(2) * (nz + nc) as f64
+}
+
+fn check_size(problem: &MpcProblem, region_samples: usize) -> Result<(), GenError> {
     let nz = problem.nz();
     let nc: usize = problem.families.iter().map(|f| f.rows() * f.stages()).sum();
     let entries = nz * nz + nc * nz;
@@ -171,6 +196,18 @@ fn check_size(problem: &MpcProblem) -> Result<(), GenError> {
             ),
         ));
     }
+    let work = design_work(region_samples, nz, nc);
+    if work > MAX_DESIGN_WORK {
+        return Err(GenError::invalid(
+            "controller.solver",
+            "region_samples",
+            region_samples,
+            format!(
+                "the design would take too long: region_samples · NZ² · (NZ + NC) = {work:.2e} (NZ = {nz}, NC = {nc}, horizon N = {}) exceeds the limit {MAX_DESIGN_WORK:e} (about 30 s); use fewer `region_samples`, a shorter `horizon` or fewer polygon facets",
+                problem.horizon
+            ),
+        ));
+    }
     Ok(())
 }
 
@@ -182,6 +219,7 @@ pub const OFFLINE_TOL: f64 = 1e-10;
 fn choose_penalties(
     grid: &Grid,
     problem: &MpcProblem,
+    progress: Progress,
 ) -> Result<(Penalties, Vec<PenaltyChoice>), GenError> {
     let spec = &grid.controller;
     let samples = sample_region(grid, problem.nx(), spec.solver.region_samples, 0x5EED_0001);
@@ -200,7 +238,9 @@ fn choose_penalties(
         let qp = condense::condense(&hard)?;
         let mut max_sum: f64 = 0.0;
         let mut feasible = 0;
-        for p in &samples {
+        let stage = format!("exact penalty of {}", fam.name);
+        for (done, p) in samples.iter().enumerate() {
+            progress(&stage, done + 1, samples.len());
             let sol = dense_qp::solve(
                 &qp.h,
                 &qp.linear_term(p),
@@ -223,6 +263,32 @@ fn choose_penalties(
                 .map(|(_, l)| l.max(0.0))
                 .sum();
             max_sum = max_sum.max(sum);
+        }
+        let region = spec.solver.region_speed_rad_s;
+        let needed = (crate::grid::limits::MIN_FEASIBLE_FRACTION * samples.len() as f64).ceil();
+        if (feasible as f64) < needed {
+            return Err(GenError::invalid(
+                "controller.solver",
+                "region_speed_rad_s",
+                crate::grid::show_value(region),
+                format!(
+                    "the exact penalty of {} cannot be established: the hard problem is feasible at only {feasible} of {} sampled states (at least {needed} needed); choose a smaller region (`region_speed_rad_s`, or `angle_max_rad` for the angles) the controller must handle",
+                    fam.name,
+                    samples.len()
+                ),
+            ));
+        }
+        // Multipliers this small are solver noise: the region never reaches the bound.
+        if PENALTY_MARGIN * max_sum < PENALTY_FLOOR {
+            return Err(GenError::invalid(
+                "controller.solver",
+                "region_speed_rad_s",
+                crate::grid::show_value(region),
+                format!(
+                    "the exact penalty of {} cannot be established: no sampled state makes the bound active (largest multiplier sum {max_sum:e} over {feasible} feasible samples); enlarge the region (`region_speed_rad_s`) to the states the controller must handle",
+                    fam.name
+                ),
+            ));
         }
         let is_angle = fam.name.starts_with("angle");
         let given = if is_angle {

@@ -6,9 +6,10 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum GenError {
     /// The file is not valid JSON, or does not match the documented schema
-    /// (unknown, missing or mistyped field). serde reports line and column.
-    #[error("grid.json: {0}")]
-    Json(#[from] serde_json::Error),
+    /// (unknown, missing, mistyped or out-of-range field). Names the JSON path of the
+    /// offending value (when known) and serde's line and column; the caller names the file.
+    #[error("{0}")]
+    Json(JsonError),
 
     /// A field has a value the model cannot use.
     #[error("{element}: field `{field}` = {value}: {reason}")]
@@ -43,7 +44,7 @@ pub enum GenError {
 
     /// Newton–Raphson did not converge.
     #[error(
-        "power flow did not converge in {iterations} iterations: largest mismatch {mismatch_pu:e} pu at bus {bus}"
+        "power flow did not converge in {iterations} iterations: largest mismatch {mismatch_pu:e} pu at bus {bus}; the scheduled injections (`p_mw`, `q_mvar` of loads and shunts, `p_mw` of generators, `p_mw`, `q_from_mvar`, `q_to_mvar` of links) or the set-points (`v_set_pu`, `angle_deg`) have no power-flow solution from a flat start"
     )]
     PowerFlowDiverged {
         /// Iterations done.
@@ -56,7 +57,7 @@ pub enum GenError {
 
     /// The operating point is not an equilibrium of the model.
     #[error(
-        "operating point is not an equilibrium: ‖f(x_ss, u_ss)‖∞ = {residual:e} (tolerance {tolerance:e}); worst entry {worst}"
+        "operating_point: not an equilibrium (check `theta_rad`, `theta_dot_rad_s`, `i_re_pu`, `i_im_pu`): ‖f(x_ss, u_ss)‖∞ = {residual:e} (tolerance {tolerance:e}); worst entry {worst}"
     )]
     NotEquilibrium {
         /// ‖f(x_ss, u_ss)‖∞ in rad/s or rad/s².
@@ -86,6 +87,59 @@ pub enum GenError {
         /// Column index.
         col: usize,
     },
+}
+
+/// A parse error of grid.json: serde's error (line, column, what) and the JSON path of the
+/// value it was reading, e.g. `controller.delay.max_lost_samples` (empty when the text is
+/// not even JSON, e.g. a syntax error at the top level).
+#[derive(Debug)]
+pub struct JsonError {
+    /// JSON path of the offending value, e.g. `buses[3].id`; empty if unknown.
+    pub path: String,
+    /// serde's error.
+    pub error: serde_json::Error,
+}
+
+impl JsonError {
+    /// 1-based line of the error.
+    pub fn line(&self) -> usize {
+        self.error.line()
+    }
+    /// 1-based column of the error.
+    pub fn column(&self) -> usize {
+        self.error.column()
+    }
+}
+
+impl std::fmt::Display for JsonError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.path.is_empty() {
+            write!(f, "{}", self.error)
+        } else {
+            write!(f, "at `{}`: {}", self.path, self.error)
+        }
+    }
+}
+
+impl From<serde_json::Error> for GenError {
+    fn from(error: serde_json::Error) -> Self {
+        GenError::Json(JsonError {
+            path: String::new(),
+            error,
+        })
+    }
+}
+
+impl From<serde_path_to_error::Error<serde_json::Error>> for GenError {
+    fn from(e: serde_path_to_error::Error<serde_json::Error>) -> Self {
+        let path = e.path().to_string();
+        // serde_path_to_error spells the root as ".".
+        let path = if path == "." { String::new() } else { path };
+        GenError::Json(JsonError {
+            path,
+            error: e.into_inner(),
+        })
+    }
 }
 
 fn format_islands(islands: &[Vec<u32>]) -> String {

@@ -449,10 +449,82 @@ impl Default for SolverSpec {
 /// Reactances below this (pu) are rejected as non-physical (they also make Y ill-conditioned).
 pub const MIN_REACTANCE_PU: f64 = 1e-6;
 
+/// The documented ranges of the numeric fields (`docs/grid-json.md`). They keep every
+/// stage well scaled (no overflow, no iteration that cannot converge) and the generator's
+/// work bounded by the input's size. Pairs are inclusive (lowest, highest).
+pub mod limits {
+    /// `system.base_mva`, MVA.
+    pub const BASE_MVA: (f64, f64) = (1e-3, 1e6);
+    /// `system.f_hz`, Hz.
+    pub const F_HZ: (f64, f64) = (1.0, 1000.0);
+    /// `buses[].base_kv`, kV.
+    pub const BASE_KV: (f64, f64) = (1e-3, 2000.0);
+    /// Most buses: the power flow (dense Newton–Raphson) and the Kron reduction are O(n³).
+    pub const MAX_BUSES: usize = 1000;
+    /// Resistances and reactances of lines, transformers and machines, pu (reactances at
+    /// least [`super::MIN_REACTANCE_PU`]).
+    pub const IMPEDANCE_PU: (f64, f64) = (0.0, 100.0);
+    /// |`lines[].b_pu`|, pu.
+    pub const MAX_LINE_CHARGING_PU: f64 = 100.0;
+    /// `lines[].circuits`.
+    pub const MAX_CIRCUITS: u32 = 100;
+    /// Ratings (`s_mva`) of transformers and machines, MVA.
+    pub const RATING_MVA: (f64, f64) = (1e-3, 1e6);
+    /// `transformers[].tap_pu`.
+    pub const TAP_PU: (f64, f64) = (0.5, 2.0);
+    /// Largest |P|, |Q| of loads, shunts, machines and links, pu on the system base.
+    pub const MAX_POWER_PU: f64 = 1000.0;
+    /// `generators[].h_s`, s.
+    pub const INERTIA_S: (f64, f64) = (1e-3, 1000.0);
+    /// `generators[].d_pu`.
+    pub const DAMPING_PU: (f64, f64) = (0.0, 1000.0);
+    /// `generators[].v_set_pu`.
+    pub const V_SET_PU: (f64, f64) = (0.5, 1.5);
+    /// `generators[].angle_deg`.
+    pub const ANGLE_DEG: (f64, f64) = (-180.0, 180.0);
+    /// `hvdc[].i_ac_max_pu` and `i_dc_max_pu`, pu.
+    pub const CONVERTER_CURRENT_PU: (f64, f64) = (1e-3, 1000.0);
+    /// `hvdc[].u_dc_pu`.
+    pub const U_DC_PU: (f64, f64) = (0.1, 10.0);
+    /// `hvdc[].z_r_pu`, `z_x_pu`.
+    pub const CONVERTER_IMPEDANCE_PU: (f64, f64) = (0.0, 10.0);
+    /// Explicit converter currents and the current box: at most this multiple of the
+    /// converter's (for the box: the largest) `i_ac_max_pu`.
+    pub const CURRENT_RATING_MULTIPLE: f64 = 10.0;
+    /// Smallest `current_box_pu`, pu.
+    pub const MIN_CURRENT_BOX_PU: f64 = 1e-3;
+    /// Largest speed deviation (explicit θ̇_ss, the sampled region), as a fraction of ω_s.
+    pub const SPEED_PLAUSIBLE_PU: f64 = crate::pipeline::SPEED_PLAUSIBLE_PU;
+    /// `controller.dt_s`, s.
+    pub const DT_S: (f64, f64) = (1e-4, 1.0);
+    /// Positive weights `q_angle`, `q_speed` (which may also be 0) and `r_input`.
+    pub const WEIGHT: (f64, f64) = (1e-8, 1e8);
+    /// `controller.delay.max_lost_samples`.
+    pub const MAX_LOST_SAMPLES: usize = 1000;
+    /// `controller.solver.max_iterations`.
+    pub const MAX_ITERATIONS: usize = 100_000;
+    /// `controller.solver.region_samples`.
+    pub const REGION_SAMPLES: (usize, usize) = (20, 5000);
+    /// `controller.solver.region_speed_rad_s`, rad/s (upper end: [`SPEED_PLAUSIBLE_PU`] · ω_s).
+    pub const MIN_REGION_SPEED_RAD_S: f64 = 1e-3;
+    /// `controller.constraints.angle_max_rad`, rad.
+    pub const ANGLE_MAX_RAD: (f64, f64) = (1e-3, std::f64::consts::FRAC_PI_2);
+    /// `angle_penalty`, `voltage_penalty` (exact-penalty weights ρ).
+    pub const PENALTY: (f64, f64) = (1e-6, 1e8);
+    /// Fewest sampled states whose hard problem must be feasible, as a fraction of
+    /// `region_samples`, for the exact penalty to be established.
+    pub const MIN_FEASIBLE_FRACTION: f64 = 0.5;
+}
+
 impl Grid {
-    /// Parse and validate `grid.json` text.
+    /// Parse and validate `grid.json` text. A leading UTF-8 byte-order mark is ignored.
+    /// A parse error names the JSON path of the value (e.g. `buses[3].id`) and serde's
+    /// line and column.
     pub fn from_json(text: &str) -> Result<Grid, GenError> {
-        let grid: Grid = serde_json::from_str(text)?;
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let mut de = serde_json::Deserializer::from_str(text);
+        let grid: Grid = serde_path_to_error::deserialize(&mut de)?;
+        de.end()?;
         grid.validate()?;
         Ok(grid)
     }
@@ -487,15 +559,54 @@ impl Grid {
     }
 
     /// Check every field; the first problem found is returned.
+    ///
+    /// Every number is checked against its documented range (`docs/grid-json.md`, the
+    /// constants in [`limits`]) before any stage runs, so that every later stage works on
+    /// well-scaled data and its work is bounded by the input's size.
     pub fn validate(&self) -> Result<(), GenError> {
-        positive("system", "base_mva", self.system.base_mva)?;
-        positive("system", "f_hz", self.system.f_hz)?;
+        self.validate_system()?;
+        let buses = self.validate_buses()?;
+        self.validate_branches(&buses)?;
+        self.validate_injections(&buses)?;
+        self.validate_generators(&buses)?;
+        self.validate_hvdc(&buses)?;
+        self.validate_operating_point()?;
+        self.validate_controller()?;
+        self.check_connected()?;
+        Ok(())
+    }
+
+    /// Largest |P| or |Q| of an injection, MW or MVAr ([`limits::MAX_POWER_PU`] × base).
+    fn max_power(&self) -> f64 {
+        limits::MAX_POWER_PU * self.system.base_mva
+    }
+
+    fn validate_system(&self) -> Result<(), GenError> {
+        let (lo, hi) = limits::BASE_MVA;
+        in_range("system", "base_mva", self.system.base_mva, lo, hi, "MVA")?;
+        let (lo, hi) = limits::F_HZ;
+        in_range("system", "f_hz", self.system.f_hz, lo, hi, "Hz")
+    }
+
+    /// Unique ids and their nominal voltages; returns the set of bus ids.
+    fn validate_buses(&self) -> Result<BTreeSet<u32>, GenError> {
         if self.buses.is_empty() {
             return Err(GenError::invalid(
                 "grid",
                 "buses",
                 "[]",
                 "at least one bus is needed",
+            ));
+        }
+        if self.buses.len() > limits::MAX_BUSES {
+            return Err(GenError::invalid(
+                "grid",
+                "buses",
+                format!("{} buses", self.buses.len()),
+                format!(
+                    "at most {} buses (the power flow and the Kron reduction are dense, O(n³))",
+                    limits::MAX_BUSES
+                ),
             ));
         }
         let mut seen = BTreeSet::new();
@@ -509,21 +620,26 @@ impl Grid {
                 ));
             }
             if let Some(kv) = b.base_kv {
-                positive(&format!("buses[{k}] (bus {})", b.id), "base_kv", kv)?;
+                let (lo, hi) = limits::BASE_KV;
+                in_range(
+                    &format!("buses[{k}] (bus {})", b.id),
+                    "base_kv",
+                    kv,
+                    lo,
+                    hi,
+                    "kV",
+                )?;
             }
         }
-        let has = |id: u32| seen.contains(&id);
-        let bus_ref = |el: &str, field: &'static str, id: u32| -> Result<(), GenError> {
-            if has(id) {
-                Ok(())
-            } else {
-                Err(GenError::invalid(el, field, id, "no bus with this id"))
-            }
-        };
+        Ok(seen)
+    }
+
+    fn validate_branches(&self, buses: &BTreeSet<u32>) -> Result<(), GenError> {
+        let (r_lo, r_hi) = limits::IMPEDANCE_PU;
         for (k, l) in self.lines.iter().enumerate() {
             let el = format!("lines[{k}] ({}-{})", l.from, l.to);
-            bus_ref(&el, "from", l.from)?;
-            bus_ref(&el, "to", l.to)?;
+            bus_ref(buses, &el, "from", l.from)?;
+            bus_ref(buses, &el, "to", l.to)?;
             if l.from == l.to {
                 return Err(GenError::invalid(
                     &el,
@@ -532,17 +648,23 @@ impl Grid {
                     "a line from a bus to itself",
                 ));
             }
-            non_negative(&el, "r_pu", l.r_pu)?;
+            in_range(&el, "r_pu", l.r_pu, r_lo, r_hi, "pu")?;
             reactance(&el, "x_pu", l.x_pu)?;
-            finite(&el, "b_pu", l.b_pu)?;
-            if l.circuits == 0 {
-                return Err(GenError::invalid(&el, "circuits", 0, "must be at least 1"));
+            let b_max = limits::MAX_LINE_CHARGING_PU;
+            in_range(&el, "b_pu", l.b_pu, -b_max, b_max, "pu")?;
+            if l.circuits == 0 || l.circuits > limits::MAX_CIRCUITS {
+                return Err(GenError::invalid(
+                    &el,
+                    "circuits",
+                    l.circuits,
+                    format!("must be between 1 and {}", limits::MAX_CIRCUITS),
+                ));
             }
         }
         for (k, t) in self.transformers.iter().enumerate() {
             let el = format!("transformers[{k}] ({}-{})", t.from, t.to);
-            bus_ref(&el, "from", t.from)?;
-            bus_ref(&el, "to", t.to)?;
+            bus_ref(buses, &el, "from", t.from)?;
+            bus_ref(buses, &el, "to", t.to)?;
             if t.from == t.to {
                 return Err(GenError::invalid(
                     &el,
@@ -551,23 +673,34 @@ impl Grid {
                     "a transformer from a bus to itself",
                 ));
             }
-            non_negative(&el, "r_pu", t.r_pu)?;
+            in_range(&el, "r_pu", t.r_pu, r_lo, r_hi, "pu")?;
             reactance(&el, "x_pu", t.x_pu)?;
-            positive(&el, "s_mva", t.s_mva)?;
-            positive(&el, "tap_pu", t.tap_pu)?;
+            let (lo, hi) = limits::RATING_MVA;
+            in_range(&el, "s_mva", t.s_mva, lo, hi, "MVA")?;
+            let (lo, hi) = limits::TAP_PU;
+            in_range(&el, "tap_pu", t.tap_pu, lo, hi, "pu")?;
         }
+        Ok(())
+    }
+
+    fn validate_injections(&self, buses: &BTreeSet<u32>) -> Result<(), GenError> {
+        let p_max = self.max_power();
         for (k, l) in self.loads.iter().enumerate() {
             let el = format!("loads[{k}] (bus {})", l.bus);
-            bus_ref(&el, "bus", l.bus)?;
-            finite(&el, "p_mw", l.p_mw)?;
-            finite(&el, "q_mvar", l.q_mvar)?;
+            bus_ref(buses, &el, "bus", l.bus)?;
+            power(&el, "p_mw", l.p_mw, p_max, "MW")?;
+            power(&el, "q_mvar", l.q_mvar, p_max, "MVAr")?;
         }
         for (k, s) in self.shunts.iter().enumerate() {
             let el = format!("shunts[{k}] (bus {})", s.bus);
-            bus_ref(&el, "bus", s.bus)?;
-            finite(&el, "q_mvar", s.q_mvar)?;
-            non_negative(&el, "p_mw", s.p_mw)?;
+            bus_ref(buses, &el, "bus", s.bus)?;
+            power(&el, "q_mvar", s.q_mvar, p_max, "MVAr")?;
+            in_range(&el, "p_mw", s.p_mw, 0.0, p_max, "MW")?;
         }
+        Ok(())
+    }
+
+    fn validate_generators(&self, buses: &BTreeSet<u32>) -> Result<(), GenError> {
         if self.generators.is_empty() {
             return Err(GenError::invalid(
                 "grid",
@@ -576,6 +709,7 @@ impl Grid {
                 "at least one machine is needed",
             ));
         }
+        let p_max = self.max_power();
         let mut gen_ids = BTreeSet::new();
         let mut gen_buses = BTreeMap::new();
         for (k, g) in self.generators.iter().enumerate() {
@@ -588,7 +722,7 @@ impl Grid {
                     "duplicate generator id",
                 ));
             }
-            bus_ref(&el, "bus", g.bus)?;
+            bus_ref(buses, &el, "bus", g.bus)?;
             if let Some(other) = gen_buses.insert(g.bus, g.id.clone()) {
                 return Err(GenError::invalid(
                     &el,
@@ -597,16 +731,22 @@ impl Grid {
                     format!("generator {other} is already at this bus (one machine per bus)"),
                 ));
             }
-            positive(&el, "s_mva", g.s_mva)?;
-            positive(&el, "h_s", g.h_s)?;
-            non_negative(&el, "d_pu", g.d_pu)?;
-            non_negative(&el, "ra_pu", g.ra_pu)?;
+            let (lo, hi) = limits::RATING_MVA;
+            in_range(&el, "s_mva", g.s_mva, lo, hi, "MVA")?;
+            let (lo, hi) = limits::INERTIA_S;
+            in_range(&el, "h_s", g.h_s, lo, hi, "s")?;
+            let (lo, hi) = limits::DAMPING_PU;
+            in_range(&el, "d_pu", g.d_pu, lo, hi, "pu")?;
+            let (lo, hi) = limits::IMPEDANCE_PU;
+            in_range(&el, "ra_pu", g.ra_pu, lo, hi, "pu")?;
             if !g.is_stiff() {
                 reactance(&el, "xd_prime_pu", g.xd_prime_pu)?;
             }
-            finite(&el, "p_mw", g.p_mw)?;
-            positive(&el, "v_set_pu", g.v_set_pu)?;
-            finite(&el, "angle_deg", g.angle_deg)?;
+            power(&el, "p_mw", g.p_mw, p_max, "MW")?;
+            let (lo, hi) = limits::V_SET_PU;
+            in_range(&el, "v_set_pu", g.v_set_pu, lo, hi, "pu")?;
+            let (lo, hi) = limits::ANGLE_DEG;
+            in_range(&el, "angle_deg", g.angle_deg, lo, hi, "degrees")?;
         }
         let slacks: Vec<&Generator> = self.generators.iter().filter(|g| g.slack).collect();
         if slacks.len() != 1 {
@@ -618,6 +758,11 @@ impl Grid {
                 "exactly one generator must have \"slack\": true",
             ));
         }
+        Ok(())
+    }
+
+    fn validate_hvdc(&self, buses: &BTreeSet<u32>) -> Result<(), GenError> {
+        let p_max = self.max_power();
         let mut link_ids = BTreeSet::new();
         let mut conv_buses = BTreeMap::new();
         for (k, h) in self.hvdc.iter().enumerate() {
@@ -625,8 +770,8 @@ impl Grid {
             if !link_ids.insert(h.id.clone()) {
                 return Err(GenError::invalid(&el, "id", &h.id, "duplicate link id"));
             }
-            bus_ref(&el, "from_bus", h.from_bus)?;
-            bus_ref(&el, "to_bus", h.to_bus)?;
+            bus_ref(buses, &el, "from_bus", h.from_bus)?;
+            bus_ref(buses, &el, "to_bus", h.to_bus)?;
             if h.from_bus == h.to_bus {
                 return Err(GenError::invalid(
                     &el,
@@ -660,33 +805,101 @@ impl Grid {
                     ));
                 }
             }
-            positive(&el, "i_ac_max_pu", h.i_ac_max_pu)?;
-            positive(&el, "u_dc_pu", h.u_dc_pu)?;
-            positive(&el, "i_dc_max_pu", h.i_dc_max_pu)?;
-            non_negative(&el, "z_r_pu", h.z_r_pu)?;
-            non_negative(&el, "z_x_pu", h.z_x_pu)?;
-            finite(&el, "p_mw", h.p_mw)?;
-            finite(&el, "q_from_mvar", h.q_from_mvar)?;
-            finite(&el, "q_to_mvar", h.q_to_mvar)?;
+            let (lo, hi) = limits::CONVERTER_CURRENT_PU;
+            in_range(&el, "i_ac_max_pu", h.i_ac_max_pu, lo, hi, "pu")?;
+            let (lo, hi) = limits::U_DC_PU;
+            in_range(&el, "u_dc_pu", h.u_dc_pu, lo, hi, "pu")?;
+            let (lo, hi) = limits::CONVERTER_CURRENT_PU;
+            in_range(&el, "i_dc_max_pu", h.i_dc_max_pu, lo, hi, "pu")?;
+            let (lo, hi) = limits::CONVERTER_IMPEDANCE_PU;
+            in_range(&el, "z_r_pu", h.z_r_pu, lo, hi, "pu")?;
+            in_range(&el, "z_x_pu", h.z_x_pu, lo, hi, "pu")?;
+            power(&el, "p_mw", h.p_mw, p_max, "MW")?;
+            power(&el, "q_from_mvar", h.q_from_mvar, p_max, "MVAr")?;
+            power(&el, "q_to_mvar", h.q_to_mvar, p_max, "MVAr")?;
         }
-        if let OperatingPointSpec::Explicit {
+        Ok(())
+    }
+
+    fn validate_operating_point(&self) -> Result<(), GenError> {
+        let OperatingPointSpec::Explicit {
             theta_rad,
             theta_dot_rad_s,
             i_re_pu,
             i_im_pu,
         } = &self.operating_point
-        {
-            let el = "operating_point (explicit)";
-            let ng = self.generators.len();
-            let nh = self.n_converters();
-            len_check(el, "theta_rad", theta_rad, ng, "one per generator")?;
-            if let Some(td) = theta_dot_rad_s {
-                len_check(el, "theta_dot_rad_s", td, ng, "one per generator")?;
-            }
-            len_check(el, "i_re_pu", i_re_pu, nh, "one per converter end")?;
-            len_check(el, "i_im_pu", i_im_pu, nh, "one per converter end")?;
+        else {
+            return Ok(());
+        };
+        let el = "operating_point (explicit)";
+        let ng = self.generators.len();
+        let nh = self.n_converters();
+        let pi = std::f64::consts::PI;
+        len_check(el, "theta_rad", theta_rad, ng, "one per generator")?;
+        entries_within(el, "theta_rad", theta_rad, |_| pi, "rad")?;
+        if let Some(td) = theta_dot_rad_s {
+            len_check(el, "theta_dot_rad_s", td, ng, "one per generator")?;
+            let speed = limits::SPEED_PLAUSIBLE_PU * self.omega_s();
+            entries_within(el, "theta_dot_rad_s", td, |_| speed, "rad/s")?;
         }
-        self.check_connected()?;
+        // |I| of each end within a multiple of its link's AC current rating.
+        let rating = |m: usize| {
+            self.hvdc
+                .get(m / 2)
+                .map(|h| limits::CURRENT_RATING_MULTIPLE * h.i_ac_max_pu)
+                .unwrap_or(0.0)
+        };
+        len_check(el, "i_re_pu", i_re_pu, nh, "one per converter end")?;
+        entries_within(el, "i_re_pu", i_re_pu, rating, "pu")?;
+        len_check(el, "i_im_pu", i_im_pu, nh, "one per converter end")?;
+        entries_within(el, "i_im_pu", i_im_pu, rating, "pu")?;
+        Ok(())
+    }
+
+    /// The controller section: ranges of every field that does not depend on the model
+    /// ([`crate::constraints::validate_spec`]), then those that depend on the rest of the grid.
+    fn validate_controller(&self) -> Result<(), GenError> {
+        let spec = &self.controller;
+        crate::constraints::validate_spec(spec, self.omega_s())?;
+        let c = &spec.constraints;
+        let el = "controller.constraints";
+        if let Some(limit) = c.current_box_pu {
+            let largest = self.hvdc.iter().map(|h| h.i_ac_max_pu).fold(0.0, f64::max);
+            if !self.hvdc.is_empty() {
+                let hi = limits::CURRENT_RATING_MULTIPLE * largest;
+                in_range(
+                    el,
+                    "current_box_pu",
+                    limit,
+                    limits::MIN_CURRENT_BOX_PU,
+                    hi,
+                    &format!(
+                        "pu ({}× the largest converter rating i_ac_max_pu = {largest})",
+                        limits::CURRENT_RATING_MULTIPLE
+                    ),
+                )?;
+            }
+        }
+        if let Some(rho) = c.angle_penalty
+            && c.angle_max_rad.is_none()
+        {
+            return Err(GenError::invalid(
+                el,
+                "angle_penalty",
+                rho,
+                "there is no angle bound to penalise: set `angle_max_rad` or remove `angle_penalty`",
+            ));
+        }
+        if let Some(rho) = c.voltage_penalty
+            && c.voltage_polygon_facets.is_none()
+        {
+            return Err(GenError::invalid(
+                el,
+                "voltage_penalty",
+                rho,
+                "there is no voltage polygon to penalise: set `voltage_polygon_facets` or remove `voltage_penalty`",
+            ));
+        }
         Ok(())
     }
 
@@ -734,49 +947,114 @@ impl Grid {
     }
 }
 
-fn finite(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
-    if v.is_finite() {
-        Ok(())
+/// A limit as it reads best in a message: plain for ordinary magnitudes, else exponent form.
+pub fn show_limit(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e5).contains(&v.abs()) {
+        format!("{v}")
     } else {
-        Err(GenError::invalid(el, field, v, "must be a finite number"))
+        format!("{v:e}")
     }
 }
 
-fn positive(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
-    finite(el, field, v)?;
-    if v > 0.0 {
-        Ok(())
+/// A value as it reads best in a message: plain for ordinary magnitudes (so 0.001 and
+/// -900 read as written), else exponent form (1e300, not 301 digits).
+pub fn show_value(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-6..1e15).contains(&v.abs()) {
+        format!("{v}")
     } else {
-        Err(GenError::invalid(
-            el,
-            field,
-            v,
-            "must be positive (a value that underflows to 0, e.g. 1e-400, is 0)",
-        ))
+        format!("{v:e}")
     }
 }
 
-fn non_negative(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
-    finite(el, field, v)?;
-    if v >= 0.0 {
+/// `lo ≤ v ≤ hi` (and finite), else an error naming the range and its unit.
+fn in_range(
+    el: &str,
+    field: &'static str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    unit: &str,
+) -> Result<(), GenError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        return Ok(());
+    }
+    let hint = if v > 0.0 && v < lo && v < 1e-300 {
+        " (a value that underflows, e.g. 1e-400, is 0)"
+    } else {
+        ""
+    };
+    Err(GenError::invalid(
+        el,
+        field,
+        show_value(v),
+        format!(
+            "must be between {} and {} {unit}{hint}",
+            show_limit(lo),
+            show_limit(hi)
+        ),
+    ))
+}
+
+/// |v| ≤ max (MW or MVAr), max = [`limits::MAX_POWER_PU`] × `base_mva`.
+fn power(el: &str, field: &'static str, v: f64, max: f64, unit: &str) -> Result<(), GenError> {
+    in_range(
+        el,
+        field,
+        v,
+        -max,
+        max,
+        &format!("{unit} ({} pu on the system base)", limits::MAX_POWER_PU),
+    )
+}
+
+fn bus_ref(buses: &BTreeSet<u32>, el: &str, field: &'static str, id: u32) -> Result<(), GenError> {
+    if buses.contains(&id) {
         Ok(())
     } else {
-        Err(GenError::invalid(el, field, v, "must not be negative"))
+        Err(GenError::invalid(el, field, id, "no bus with this id"))
     }
 }
 
 fn reactance(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
-    finite(el, field, v)?;
-    if v >= MIN_REACTANCE_PU {
+    if v.is_finite() && (MIN_REACTANCE_PU..=limits::IMPEDANCE_PU.1).contains(&v) {
         Ok(())
     } else {
         Err(GenError::invalid(
             el,
             field,
-            v,
-            format!("reactance must be at least {MIN_REACTANCE_PU:e} pu"),
+            show_value(v),
+            format!(
+                "reactance must be between {MIN_REACTANCE_PU:e} and {} pu",
+                limits::IMPEDANCE_PU.1
+            ),
         ))
     }
+}
+
+/// Every entry k of `v` within ±max(k).
+fn entries_within(
+    el: &str,
+    field: &'static str,
+    v: &[f64],
+    max: impl Fn(usize) -> f64,
+    unit: &str,
+) -> Result<(), GenError> {
+    for (k, x) in v.iter().enumerate() {
+        let m = max(k);
+        if x.abs() > m {
+            return Err(GenError::invalid(
+                el,
+                field,
+                format!("[{k}] = {}", show_value(*x)),
+                format!(
+                    "must be between -{} and {} {unit}",
+                    show_limit(m),
+                    show_limit(m)
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn len_check(

@@ -30,7 +30,9 @@ pub fn terminal_weight(
 ) -> Result<TerminalWeight, GenError> {
     let d = linalg::dare(a, b, q, r).map_err(|e| GenError::Numerical {
         stage: "LQR terminal weight (DARE)",
-        message: format!("{e}; the model cannot be stabilised with these weights"),
+        message: format!(
+            "{e}; the model cannot be stabilised with these weights (controller.q_angle, controller.q_speed, controller.r_input)"
+        ),
     })?;
     Ok(TerminalWeight {
         p: d.p,

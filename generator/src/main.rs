@@ -7,6 +7,8 @@
 //! Files are written only after everything succeeded, through a temporary file renamed
 //! into place, so a failure never leaves a half-written or overwritten output.
 
+use std::cell::RefCell;
+use std::io::IsTerminal;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -16,6 +18,51 @@ use generator::{design, export, linearise, operating_point, pipeline, report};
 
 const USAGE: &str =
     "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]";
+
+/// A progress bar on stderr for the long, sampled stages, drawn only when stderr is a
+/// terminal (so tests, pipes and CI logs stay clean).
+struct Bar {
+    bar: Option<indicatif::ProgressBar>,
+    stage: RefCell<String>,
+}
+
+impl Bar {
+    fn new() -> Bar {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(0);
+            let style = indicatif::ProgressStyle::with_template(
+                "{msg:>34} [{bar:30}] {pos}/{len} ({elapsed})",
+            )
+            .map(|s| s.progress_chars("=> "));
+            if let Ok(style) = style {
+                b.set_style(style);
+            }
+            b
+        });
+        Bar {
+            bar,
+            stage: RefCell::new(String::new()),
+        }
+    }
+
+    fn update(&self, stage: &str, done: usize, total: usize) {
+        let Some(bar) = &self.bar else { return };
+        let mut current = self.stage.borrow_mut();
+        if *current != stage {
+            *current = stage.to_string();
+            bar.set_message(stage.to_string());
+            bar.set_length(total as u64);
+            bar.reset();
+        }
+        bar.set_position(done as u64);
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}
 
 fn load(path: &str) -> Result<Grid> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
@@ -47,7 +94,10 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     let design = if grid.hvdc.is_empty() {
         None
     } else {
-        Some(report::design_report(&design::design(grid)?)?)
+        let bar = Bar::new();
+        let d = design::design_with_progress(grid, &|s, d, t| bar.update(s, d, t));
+        bar.finish();
+        Some(report::design_report(&d?)?)
     };
     if json {
         let value = serde_json::json!({ "model": rep, "design": design });
@@ -119,8 +169,10 @@ fn scalar_name(s: Scalar) -> &'static str {
 fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.grid)
         .with_context(|| format!("cannot read {}", args.grid))?;
-    let designed =
-        pipeline::design(&text).with_context(|| format!("{} is not a usable grid", args.grid))?;
+    let bar = Bar::new();
+    let designed = pipeline::design_with_progress(&text, &|s, d, t| bar.update(s, d, t));
+    bar.finish();
+    let designed = designed.with_context(|| format!("{} is not a usable grid", args.grid))?;
     let d = &designed.design;
     print!("{}", report::design_report(d)?.to_text());
     // The preamble names the input as given, but never an absolute path.

@@ -149,8 +149,16 @@ fn first_rows(m: &DMatrix<f64>, rows: usize) -> DMatrix<f64> {
 
 /// Run every stage on `grid_text` up to the iteration cap.
 pub fn design(grid_text: &str) -> Result<Designed, GenError> {
+    design_with_progress(grid_text, &design::no_progress)
+}
+
+/// [`design`], reporting the progress of the sampled stages (exact penalty, iteration cap).
+pub fn design_with_progress(
+    grid_text: &str,
+    progress: design::Progress,
+) -> Result<Designed, GenError> {
     let grid = Grid::from_json(grid_text)?;
-    let d = design::design(grid)?;
+    let d = design::design_with_progress(grid, progress)?;
     let qp = &d.qp;
     let spec = &d.grid.controller;
     // The cap is measured on a region enlarged by CAP_REGION_FACTOR, and on twice as many
@@ -168,6 +176,7 @@ pub fn design(grid_text: &str) -> Result<Designed, GenError> {
         &d.discrete.b,
         angle_bound,
         spec.solver.max_iterations,
+        &|done, total| progress("iteration cap (host solves)", done, total),
     );
     Ok(Designed { design: d, cap })
 }

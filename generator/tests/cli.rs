@@ -30,6 +30,9 @@ fn write(path: &Path, text: &str) {
 fn quick_grid(dir: &Path) -> PathBuf {
     let mut v = shipped();
     v["controller"]["solver"]["region_samples"] = serde_json::json!(20);
+    // Wide enough that some of the 20 states reach the angle bound (else the exact
+    // penalty is not established, an error).
+    v["controller"]["solver"]["region_speed_rad_s"] = serde_json::json!(3.0);
     let path = dir.join("grid.json");
     write(&path, &v.to_string());
     path

@@ -21,7 +21,10 @@ fn design_with_all_constraints() -> Design {
     c["current_polygon_facets"] = serde_json::json!(FACETS);
     c["voltage_polygon_facets"] = serde_json::json!(FACETS);
     c["dc_power_balance"] = serde_json::json!(true);
+    // A small but wide region: few samples, some of which reach the soft bounds, so that
+    // their exact penalties are established (a narrow one is an error).
     v["controller"]["solver"]["region_samples"] = serde_json::json!(40);
+    v["controller"]["solver"]["region_speed_rad_s"] = serde_json::json!(3.0);
     let grid = Grid::from_json(&v.to_string()).expect("valid grid");
     design::design(grid).expect("design")
 }

@@ -32,9 +32,10 @@ pub fn grid_of(v: &Value) -> Grid {
     Grid::from_json(&v.to_string()).expect("grid parses and validates")
 }
 
-/// Run the whole design on a grid value.
+/// Run the whole design on a grid value: the grid stage (which checks every range of the
+/// controller section too), then the design.
 pub fn try_design(v: &Value) -> Result<Design, GenError> {
-    design::design(grid_of(v))
+    design::design(Grid::from_json(&v.to_string())?)
 }
 
 /// Run the whole design, expecting success.
