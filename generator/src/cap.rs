@@ -24,6 +24,15 @@ pub const CAP_MARGIN: u32 = 10;
 /// The cap used when the problem is too large to measure on the host.
 pub const UNMEASURED_CAP_PER_CONSTRAINT: u32 = 4;
 
+/// Iteration limit of one host solve of the measurement: 10 active-set changes per
+/// variable and row (the shipped design needs at most 140 for NZ + NC = 121), between
+/// 1000 and 100,000. It bounds the measurement's work when a problem cycles; such a solve
+/// counts as not solved, and its count enters the worst case.
+pub fn host_iteration_limit(nz: usize, nc: usize) -> u32 {
+    let limit = 10usize.saturating_mul(nz.saturating_add(nc));
+    limit.clamp(1000, 100_000) as u32
+}
+
 /// The chosen cap and the evidence.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IterationCap {
@@ -177,7 +186,7 @@ impl<const N: usize, const M: usize> Padded<N, M> {
             ub,
             settings: Settings {
                 inf_bound: NO_BOUND,
-                max_iter: 100_000,
+                max_iter: host_iteration_limit(qp_data.nz, qp_data.nc()),
                 ..Settings::<f64>::new()
             },
             n_eq: qp_data.n_eq,

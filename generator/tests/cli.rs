@@ -125,3 +125,65 @@ fn usage_errors_are_reported() {
     assert!(!r.status.success());
     assert!(String::from_utf8_lossy(&r.stderr).contains("--scalar"));
 }
+
+#[test]
+fn parse_errors_name_the_real_file_once() {
+    let dir = scratch("parse");
+    let mut v = shipped();
+    v["controller"]["delay"]["max_lost_samples"] = serde_json::json!(-3);
+    let grid = dir.join("my-case.json");
+    write(&grid, &serde_json::to_string_pretty(&v).expect("json"));
+    let r = bin().arg(&grid).arg("--check").output().expect("runs");
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(err.matches("my-case.json").count(), 1, "{err}");
+    assert!(!err.contains("grid.json"), "{err}");
+    assert!(
+        err.contains("at `controller.delay.max_lost_samples`"),
+        "{err}"
+    );
+    assert_eq!(err.matches("invalid value").count(), 1, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
+
+#[test]
+fn inspect_rejects_a_huge_current_at_input_instead_of_hanging() {
+    let dir = scratch("inspect-huge");
+    let mut v = shipped();
+    v["operating_point"]["i_im_pu"][0] = serde_json::json!(f64::MAX);
+    let grid = dir.join("huge.json");
+    write(&grid, &v.to_string());
+    let start = std::time::Instant::now();
+    let r = bin().arg("inspect").arg(&grid).output().expect("runs");
+    assert!(start.elapsed() < std::time::Duration::from_secs(20));
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("operating_point (explicit)") && err.contains("`i_im_pu`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_byte_order_mark_is_accepted_and_no_progress_is_drawn_off_a_terminal() {
+    let dir = scratch("bom");
+    let plain = quick_grid(&dir);
+    let text = std::fs::read_to_string(&plain).expect("read");
+    let grid = dir.join("bom.json");
+    write(&grid, &format!("\u{feff}{text}"));
+    let out = dir.join("controller_f32.rs");
+    let r = bin()
+        .arg(&grid)
+        .args(["--scalar", "f32", "--out"])
+        .arg(&out)
+        .output()
+        .expect("runs");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // stderr is a pipe here: the progress bar stays hidden.
+    assert!(
+        r.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(out.exists());
+}
