@@ -1,8 +1,9 @@
 //! Stage 0: `grid.json` as typed data, and its validation.
 //!
 //! In: the JSON text. Out: [`Grid`], whose every field has passed [`Grid::validate`]:
-//! unique ids, existing buses, positive reactances, inertias, bases and ratings, finite
-//! numbers, a connected AC network, exactly one slack machine. The format is documented
+//! every number within its documented range ([`limits`]), the controller section included,
+//! unique ids, existing buses, a connected AC network, exactly one slack machine. Parse
+//! errors name the JSON path of the offending value. The format is documented
 //! key by key in `docs/grid-json.md`; every physical quantity carries its unit in its key.
 
 use std::collections::{BTreeMap, BTreeSet};

@@ -388,9 +388,11 @@ fn every_numeric_field_is_accepted_or_names_itself() {
     // Each number of the shipped grid (and the numeric keys it leaves at their defaults),
     // one at a time, set to 0, −1, 1e-300, 1e300 and f64::MAX: either the whole pipeline
     // (design, f64 and f32 emission) succeeds, or the error names the element and the
-    // field; and no case takes long. The sampled region is reduced to the smallest
-    // accepted size so that the accepted cases stay quick.
+    // field; and no case takes long. The horizon (N = 6 > d_max = 5) and the sampled
+    // region (20 states, wide enough to reach the angle bound) are reduced so that the
+    // accepted cases stay quick.
     let mut base = shipped();
+    base["controller"]["horizon"] = json!(6);
     let solver = &mut base["controller"]["solver"];
     solver["region_samples"] = json!(20);
     solver["region_speed_rad_s"] = json!(3.0);
@@ -440,6 +442,13 @@ fn every_numeric_field_is_accepted_or_names_itself() {
             }
         }
     }
+    println!(
+        "{} fields × {} values: {accepted} accepted, {rejected} rejected; slowest {} in {:?}",
+        pointers.len(),
+        values.len(),
+        slowest.1,
+        slowest.0
+    );
     assert!(
         failures.is_empty(),
         "{} errors do not name their field:\n{}",
