@@ -50,9 +50,9 @@ impl Bar {
         let mut current = self.stage.borrow_mut();
         if *current != stage {
             *current = stage.to_string();
-            bar.set_message(stage.to_string());
             bar.set_length(total as u64);
             bar.reset();
+            bar.set_message(stage.to_string());
         }
         bar.set_position(done as u64);
     }
