@@ -41,22 +41,9 @@ const EL: &str = "controller";
 /// documented limits are in [`crate::grid::limits`]. `omega_s`: ω_s = 2π f, rad/s (the
 /// sampled speed region is at most 0.1 pu of it). Called by [`Grid::validate`].
 pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError> {
-    use crate::grid::{limits, show_limit, show_value};
+    use crate::grid::{in_range, limits, show_value};
     let range = |el: &str, field: &'static str, v: f64, lo: f64, hi: f64, why: &str| {
-        if v.is_finite() && (lo..=hi).contains(&v) {
-            Ok(())
-        } else {
-            Err(GenError::invalid(
-                el,
-                field,
-                show_value(v),
-                format!(
-                    "{why}: must be between {} and {}",
-                    show_limit(lo),
-                    show_limit(hi)
-                ),
-            ))
-        }
+        in_range(el, field, v, (lo, hi), &format!("({why})"))
     };
     let count = |el: &str, field: &'static str, v: usize, lo: usize, hi: usize, why: &str| {
         if (lo..=hi).contains(&v) {

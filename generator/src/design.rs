@@ -150,7 +150,7 @@ pub fn design_with_progress(grid: Grid, progress: Progress) -> Result<Design, Ge
         return Err(GenError::Numerical {
             stage: "condense",
             message: format!(
-                "the condensed Hessian is too ill-conditioned: cond(H) = {:e} (limit 1e10)",
+                "the condensed Hessian is too ill-conditioned: cond(H) = {:e} (limit 1e10); narrow the spread of the weights (`controller.q_angle`, `q_speed`, `r_input`) and the penalties (`angle_penalty`, `voltage_penalty`)",
                 qp.condition_number
             ),
         });

@@ -583,10 +583,14 @@ impl Grid {
     }
 
     fn validate_system(&self) -> Result<(), GenError> {
-        let (lo, hi) = limits::BASE_MVA;
-        in_range("system", "base_mva", self.system.base_mva, lo, hi, "MVA")?;
-        let (lo, hi) = limits::F_HZ;
-        in_range("system", "f_hz", self.system.f_hz, lo, hi, "Hz")
+        in_range(
+            "system",
+            "base_mva",
+            self.system.base_mva,
+            limits::BASE_MVA,
+            "MVA",
+        )?;
+        in_range("system", "f_hz", self.system.f_hz, limits::F_HZ, "Hz")
     }
 
     /// Unique ids and their nominal voltages; returns the set of bus ids.
@@ -621,22 +625,14 @@ impl Grid {
                 ));
             }
             if let Some(kv) = b.base_kv {
-                let (lo, hi) = limits::BASE_KV;
-                in_range(
-                    &format!("buses[{k}] (bus {})", b.id),
-                    "base_kv",
-                    kv,
-                    lo,
-                    hi,
-                    "kV",
-                )?;
+                let el = format!("buses[{k}] (bus {})", b.id);
+                in_range(&el, "base_kv", kv, limits::BASE_KV, "kV")?;
             }
         }
         Ok(seen)
     }
 
     fn validate_branches(&self, buses: &BTreeSet<u32>) -> Result<(), GenError> {
-        let (r_lo, r_hi) = limits::IMPEDANCE_PU;
         for (k, l) in self.lines.iter().enumerate() {
             let el = format!("lines[{k}] ({}-{})", l.from, l.to);
             bus_ref(buses, &el, "from", l.from)?;
@@ -649,10 +645,10 @@ impl Grid {
                     "a line from a bus to itself",
                 ));
             }
-            in_range(&el, "r_pu", l.r_pu, r_lo, r_hi, "pu")?;
+            in_range(&el, "r_pu", l.r_pu, limits::IMPEDANCE_PU, "pu")?;
             reactance(&el, "x_pu", l.x_pu)?;
             let b_max = limits::MAX_LINE_CHARGING_PU;
-            in_range(&el, "b_pu", l.b_pu, -b_max, b_max, "pu")?;
+            in_range(&el, "b_pu", l.b_pu, (-b_max, b_max), "pu")?;
             if l.circuits == 0 || l.circuits > limits::MAX_CIRCUITS {
                 return Err(GenError::invalid(
                     &el,
@@ -674,12 +670,10 @@ impl Grid {
                     "a transformer from a bus to itself",
                 ));
             }
-            in_range(&el, "r_pu", t.r_pu, r_lo, r_hi, "pu")?;
+            in_range(&el, "r_pu", t.r_pu, limits::IMPEDANCE_PU, "pu")?;
             reactance(&el, "x_pu", t.x_pu)?;
-            let (lo, hi) = limits::RATING_MVA;
-            in_range(&el, "s_mva", t.s_mva, lo, hi, "MVA")?;
-            let (lo, hi) = limits::TAP_PU;
-            in_range(&el, "tap_pu", t.tap_pu, lo, hi, "pu")?;
+            in_range(&el, "s_mva", t.s_mva, limits::RATING_MVA, "MVA")?;
+            in_range(&el, "tap_pu", t.tap_pu, limits::TAP_PU, "pu")?;
         }
         Ok(())
     }
@@ -696,7 +690,7 @@ impl Grid {
             let el = format!("shunts[{k}] (bus {})", s.bus);
             bus_ref(buses, &el, "bus", s.bus)?;
             power(&el, "q_mvar", s.q_mvar, p_max, "MVAr")?;
-            in_range(&el, "p_mw", s.p_mw, 0.0, p_max, "MW")?;
+            in_range(&el, "p_mw", s.p_mw, (0.0, p_max), "MW")?;
         }
         Ok(())
     }
@@ -732,22 +726,16 @@ impl Grid {
                     format!("generator {other} is already at this bus (one machine per bus)"),
                 ));
             }
-            let (lo, hi) = limits::RATING_MVA;
-            in_range(&el, "s_mva", g.s_mva, lo, hi, "MVA")?;
-            let (lo, hi) = limits::INERTIA_S;
-            in_range(&el, "h_s", g.h_s, lo, hi, "s")?;
-            let (lo, hi) = limits::DAMPING_PU;
-            in_range(&el, "d_pu", g.d_pu, lo, hi, "pu")?;
-            let (lo, hi) = limits::IMPEDANCE_PU;
-            in_range(&el, "ra_pu", g.ra_pu, lo, hi, "pu")?;
+            in_range(&el, "s_mva", g.s_mva, limits::RATING_MVA, "MVA")?;
+            in_range(&el, "h_s", g.h_s, limits::INERTIA_S, "s")?;
+            in_range(&el, "d_pu", g.d_pu, limits::DAMPING_PU, "pu")?;
+            in_range(&el, "ra_pu", g.ra_pu, limits::IMPEDANCE_PU, "pu")?;
             if !g.is_stiff() {
                 reactance(&el, "xd_prime_pu", g.xd_prime_pu)?;
             }
             power(&el, "p_mw", g.p_mw, p_max, "MW")?;
-            let (lo, hi) = limits::V_SET_PU;
-            in_range(&el, "v_set_pu", g.v_set_pu, lo, hi, "pu")?;
-            let (lo, hi) = limits::ANGLE_DEG;
-            in_range(&el, "angle_deg", g.angle_deg, lo, hi, "degrees")?;
+            in_range(&el, "v_set_pu", g.v_set_pu, limits::V_SET_PU, "pu")?;
+            in_range(&el, "angle_deg", g.angle_deg, limits::ANGLE_DEG, "degrees")?;
         }
         let slacks: Vec<&Generator> = self.generators.iter().filter(|g| g.slack).collect();
         if slacks.len() != 1 {
@@ -806,15 +794,35 @@ impl Grid {
                     ));
                 }
             }
-            let (lo, hi) = limits::CONVERTER_CURRENT_PU;
-            in_range(&el, "i_ac_max_pu", h.i_ac_max_pu, lo, hi, "pu")?;
-            let (lo, hi) = limits::U_DC_PU;
-            in_range(&el, "u_dc_pu", h.u_dc_pu, lo, hi, "pu")?;
-            let (lo, hi) = limits::CONVERTER_CURRENT_PU;
-            in_range(&el, "i_dc_max_pu", h.i_dc_max_pu, lo, hi, "pu")?;
-            let (lo, hi) = limits::CONVERTER_IMPEDANCE_PU;
-            in_range(&el, "z_r_pu", h.z_r_pu, lo, hi, "pu")?;
-            in_range(&el, "z_x_pu", h.z_x_pu, lo, hi, "pu")?;
+            in_range(
+                &el,
+                "i_ac_max_pu",
+                h.i_ac_max_pu,
+                limits::CONVERTER_CURRENT_PU,
+                "pu",
+            )?;
+            in_range(&el, "u_dc_pu", h.u_dc_pu, limits::U_DC_PU, "pu")?;
+            in_range(
+                &el,
+                "i_dc_max_pu",
+                h.i_dc_max_pu,
+                limits::CONVERTER_CURRENT_PU,
+                "pu",
+            )?;
+            in_range(
+                &el,
+                "z_r_pu",
+                h.z_r_pu,
+                limits::CONVERTER_IMPEDANCE_PU,
+                "pu",
+            )?;
+            in_range(
+                &el,
+                "z_x_pu",
+                h.z_x_pu,
+                limits::CONVERTER_IMPEDANCE_PU,
+                "pu",
+            )?;
             power(&el, "p_mw", h.p_mw, p_max, "MW")?;
             power(&el, "q_from_mvar", h.q_from_mvar, p_max, "MVAr")?;
             power(&el, "q_to_mvar", h.q_to_mvar, p_max, "MVAr")?;
@@ -872,8 +880,7 @@ impl Grid {
                     el,
                     "current_box_pu",
                     limit,
-                    limits::MIN_CURRENT_BOX_PU,
-                    hi,
+                    (limits::MIN_CURRENT_BOX_PU, hi),
                     &format!(
                         "pu ({}× the largest converter rating i_ac_max_pu = {largest})",
                         limits::CURRENT_RATING_MULTIPLE
@@ -967,13 +974,13 @@ pub fn show_value(v: f64) -> String {
     }
 }
 
-/// `lo ≤ v ≤ hi` (and finite), else an error naming the range and its unit.
-fn in_range(
+/// `lo ≤ v ≤ hi` (and finite), else an error naming the range and its unit (which may
+/// carry a reason in parentheses).
+pub(crate) fn in_range(
     el: &str,
     field: &'static str,
     v: f64,
-    lo: f64,
-    hi: f64,
+    (lo, hi): (f64, f64),
     unit: &str,
 ) -> Result<(), GenError> {
     if v.is_finite() && (lo..=hi).contains(&v) {
@@ -1002,8 +1009,7 @@ fn power(el: &str, field: &'static str, v: f64, max: f64, unit: &str) -> Result<
         el,
         field,
         v,
-        -max,
-        max,
+        (-max, max),
         &format!("{unit} ({} pu on the system base)", limits::MAX_POWER_PU),
     )
 }

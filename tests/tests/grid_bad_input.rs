@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{SHIPPED, shipped};
+use common::{SHIPPED, numeric_pointers, shipped};
 use generator::GenError;
 use generator::grid::Grid;
 use generator::operating_point;
@@ -500,24 +500,6 @@ fn two_slack_machines_are_rejected() {
         "2 slack machines [\"G1\", \"G3\"]",
     );
     assert!(msg.contains("exactly one"), "{msg}");
-}
-
-/// Every numeric leaf of `v`, as a JSON pointer.
-fn numeric_pointers(v: &Value, path: String, out: &mut Vec<String>) {
-    match v {
-        Value::Number(_) => out.push(path),
-        Value::Array(a) => {
-            for (k, x) in a.iter().enumerate() {
-                numeric_pointers(x, format!("{path}/{k}"), out);
-            }
-        }
-        Value::Object(o) => {
-            for (k, x) in o {
-                numeric_pointers(x, format!("{path}/{k}"), out);
-            }
-        }
-        _ => {}
-    }
 }
 
 #[test]

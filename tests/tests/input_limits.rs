@@ -9,7 +9,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{SHIPPED, shipped};
+use common::{SHIPPED, numeric_pointers, shipped};
 use generator::GenError;
 use generator::grid::{Grid, Scalar};
 use generator::pipeline;
@@ -338,24 +338,6 @@ fn a_byte_order_mark_is_accepted() {
     let a = Grid::from_json(&with_bom).expect("BOM stripped");
     let b = Grid::from_json(SHIPPED).expect("shipped");
     assert_eq!(a, b);
-}
-
-/// Every numeric leaf of `v`, as a JSON pointer.
-fn numeric_pointers(v: &Value, path: String, out: &mut Vec<String>) {
-    match v {
-        Value::Number(_) => out.push(path),
-        Value::Array(a) => {
-            for (k, x) in a.iter().enumerate() {
-                numeric_pointers(x, format!("{path}/{k}"), out);
-            }
-        }
-        Value::Object(o) => {
-            for (k, x) in o {
-                numeric_pointers(x, format!("{path}/{k}"), out);
-            }
-        }
-        _ => {}
-    }
 }
 
 /// (element, field) as the messages spell them: `/lines/2/x_pu` → (`lines[2]`, `x_pu`),

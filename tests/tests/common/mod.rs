@@ -30,6 +30,24 @@ pub fn kundur_no_hvdc() -> Value {
     v
 }
 
+/// Every numeric leaf of `v`, as a JSON pointer.
+pub fn numeric_pointers(v: &Value, path: String, out: &mut Vec<String>) {
+    match v {
+        Value::Number(_) => out.push(path),
+        Value::Array(a) => {
+            for (k, x) in a.iter().enumerate() {
+                numeric_pointers(x, format!("{path}/{k}"), out);
+            }
+        }
+        Value::Object(o) => {
+            for (k, x) in o {
+                numeric_pointers(x, format!("{path}/{k}"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
 /// Parse a JSON value as a grid, expecting success.
 pub fn grid(v: &Value) -> Grid {
     Grid::from_json(&v.to_string()).expect("grid parses and validates")
