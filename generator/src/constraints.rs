@@ -64,7 +64,7 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
         spec.dt_s,
         lo,
         hi,
-        "the sample time must be positive",
+        "s: the sample time must be positive",
     )?;
     count(
         EL,
@@ -81,7 +81,7 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
         spec.r_input,
         w_lo,
         w_hi,
-        "R̄ = r·I must be positive definite (r > 0)",
+        "R̄ = r·I must be positive definite, r > 0",
     )?;
     for (field, v) in [("q_angle", spec.q_angle), ("q_speed", spec.q_speed)] {
         if !(v.is_finite() && v >= 0.0) {
@@ -165,7 +165,7 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
         s.region_speed_rad_s,
         limits::MIN_REGION_SPEED_RAD_S,
         limits::SPEED_PLAUSIBLE_PU * omega_s,
-        "the sampled speed region must be a plausible one (at most 0.1 pu of ω_s, rad/s)",
+        "rad/s: the sampled speed region must be plausible, at most 0.1 pu of ω_s",
     )?;
     let c = &spec.constraints;
     for (field, facets) in [
@@ -208,7 +208,7 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
             v,
             lo,
             hi,
-            "the angle bound (rad)",
+            "rad, the angle bound",
         )?;
     }
     let (lo, hi) = limits::PENALTY;
