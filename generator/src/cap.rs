@@ -24,6 +24,15 @@ pub const CAP_MARGIN: u32 = 10;
 /// The cap used when the problem is too large to measure on the host.
 pub const UNMEASURED_CAP_PER_CONSTRAINT: u32 = 4;
 
+/// Iteration limit of one host solve of the measurement: 10 active-set changes per
+/// variable and row (the shipped design needs at most 140 for NZ + NC = 121), between
+/// 1000 and 100,000. It bounds the measurement's work when a problem cycles; such a solve
+/// counts as not solved, and its count enters the worst case.
+pub fn host_iteration_limit(nz: usize, nc: usize) -> u32 {
+    let limit = 10usize.saturating_mul(nz.saturating_add(nc));
+    limit.clamp(1000, 100_000) as u32
+}
+
 /// The chosen cap and the evidence.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IterationCap {
@@ -52,6 +61,7 @@ fn run<const N: usize, const M: usize>(
     a: &nalgebra::DMatrix<f64>,
     b: &nalgebra::DMatrix<f64>,
     steps: usize,
+    progress: &dyn Fn(usize, usize),
 ) -> Counts {
     let mut counts = Counts {
         iterations: Vec::new(),
@@ -61,9 +71,11 @@ fn run<const N: usize, const M: usize>(
         return counts;
     };
     let mut ws: Box<Workspace<f64, N, M>> = Box::default();
+    let total = 2 * cold.len() + sequences.len() * steps;
     let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
         let (status, iterations) = padded.solve(qp_data, p, ws);
         counts.iterations.push(iterations);
+        progress(counts.iterations.len(), total);
         if status != qp::Status::Solved {
             counts.unsolved += 1;
         }
@@ -174,7 +186,7 @@ impl<const N: usize, const M: usize> Padded<N, M> {
             ub,
             settings: Settings {
                 inf_bound: NO_BOUND,
-                max_iter: 100_000,
+                max_iter: host_iteration_limit(qp_data.nz, qp_data.nc()),
                 ..Settings::<f64>::new()
             },
             n_eq: qp_data.n_eq,
@@ -215,6 +227,7 @@ pub fn choose_cap(
     b: &nalgebra::DMatrix<f64>,
     angle_bound_rad: f64,
     user_cap: Option<usize>,
+    progress: &dyn Fn(usize, usize),
 ) -> IterationCap {
     let ng = qp_data.nx / 2;
     let mut sequences = Vec::new();
@@ -228,11 +241,17 @@ pub fn choose_cap(
     let steps = 100;
     let (nz, nc) = (qp_data.nz, qp_data.nc());
     let counts = if nz <= 64 && nc <= 256 {
-        Some(run::<64, 256>(qp_data, samples, &sequences, a, b, steps))
+        Some(run::<64, 256>(
+            qp_data, samples, &sequences, a, b, steps, progress,
+        ))
     } else if nz <= 128 && nc <= 512 {
-        Some(run::<128, 512>(qp_data, samples, &sequences, a, b, steps))
+        Some(run::<128, 512>(
+            qp_data, samples, &sequences, a, b, steps, progress,
+        ))
     } else if nz <= 256 && nc <= 1024 {
-        Some(run::<256, 1024>(qp_data, samples, &sequences, a, b, steps))
+        Some(run::<256, 1024>(
+            qp_data, samples, &sequences, a, b, steps, progress,
+        ))
     } else {
         None
     };
