@@ -532,6 +532,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 
     /// Try to append constraint `idx` on side `upper` to the working set and factors.
     fn try_add(&mut self, p: &Problem<'_, T, N, M>, idx: usize, upper: bool) -> AddOutcome {
+        self.try_add_tol(p, idx, upper, p.set.zero_tol)
+    }
+
+    /// [`Self::try_add`] with the relative zero-pivot tolerance `zero_tol` (0: accept any
+    /// positive pivot).
+    fn try_add_tol(
+        &mut self,
+        p: &Problem<'_, T, N, M>,
+        idx: usize,
+        upper: bool,
+        zero_tol: T,
+    ) -> AddOutcome {
         let (Some(a), Some(lim)) = (p.row(idx), p.limits(idx)) else {
             return AddOutcome::Unusable;
         };
@@ -570,7 +582,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         if !piv.is_finite() || !nrm.is_finite() {
             return AddOutcome::Numerical;
         }
-        if n >= N || piv <= p.set.zero_tol * nrm {
+        if n >= N || piv <= zero_tol * nrm {
             return AddOutcome::Singular;
         }
         let dk = s * (bound + dot(a, &self.v));
@@ -725,6 +737,44 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             lin += p.f[i] * self.z[i];
         }
         T::HALF * half_sq + lin
+    }
+
+    /// The largest violation at z of any constraint, inside W or not (bounds in z, rows
+    /// as mᵢ(u − v) = gᵢz); NaN-propagating (a non-finite value gives `T::MAX`).
+    fn max_violation(&self, p: &Problem<'_, T, N, M>) -> T {
+        let mut worst = T::ZERO;
+        let mut consider = |viol: T| {
+            worst = if viol.is_finite() {
+                worst.max(viol)
+            } else {
+                T::MAX
+            };
+        };
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        for i in 0..N {
+            let Some(lim) = p.limits(i) else { continue };
+            let zi = self.z[i];
+            if let Some(hi) = lim.hi {
+                consider(zi - hi);
+            }
+            if let Some(lo) = lim.lo {
+                consider(lo - zi);
+            }
+        }
+        for (i, mi) in p.data.m.iter().enumerate() {
+            let Some(lim) = p.limits(N + i) else { continue };
+            let gz = dot(mi, &y);
+            if let Some(hi) = lim.hi {
+                consider(gz - hi);
+            }
+            if let Some(lo) = lim.lo {
+                consider(lo - gz);
+            }
+        }
+        worst
     }
 
     /// The most violated constraint outside W at z: (index, upper side, violation).
@@ -938,6 +988,17 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         }
         break;
     }
+    if info.status == Status::Solved && !verified(&p, ws) {
+        // The final point fails the independent check (primal feasibility of every
+        // constraint, W included): the recursively updated factors have drifted.
+        // Refactorise the final working set from scratch and continue once.
+        let (status, iters) = run(&p, ws, true, budget);
+        info.iterations = info.iterations.saturating_add(iters);
+        info.status = match status {
+            Status::Solved if !verified(&p, ws) => Status::NumericalError,
+            other => other,
+        };
+    }
     match info.status {
         Status::Solved => {
             info.objective = ws.primal_z(&p);
@@ -955,6 +1016,87 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         _ => ws.reset(),
     }
     info
+}
+
+/// Solve a QP whose Hessian P is only positive *semi*definite, by proximal-point
+/// iterations (as DAQP does with `eps_prox`): `data` must be built from H = P + ε·I
+/// (`eps` = ε > 0), and the sequence
+///
+/// ```text
+/// z_{k+1} = argmin ½ zᵀ(P + εI)z + (f − ε z_k)ᵀz   s.t. the constraints of `solve`
+/// ```
+///
+/// (each a warm-started [`solve`]) converges to a minimiser of ½zᵀPz + fᵀz. It stops
+/// when ‖z_{k+1} − z_k‖∞ ≤ `primal_tol`·max(1, ‖z_{k+1}‖∞), where the stationarity
+/// residual of the original problem is ε‖z_{k+1} − z_k‖. `settings.max_iter` caps the
+/// working-set changes of all inner solves together, `max_outer` the proximal steps;
+/// reaching either gives [`Status::MaxIterations`] (z = the last inner solution).
+/// `objective` is ½zᵀPz + fᵀz. Any other inner status is returned as it is.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_proximal<T: Real, const N: usize, const M: usize>(
+    data: &QpData<'_, T, N, M>,
+    f: &[T; N],
+    w: &[T; M],
+    lb: &[T; N],
+    ub: &[T; N],
+    settings: &Settings<T>,
+    eps: T,
+    max_outer: u32,
+    ws: &mut Workspace<T, N, M>,
+) -> SolveInfo<T> {
+    let mut info = SolveInfo {
+        status: Status::InvalidInput,
+        iterations: 0,
+        objective: T::ZERO,
+    };
+    if !(eps.is_finite() && eps > T::ZERO) {
+        return info;
+    }
+    let mut z_prev = [T::ZERO; N];
+    let mut inner = *settings;
+    for _ in 0..max_outer {
+        let mut fk = [T::ZERO; N];
+        for i in 0..N {
+            fk[i] = f[i] - eps * z_prev[i];
+        }
+        let step = solve(data, &fk, w, lb, ub, &inner, ws);
+        info.iterations = info.iterations.saturating_add(step.iterations);
+        inner.max_iter = inner.max_iter.saturating_sub(step.iterations);
+        info.status = step.status;
+        if step.status != Status::Solved {
+            return info;
+        }
+        let z = ws.z();
+        let (mut dz, mut zmax, mut cross, mut sq) = (T::ZERO, T::ONE, T::ZERO, T::ZERO);
+        for i in 0..N {
+            dz = dz.max((z[i] - z_prev[i]).abs());
+            zmax = zmax.max(z[i].abs());
+            cross += z_prev[i] * z[i];
+            sq += z[i] * z[i];
+        }
+        // ½zᵀPz + fᵀz = [½zᵀ(P + εI)z + f_kᵀz] + ε z_kᵀz − ½ε‖z‖².
+        let objective = step.objective + eps * cross - T::HALF * eps * sq;
+        z_prev = *z;
+        if dz <= settings.primal_tol * zmax {
+            info.objective = objective;
+            return info;
+        }
+    }
+    info.status = Status::MaxIterations;
+    info
+}
+
+/// The check behind every [`Status::Solved`]: z (recomputed from the final u) is finite
+/// and violates no constraint, in the working set or not, by more than `primal_tol`.
+/// (Dual feasibility holds by construction: the reported multipliers are clipped at 0.)
+fn verified<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+) -> bool {
+    let objective = ws.primal_z(p);
+    objective.is_finite()
+        && ws.z.iter().all(|x| x.is_finite())
+        && ws.max_violation(p) <= p.set.primal_tol
 }
 
 /// Rebuild the working set (equalities, then the warm entries) and iterate.
@@ -1016,11 +1158,28 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                         return (Status::MaxIterations, iter);
                     }
                     match singular_step(p, ws) {
-                        Some(t) => pending = Some((idx, up, lam0 + t)),
-                        None => return (Status::Infeasible, iter),
+                        Some(t) => {
+                            pending = Some((idx, up, lam0 + t));
+                            iter += 1;
+                            continue;
+                        }
+                        None if infeasibility_certified(p, ws, idx, up) => {
+                            return (Status::Infeasible, iter);
+                        }
+                        None => {
+                            // The dependence is numerical only (no Farkas certificate):
+                            // add the constraint on its small but positive pivot.
+                            if !matches!(ws.try_add_tol(p, idx, up, T::ZERO), AddOutcome::Added) {
+                                return (Status::NumericalError, iter);
+                            }
+                            let n = ws.active_len();
+                            if let Some(l) = ws.lam.get_mut(n.wrapping_sub(1)) {
+                                *l = lam0;
+                            }
+                            pending = None;
+                            iter += 1;
+                        }
                     }
-                    iter += 1;
-                    continue;
                 }
                 AddOutcome::Unusable | AddOutcome::Numerical => {
                     return (Status::NumericalError, iter);
@@ -1172,6 +1331,63 @@ fn singular_step<T: Real, const N: usize, const M: usize>(
     }
     ws.remove(j);
     Some(t)
+}
+
+/// Is the unblocked dual ray of a dependent constraint a sound proof of infeasibility?
+///
+/// `ws.t1[..n]` holds the dependence coefficients c of the new constraint sₙ aₙ u ≤ dₙ
+/// on W (from [`singular_step`], which found no inequality with cₖ > `zero_tol`). The
+/// Farkas combination y = (1 on the new row, −c on W) gives rᵀu ≤ δ for every feasible u,
+/// with r = sₙaₙ − Σ cₖ sₖaₖ and δ = dₙ − Σ cₖ dₖ. It proves infeasibility when δ is
+/// clearly negative (by more than `primal_tol`·‖y‖₁) and the residual r is too small to
+/// matter anywhere within 100 × the current ‖u‖∞: ‖r‖₁ · 100·max(1, ‖u‖∞) < −δ.
+/// A dependence that is only numerical (ill-conditioned rows) fails the test.
+fn infeasibility_certified<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &Workspace<T, N, M>,
+    idx: usize,
+    upper: bool,
+) -> bool {
+    let (Some(a_new), Some(lim)) = (p.row(idx), p.limits(idx)) else {
+        return false;
+    };
+    let Some(bound) = (if upper { lim.hi } else { lim.lo }) else {
+        return false;
+    };
+    let s = sign::<T>(upper);
+    let mut r = [T::ZERO; N];
+    for i in 0..N {
+        r[i] = s * a_new[i];
+    }
+    let mut delta = s * (bound + dot(a_new, &ws.v));
+    let mut y1 = T::ONE;
+    let n = ws.active_len();
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let Some(a) = p.row(ws.act[k]) else {
+            return false;
+        };
+        let c = ws.t1[k];
+        let cs = c * sign::<T>(ws.upper[k]);
+        for (ri, ai) in r.iter_mut().zip(a.iter()) {
+            *ri -= cs * *ai;
+        }
+        delta -= c * ws.dw[k];
+        y1 += c.abs();
+    }
+    let mut r1 = T::ZERO;
+    let mut u_max = T::ONE;
+    for i in 0..N {
+        r1 += r[i].abs();
+        u_max = u_max.max(ws.u[i].abs());
+    }
+    let margin = T::from_f64(100.0);
+    delta.is_finite()
+        && r1.is_finite()
+        && -delta > p.set.primal_tol * y1
+        && r1 * margin * u_max < -delta
 }
 
 /// One step of iterative refinement of λ* on the final working set, then u = −A_Wᵀλ*.
