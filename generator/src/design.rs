@@ -134,11 +134,14 @@ pub fn design(grid: Grid) -> Result<Design, GenError> {
     let (penalties, choices) = choose_penalties(&grid, &placeholder)?;
     let problem = constraints::build_problem(&grid, &op, &discrete, &terminal.p, penalties)?;
     let qp = condense::condense(&problem)?;
-    if qp.condition_number > 1e10 || !qp.condition_number.is_finite() {
+    if qp.condition_number > MAX_HESSIAN_CONDITION || !qp.condition_number.is_finite() {
         return Err(GenError::Numerical {
             stage: "condense",
             message: format!(
-                "the condensed Hessian is too ill-conditioned: cond(H) = {:e} (limit 1e10)",
+                "the condensed Hessian is too ill-conditioned: cond(H) = {:e} (limit \
+                 {MAX_HESSIAN_CONDITION:e}, the range in which the embedded solver is \
+                 verified reliable); a smaller angle_penalty/voltage_penalty or a larger \
+                 r_input lowers it",
                 qp.condition_number
             ),
         });
@@ -176,6 +179,16 @@ fn check_size(problem: &MpcProblem) -> Result<(), GenError> {
 
 /// Tolerance of the offline clarabel solves.
 pub const OFFLINE_TOL: f64 = 1e-10;
+
+/// The largest cond(H) of the condensed Hessian that the generator accepts.
+///
+/// The embedded solver (`generated/src/qp.rs`) works in the space u = Rz, H = RᵀR, so
+/// rounding in its constraint values grows with cond(H). On the Maros–Meszaros problems
+/// with n ≤ 100 regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`),
+/// every problem the suite solves is `Solved` (verified feasible, objective correct) up to
+/// 1e7; at 1e8 about half end `NumericalError` or `MaxIterations` instead (honest, but
+/// no solution). The former limit 1e10 was not reliable; the shipped grid has 4.7e5.
+pub const MAX_HESSIAN_CONDITION: f64 = 1e7;
 
 /// For each soft family: solve the problem with that family made hard over the sampled
 /// region, take the largest sum of its multipliers, and choose (or check) ρ above it.
