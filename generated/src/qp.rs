@@ -38,11 +38,35 @@
 //!   (A_W ᵀ c = a_new, one back substitution) give a dual ray along which u is constant and
 //!   the dual objective decreases; λ moves along it until an inequality multiplier hits
 //!   zero, that constraint leaves W and the new one enters. If no multiplier blocks the
-//!   ray, the dual is unbounded and the problem is [`Status::Infeasible`].
+//!   ray, the dual is unbounded and the problem is [`Status::Infeasible`] — but only if
+//!   the ray is a sound Farkas certificate (see `infeasibility_certified`: the combination
+//!   of rows it implies must vanish to well below the inconsistency it proves). On
+//!   ill-conditioned data a "dependent" row often is not; it is then added on its small
+//!   positive pivot instead.
 //!
 //! The reported solution is the exact equality-constrained minimiser on the final
 //! working set (plus one step of iterative refinement on the multipliers), not an
 //! approximate iterate.
+//!
+//! # Verified statuses
+//!
+//! A wrong status is worse than a slow one. Before [`Status::Solved`] is returned, z is
+//! recomputed from the final u and *every* constraint (those in W included) is checked
+//! against `primal_tol` plus the rounding bound of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which
+//! matters for f32: without it, 2 of the 20 hardest N = 20 bench solves in f32 failed the
+//! check while within 4e-5 of clarabel); if one fails (the recursively updated factors have drifted, as on
+//! cond(H) ≳ 1e8), the final working set is refactorised from scratch and the iteration
+//! continues once; if the check fails again the status is [`Status::NumericalError`].
+//! [`Status::Infeasible`] requires the certificate above. On the Maros–Meszaros problems
+//! with n ≤ 100 regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`)
+//! no status is wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`),
+//! which is why the generator rejects cond(H) > 1e7.
+//!
+//! # Semidefinite Hessians
+//!
+//! [`solve_proximal`] solves a QP whose P is only positive semidefinite by proximal-point
+//! iterations on H = P + εI (as DAQP does); the suite's 15 problems with singular P go
+//! through it.
 //!
 //! Equalities (rows i < n_eq, and bounds with lbᵢ = ubᵢ) have free-sign multipliers and
 //! never leave W. Bounds are handled natively: bound i is the row i of R⁻¹ in the
@@ -289,17 +313,21 @@ impl<T: Real> Default for Settings<T> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {
     /// Optimal: z (in the workspace) is the exact minimiser on the final working set,
-    /// feasible to `primal_tol`, multipliers dual feasible to `dual_tol`, all finite.
+    /// checked feasible to `primal_tol` on every constraint (W included) after the last
+    /// step, multipliers dual feasible to `dual_tol`, all finite.
     Solved = 0,
     /// The `max_iter` cap on working-set changes was reached. z holds the last primal
     /// candidate computed (or the previous z if none was): finite, but possibly infeasible
     /// and suboptimal. The working set is kept, so the next solve continues from it.
     MaxIterations = 1,
-    /// The constraints are contradictory (the dual is unbounded). z is zeroed and the warm
-    /// start is cleared.
+    /// The constraints are contradictory: the dual is unbounded along a ray that was checked
+    /// to be a Farkas certificate. z is zeroed and the warm start is cleared.
     Infeasible = 2,
     /// A non-finite value appeared during the iteration (e.g. bad data in [`QpData`]), even
-    /// after a retry from a cold start. z is zeroed and the warm start is cleared.
+    /// after a retry from a cold start; or the final point failed the feasibility check
+    /// behind `Solved` even after refactorising the working set (too ill-conditioned data);
+    /// or a linearly dependent constraint without an infeasibility certificate could not
+    /// be added. z is zeroed and the warm start is cleared.
     NumericalError = 3,
     /// An input was rejected before solving: non-finite f, w, lb or ub, lbᵢ > ubᵢ, a
     /// sentinel on an impossible side, `n_eq > M`, or invalid settings. Nothing in the
@@ -739,13 +767,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         T::HALF * half_sq + lin
     }
 
-    /// The largest violation at z of any constraint, inside W or not (bounds in z, rows
-    /// as mᵢ(u − v) = gᵢz); NaN-propagating (a non-finite value gives `T::MAX`).
+    /// The largest violation at z of any constraint, inside W or not (bounds zᵢ = rᵢ·y and
+    /// rows gᵢz = mᵢ·y, y = u − v), each less the rounding error of evaluating it:
+    /// N·ε·(Σⱼ|aᵢⱼyⱼ| + |bᵢ|), the standard bound for a length-N dot product. Beyond that
+    /// the solver's own representation cannot tell feasible from infeasible. A non-finite
+    /// value gives `T::MAX`.
     fn max_violation(&self, p: &Problem<'_, T, N, M>) -> T {
         let mut worst = T::ZERO;
-        let mut consider = |viol: T| {
-            worst = if viol.is_finite() {
-                worst.max(viol)
+        let round = T::from_usize(N + 1) * T::EPS;
+        let mut consider = |viol: T, allowance: T| {
+            let excess = viol - allowance;
+            worst = if excess.is_finite() {
+                worst.max(excess)
             } else {
                 T::MAX
             };
@@ -754,24 +787,32 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         for i in 0..N {
             y[i] = self.u[i] - self.v[i];
         }
-        for i in 0..N {
+        let value_and_magnitude = |a: &[T; N]| {
+            let (mut val, mut mag) = (T::ZERO, T::ZERO);
+            for (aj, yj) in a.iter().zip(y.iter()) {
+                val += *aj * *yj;
+                mag += (*aj * *yj).abs();
+            }
+            (val, mag)
+        };
+        for (i, ri) in p.data.r_inv.iter().enumerate() {
             let Some(lim) = p.limits(i) else { continue };
-            let zi = self.z[i];
+            let (zi, mag) = value_and_magnitude(ri);
             if let Some(hi) = lim.hi {
-                consider(zi - hi);
+                consider(zi - hi, round * (mag + hi.abs()));
             }
             if let Some(lo) = lim.lo {
-                consider(lo - zi);
+                consider(lo - zi, round * (mag + lo.abs()));
             }
         }
         for (i, mi) in p.data.m.iter().enumerate() {
             let Some(lim) = p.limits(N + i) else { continue };
-            let gz = dot(mi, &y);
+            let (gz, mag) = value_and_magnitude(mi);
             if let Some(hi) = lim.hi {
-                consider(gz - hi);
+                consider(gz - hi, round * (mag + hi.abs()));
             }
             if let Some(lo) = lim.lo {
-                consider(lo - gz);
+                consider(lo - gz, round * (mag + lo.abs()));
             }
         }
         worst
