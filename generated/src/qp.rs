@@ -57,7 +57,10 @@
 //! check while within 4e-5 of clarabel); if one fails (the recursively updated factors have drifted, as on
 //! cond(H) ≳ 1e8), the final working set is refactorised from scratch and the iteration
 //! continues once; if the check fails again the status is [`Status::NumericalError`].
-//! [`Status::Infeasible`] requires the certificate above. On the Maros–Meszaros problems
+//! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
+//! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
+//! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
+//! of running to the cap. On the Maros–Meszaros problems
 //! with n ≤ 100 regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`)
 //! no status is wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`),
 //! which is why the generator rejects cond(H) > 1e7.
@@ -326,6 +329,7 @@ pub enum Status {
     /// A non-finite value appeared during the iteration (e.g. bad data in [`QpData`]), even
     /// after a retry from a cold start; or the final point failed the feasibility check
     /// behind `Solved` even after refactorising the working set (too ill-conditioned data);
+    /// or the iteration cycled without progress (see the module docs);
     /// or a linearly dependent constraint without an infeasibility certificate could not
     /// be added. z is zeroed and the warm start is cleared.
     NumericalError = 3,
@@ -767,6 +771,11 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         T::HALF * half_sq + lin
     }
 
+    /// ½‖u‖², the dual objective at a primal point.
+    fn half_norm_sq_u(&self) -> T {
+        T::HALF * dot(&self.u, &self.u)
+    }
+
     /// The largest violation at z of any constraint, inside W or not (bounds zᵢ = rᵢ·y and
     /// rows gᵢz = mᵢ·y, y = u − v), each less the rounding error of evaluating it:
     /// N·ε·(Σⱼ|aᵢⱼyⱼ| + |bᵢ|), the standard bound for a length-N dot product. Beyond that
@@ -1180,6 +1189,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
     let mut iter: u32 = 0;
     // A constraint waiting to enter W (after a dependent-row step), with its multiplier.
     let mut pending: Option<(usize, bool, T)> = None;
+    let mut recent = RecentAdds::<T>::new();
     ws.lam = [T::ZERO; N];
     // Every pass either terminates or is followed by one that changes W, so this bound
     // is never the binding one; it only makes termination evident.
@@ -1278,6 +1288,9 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                     if iter >= max_iter {
                         return (Status::MaxIterations, iter);
                     }
+                    if recent.stalled(idx, up, ws.half_norm_sq_u()) {
+                        return (Status::NumericalError, iter);
+                    }
                     pending = Some((idx, up, T::ZERO));
                     iter += 1;
                 }
@@ -1320,6 +1333,54 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         }
     }
     (Status::MaxIterations, iter)
+}
+
+/// How many recent additions [`RecentAdds`] remembers.
+const CYCLE_MEMORY: usize = 8;
+/// Additions of the same constraint without progress that count as a cycle.
+const CYCLE_REPEATS: u8 = 3;
+
+/// Anti-cycling guard. Between two additions of the same constraint the dual objective
+/// ½‖u‖² (at the primal points, where λ = λ*) must grow; in exact arithmetic it grows
+/// strictly at every addition. On ill-conditioned data rounding can make nearly dependent
+/// rows swap in and out forever (e.g. a bound and a row exchanging through dependent-row
+/// steps, each violated by 1e-9 … 1e-7 when the other is active). A constraint re-added
+/// `CYCLE_REPEATS` times with ½‖u‖² not above its value at the previous addition (to
+/// 1000·ε relative) is a cycle: the solve stops with [`Status::NumericalError`] instead of
+/// running to the cap.
+struct RecentAdds<T> {
+    entries: [(usize, bool, T, u8); CYCLE_MEMORY],
+    next: usize,
+}
+
+impl<T: Real> RecentAdds<T> {
+    fn new() -> Self {
+        Self {
+            entries: [(usize::MAX, false, T::ZERO, 0); CYCLE_MEMORY],
+            next: 0,
+        }
+    }
+
+    /// Record the addition of (`idx`, `upper`) at dual objective `j`; `true` on a cycle.
+    fn stalled(&mut self, idx: usize, upper: bool, j: T) -> bool {
+        let slack = T::from_f64(1000.0) * T::EPS;
+        for e in self.entries.iter_mut() {
+            if e.0 == idx && e.1 == upper {
+                if j <= e.2 + slack * e.2.abs() {
+                    e.3 = e.3.saturating_add(1);
+                    return e.3 >= CYCLE_REPEATS;
+                }
+                e.2 = j;
+                e.3 = 0;
+                return false;
+            }
+        }
+        if let Some(e) = self.entries.get_mut(self.next) {
+            *e = (idx, upper, j, 0);
+        }
+        self.next = (self.next + 1) % CYCLE_MEMORY;
+        false
+    }
 }
 
 /// Dependent-row step. `ws.t2[..n]` holds l for the rejected constraint a_new. Computes

@@ -483,8 +483,8 @@ fn maros_meszaros_small() {
 }
 
 /// Plain [`qp::solve`] (no proximal iterations) on the 15 problems with singular P,
-/// regularised to H = P + εI with ε = max Pᵢᵢ / c for c = 1e6 … 1e12: the issue's
-/// ill-conditioned cases. Whatever cond(H), no status may be wrong: no `Infeasible`,
+/// regularised to H = P + εI with ε = max Pᵢᵢ / c for c = 1e6 … 1e12, and with the
+/// issue's ε = 1e-8: the ill-conditioned cases of issue 14. Whatever cond(H), no status may be wrong: no `Infeasible`,
 /// and a `Solved` must be feasible on the original data with
 /// f* − tol ≤ f(x) ≤ f* + ½ε‖x_ref‖² + tol (x_ε minimises f + ½ε‖x‖², so
 /// f(x_ε) ≤ f(x*) + ½ε‖x*‖²). Up to `RELIABLE_COND`, every problem that the suite
@@ -497,8 +497,12 @@ fn ill_conditioned_statuses_are_never_wrong() {
         if !mm.p_singular {
             continue;
         }
-        for c in [1e6, 1e7, 1e8, 1e10, 1e12] {
-            let eps = p_max_diag(&mm) / c;
+        // The targets, then the issue's own regularisation P + 1e-8·I (c = ∞: no demand).
+        let shifts = [1e6, 1e7, 1e8, 1e10, 1e12]
+            .map(|c| (p_max_diag(&mm) / c, c))
+            .into_iter()
+            .chain([(1e-8, f64::INFINITY)]);
+        for (eps, c) in shifts {
             let mode = Mode {
                 shift: eps,
                 proximal: false,
