@@ -783,7 +783,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// value gives `T::MAX`.
     fn max_violation(&self, p: &Problem<'_, T, N, M>) -> T {
         let mut worst = T::ZERO;
-        let round = T::from_usize(N + 1) * T::EPS;
+        let round = T::from_usize(N.saturating_add(1)) * T::EPS;
         let mut consider = |viol: T, allowance: T| {
             let excess = viol - allowance;
             worst = if excess.is_finite() {
