@@ -771,6 +771,29 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         T::HALF * half_sq + lin
     }
 
+    /// [`Self::primal_z`] (bit for bit the same z and objective), also giving
+    /// `mag[i]` = Σⱼ|(R⁻¹)ᵢⱼ yⱼ|, y = u − v, for the rounding bound of zᵢ.
+    fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
+        let mut y = [T::ZERO; N];
+        let mut half_sq = T::ZERO;
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+            half_sq += y[i] * y[i];
+        }
+        let mut lin = T::ZERO;
+        for i in 0..N {
+            let (mut zi, mut mi) = (T::ZERO, T::ZERO);
+            for (rij, yj) in p.data.r_inv[i].iter().zip(y.iter()) {
+                zi += *rij * *yj;
+                mi += (*rij * *yj).abs();
+            }
+            self.z[i] = zi;
+            mag[i] = mi;
+            lin += p.f[i] * zi;
+        }
+        T::HALF * half_sq + lin
+    }
+
     /// ½‖u‖², the dual objective at a primal point.
     fn half_norm_sq_u(&self) -> T {
         T::HALF * dot(&self.u, &self.u)
@@ -781,7 +804,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// N·ε·(Σⱼ|aᵢⱼyⱼ| + |bᵢ|), the standard bound for a length-N dot product. Beyond that
     /// the solver's own representation cannot tell feasible from infeasible. A non-finite
     /// value gives `T::MAX`.
-    fn max_violation(&self, p: &Problem<'_, T, N, M>) -> T {
+    /// `bound_mag` is the magnitude sum of each zᵢ from [`Self::primal_z_with_magnitudes`].
+    fn max_violation(&self, p: &Problem<'_, T, N, M>, bound_mag: &[T; N]) -> T {
         let mut worst = T::ZERO;
         let round = T::from_usize(N.saturating_add(1)) * T::EPS;
         let mut consider = |viol: T, allowance: T| {
@@ -804,9 +828,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             (val, mag)
         };
-        for (i, ri) in p.data.r_inv.iter().enumerate() {
+        for (i, (zi, mag)) in self.z.iter().zip(bound_mag.iter()).enumerate() {
             let Some(lim) = p.limits(i) else { continue };
-            let (zi, mag) = value_and_magnitude(ri);
+            let (zi, mag) = (*zi, *mag);
             if let Some(hi) = lim.hi {
                 consider(zi - hi, round * (mag + hi.abs()));
             }
@@ -1038,27 +1062,28 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         }
         break;
     }
-    if info.status == Status::Solved && !verified(&p, ws) {
-        // The final point fails the independent check (primal feasibility of every
-        // constraint, W included): the recursively updated factors have drifted.
-        // Refactorise the final working set from scratch and continue once.
-        let (status, iters) = run(&p, ws, true, budget);
-        info.iterations = info.iterations.saturating_add(iters);
-        info.status = match status {
-            Status::Solved if !verified(&p, ws) => Status::NumericalError,
-            other => other,
-        };
-    }
-    match info.status {
-        Status::Solved => {
-            info.objective = ws.primal_z(&p);
-            if !(info.objective.is_finite() && ws.z.iter().all(|x| x.is_finite())) {
-                info.status = Status::NumericalError;
-                info.objective = T::ZERO;
-                ws.reset();
+    let mut objective = None;
+    if info.status == Status::Solved {
+        objective = verified(&p, ws);
+        if objective.is_none() {
+            // The final point fails the independent check (primal feasibility of every
+            // constraint, W included): the recursively updated factors have drifted.
+            // Refactorise the final working set from scratch and continue once.
+            let (status, iters) = run(&p, ws, true, budget);
+            info.iterations = info.iterations.saturating_add(iters);
+            info.status = status;
+            if status == Status::Solved {
+                objective = verified(&p, ws);
             }
         }
-        Status::MaxIterations => {
+    }
+    match (info.status, objective) {
+        (Status::Solved, Some(obj)) => info.objective = obj,
+        (Status::Solved, None) => {
+            info.status = Status::NumericalError;
+            ws.reset();
+        }
+        (Status::MaxIterations, _) => {
             if !ws.z.iter().all(|x| x.is_finite()) {
                 ws.reset();
             }
@@ -1139,14 +1164,17 @@ pub fn solve_proximal<T: Real, const N: usize, const M: usize>(
 /// The check behind every [`Status::Solved`]: z (recomputed from the final u) is finite
 /// and violates no constraint, in the working set or not, by more than `primal_tol`.
 /// (Dual feasibility holds by construction: the reported multipliers are clipped at 0.)
+/// Returns the objective if the check passes.
 fn verified<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
-) -> bool {
-    let objective = ws.primal_z(p);
-    objective.is_finite()
+) -> Option<T> {
+    let mut mag = [T::ZERO; N];
+    let objective = ws.primal_z_with_magnitudes(p, &mut mag);
+    let ok = objective.is_finite()
         && ws.z.iter().all(|x| x.is_finite())
-        && ws.max_violation(p) <= p.set.primal_tol
+        && ws.max_violation(p, &mag) <= p.set.primal_tol;
+    ok.then_some(objective)
 }
 
 /// Rebuild the working set (equalities, then the warm entries) and iterate.
