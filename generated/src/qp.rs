@@ -794,6 +794,32 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         T::HALF * half_sq + lin
     }
 
+    /// Every working-set constraint holds at z to `primal_tol` (bounds as zₖ, rows as
+    /// mₖ(u − v), both sides of an equality), z as computed by [`Self::primal_z`].
+    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>) -> bool {
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        let n = self.active_len();
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let idx = self.act[k];
+            let (Some(lim), Some(a)) = (p.limits(idx), p.row(idx)) else {
+                return false;
+            };
+            let value = if idx < N { self.z[idx] } else { dot(a, &y) };
+            let ok_hi = lim.hi.is_none_or(|hi| value - hi <= p.set.primal_tol);
+            let ok_lo = lim.lo.is_none_or(|lo| lo - value <= p.set.primal_tol);
+            if !(ok_hi && ok_lo && value.is_finite()) {
+                return false;
+            }
+        }
+        true
+    }
+
     /// ½‖u‖², the dual objective at a primal point.
     fn half_norm_sq_u(&self) -> T {
         T::HALF * dot(&self.u, &self.u)
@@ -1048,8 +1074,10 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
 
     let mut warm = ws.active_len() > 0;
     let mut budget = settings.max_iter;
+    let mut unverified = true;
     for _attempt in 0..2 {
-        let (status, iters) = run(&p, ws, warm, budget);
+        let (status, iters, moved) = run(&p, ws, warm, budget);
+        unverified = moved;
         info.iterations = info.iterations.saturating_add(iters);
         budget = budget.saturating_sub(iters);
         info.status = status;
@@ -1064,16 +1092,16 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     }
     let mut objective = None;
     if info.status == Status::Solved {
-        objective = verified(&p, ws);
+        objective = checked_objective(&p, ws, unverified);
         if objective.is_none() {
             // The final point fails the independent check (primal feasibility of every
             // constraint, W included): the recursively updated factors have drifted.
             // Refactorise the final working set from scratch and continue once.
-            let (status, iters) = run(&p, ws, true, budget);
+            let (status, iters, moved) = run(&p, ws, true, budget);
             info.iterations = info.iterations.saturating_add(iters);
             info.status = status;
             if status == Status::Solved {
-                objective = verified(&p, ws);
+                objective = checked_objective(&p, ws, moved);
             }
         }
     }
@@ -1165,10 +1193,20 @@ pub fn solve_proximal<T: Real, const N: usize, const M: usize>(
 /// and violates no constraint, in the working set or not, by more than `primal_tol`.
 /// (Dual feasibility holds by construction: the reported multipliers are clipped at 0.)
 /// Returns the objective if the check passes.
-fn verified<T: Real, const N: usize, const M: usize>(
+///
+/// When the final refinement left u alone (`moved = false`, see [`refine`]) the point
+/// is the one the last scan found feasible outside W, and W's residuals were within
+/// `primal_tol`: only finiteness is checked, at no extra cost.
+fn checked_objective<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
+    moved: bool,
 ) -> Option<T> {
+    if !moved {
+        let objective = ws.primal_z(p);
+        let ok = objective.is_finite() && ws.z.iter().all(|x| x.is_finite());
+        return ok.then_some(objective);
+    }
     let mut mag = [T::ZERO; N];
     let objective = ws.primal_z_with_magnitudes(p, &mut mag);
     let ok = objective.is_finite()
@@ -1183,7 +1221,7 @@ fn run<T: Real, const N: usize, const M: usize>(
     ws: &mut Workspace<T, N, M>,
     warm: bool,
     max_iter: u32,
-) -> (Status, u32) {
+) -> (Status, u32, bool) {
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
     let prev_upper = ws.upper;
@@ -1194,7 +1232,7 @@ fn run<T: Real, const N: usize, const M: usize>(
     for idx in (0..N).chain(N..N.saturating_add(n_eq)) {
         let is_eq = p.limits(idx).is_some_and(|l| l.eq);
         if is_eq && matches!(ws.try_add(p, idx, true), AddOutcome::Numerical) {
-            return (Status::NumericalError, 0);
+            return (Status::NumericalError, 0, true);
         }
     }
     for (&idx, &up) in prev_act.iter().zip(prev_upper.iter()).take(n_prev) {
@@ -1202,7 +1240,7 @@ fn run<T: Real, const N: usize, const M: usize>(
             continue;
         }
         if matches!(ws.try_add(p, idx, up), AddOutcome::Numerical) {
-            return (Status::NumericalError, 0);
+            return (Status::NumericalError, 0, true);
         }
     }
     iterate(p, ws, max_iter)
@@ -1213,7 +1251,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
     max_iter: u32,
-) -> (Status, u32) {
+) -> (Status, u32, bool) {
     let mut iter: u32 = 0;
     // A constraint waiting to enter W (after a dependent-row step), with its multiplier.
     let mut pending: Option<(usize, bool, T)> = None;
@@ -1234,7 +1272,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 AddOutcome::Singular => {
                     if iter >= max_iter {
-                        return (Status::MaxIterations, iter);
+                        return (Status::MaxIterations, iter, true);
                     }
                     match singular_step(p, ws) {
                         Some(t) => {
@@ -1243,13 +1281,13 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                             continue;
                         }
                         None if infeasibility_certified(p, ws, idx, up) => {
-                            return (Status::Infeasible, iter);
+                            return (Status::Infeasible, iter, true);
                         }
                         None => {
                             // The dependence is numerical only (no Farkas certificate):
                             // add the constraint on its small but positive pivot.
                             if !matches!(ws.try_add_tol(p, idx, up, T::ZERO), AddOutcome::Added) {
-                                return (Status::NumericalError, iter);
+                                return (Status::NumericalError, iter, true);
                             }
                             let n = ws.active_len();
                             if let Some(l) = ws.lam.get_mut(n.wrapping_sub(1)) {
@@ -1261,7 +1299,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                     }
                 }
                 AddOutcome::Unusable | AddOutcome::Numerical => {
-                    return (Status::NumericalError, iter);
+                    return (Status::NumericalError, iter, true);
                 }
             }
         }
@@ -1278,7 +1316,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         ws.ldl_solve(&mut ls);
         ws.lam_star = ls;
         if !ls.iter().all(|x| x.is_finite()) {
-            return (Status::NumericalError, iter);
+            return (Status::NumericalError, iter, true);
         }
         // Most negative inequality multiplier.
         let mut min_lam = T::ZERO;
@@ -1300,24 +1338,24 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 ws.lam[k] = if ws.eq[k] { ls[k] } else { ls[k].max(T::ZERO) };
             }
             if !ws.primal_from_lam_star(p) {
-                return (Status::NumericalError, iter);
+                return (Status::NumericalError, iter, true);
             }
             let _ = ws.primal_z(p);
             if !ws.z.iter().all(|x| x.is_finite()) {
-                return (Status::NumericalError, iter);
+                return (Status::NumericalError, iter, true);
             }
             match ws.most_violated(p) {
-                Err(()) => return (Status::NumericalError, iter),
+                Err(()) => return (Status::NumericalError, iter, true),
                 Ok(None) => {
-                    refine(p, ws);
-                    return (Status::Solved, iter);
+                    let moved = refine(p, ws);
+                    return (Status::Solved, iter, moved);
                 }
                 Ok(Some((idx, up, _))) => {
                     if iter >= max_iter {
-                        return (Status::MaxIterations, iter);
+                        return (Status::MaxIterations, iter, true);
                     }
                     if recent.stalled(idx, up, ws.half_norm_sq_u()) {
-                        return (Status::NumericalError, iter);
+                        return (Status::NumericalError, iter, true);
                     }
                     pending = Some((idx, up, T::ZERO));
                     iter += 1;
@@ -1326,7 +1364,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         } else {
             // Step from λ towards λ* until the first inequality multiplier reaches zero.
             if iter >= max_iter {
-                return (Status::MaxIterations, iter);
+                return (Status::MaxIterations, iter, true);
             }
             let mut best: Option<(usize, T, T)> = None; // (pos, alpha, λ*)
             for k in 0..N {
@@ -1347,7 +1385,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
             }
             let Some((j, alpha, _)) = best else {
-                return (Status::NumericalError, iter);
+                return (Status::NumericalError, iter, true);
             };
             for k in 0..N {
                 if k >= n {
@@ -1360,7 +1398,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             iter += 1;
         }
     }
-    (Status::MaxIterations, iter)
+    (Status::MaxIterations, iter, true)
 }
 
 /// How many recent additions [`RecentAdds`] remembers.
@@ -1520,24 +1558,45 @@ fn infeasibility_certified<T: Real, const N: usize, const M: usize>(
         && r1 * margin * u_max < -delta
 }
 
-/// One step of iterative refinement of λ* on the final working set, then u = −A_Wᵀλ*.
+/// One step of iterative refinement of λ* on the final working set, then u = −A_Wᵀλ*,
+/// when needed.
+///
+/// If the residual A_W u − d_W is already at the rounding level of its evaluation
+/// (|rₖ| ≤ 4(N+1)ε(Σⱼ|aₖⱼuⱼ| + |dₖ|)), a refinement step cannot improve z, and u is
+/// left alone; if moreover every working-set constraint holds at z to `primal_tol`
+/// (evaluated as aₖ(u − v) against its bound, like the scan outside W, which ran at this
+/// very u), `false` is returned: z is verified at no extra cost. Otherwise the refinement
+/// is applied and `true` returned: z must be checked in full.
 fn refine<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
-) {
+) -> bool {
     let n = ws.active_len();
     // δ solves A_W A_Wᵀ δ = A_W u − d_W.
     let mut r = [T::ZERO; N];
+    let mut at_rounding = true;
+    let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
     for k in 0..N {
         if k >= n {
             break;
         }
-        let Some(a) = p.row(ws.act[k]) else { return };
-        r[k] = sign::<T>(ws.upper[k]) * dot(a, &ws.u) - ws.dw[k];
+        let Some(a) = p.row(ws.act[k]) else {
+            return true;
+        };
+        let (mut au, mut mag) = (T::ZERO, T::ZERO);
+        for (aj, uj) in a.iter().zip(ws.u.iter()) {
+            au += *aj * *uj;
+            mag += (*aj * *uj).abs();
+        }
+        r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
+        at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
+    }
+    if at_rounding && ws.working_set_feasible(p) {
+        return false;
     }
     ws.ldl_solve(&mut r);
     if !r.iter().all(|x| x.is_finite()) {
-        return;
+        return true;
     }
     let saved = ws.lam_star;
     for k in 0..N {
@@ -1549,7 +1608,7 @@ fn refine<T: Real, const N: usize, const M: usize>(
     if !ws.primal_from_lam_star(p) {
         ws.lam_star = saved;
         let _ = ws.primal_from_lam_star(p);
-        return;
+        return true;
     }
     for k in 0..N {
         if k >= n {
@@ -1561,6 +1620,7 @@ fn refine<T: Real, const N: usize, const M: usize>(
             ws.lam_star[k].max(T::ZERO)
         };
     }
+    true
 }
 
 // ---------------------------------------------------------------------------------------
