@@ -50,13 +50,17 @@
 //!
 //! # Verified statuses
 //!
-//! A wrong status is worse than a slow one. Before [`Status::Solved`] is returned, z is
-//! recomputed from the final u and *every* constraint (those in W included) is checked
-//! against `primal_tol` plus the rounding bound of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which
-//! matters for f32: without it, 2 of the 20 hardest N = 20 bench solves in f32 failed the
-//! check while within 4e-5 of clarabel); if one fails (the recursively updated factors have drifted, as on
-//! cond(H) ≳ 1e8), the final working set is refactorised from scratch and the iteration
-//! continues once; if the check fails again the status is [`Status::NumericalError`].
+//! A wrong status is worse than a slow one. [`Status::Solved`] is returned only for a z
+//! at which every constraint, those in W included, is known to hold to `primal_tol`:
+//! * when the scan outside W finds nothing violated and the working set's residual is
+//!   already at rounding level, the final refinement is skipped and W itself is checked
+//!   at z (n dot products): the whole point is then verified at no extra cost (the common
+//!   case; the scan outside W ran at this very u);
+//! * otherwise the refined z is checked against every constraint, with the rounding bound
+//!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
+//!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
+//!   working set is refactorised from scratch and the iteration continues once; if the
+//!   check fails again the status is [`Status::NumericalError`].
 //! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
 //! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
 //! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
