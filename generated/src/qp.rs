@@ -61,13 +61,14 @@
 //!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
 //!   working set is refactorised from scratch and the iteration continues once; if the
 //!   check fails again the status is [`Status::NumericalError`].
+//!
 //! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
 //! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
 //! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
-//! of running to the cap. On the Maros–Meszaros problems
-//! with n ≤ 100 regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`)
-//! no status is wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`),
-//! which is why the generator rejects cond(H) > 1e7.
+//! of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
+//! regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`), no status is
+//! wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`), which is why
+//! the generator rejects cond(H) > 1e7.
 //!
 //! # Semidefinite Hessians
 //!
