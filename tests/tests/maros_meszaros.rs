@@ -404,8 +404,9 @@ const EXPECTED: [(&str, Status); 30] = [
     ("QAFIRO", Status::Solved),
     ("QPCBLEND", Status::Solved),
     ("QPTEST", Status::Solved),
-    // The final point of the first proximal step fails the solver's own feasibility
-    // check (1.4e-5 relative violation after a refactorisation): reported, not hidden.
+    // The first proximal step's final point fails the solver's own check (primal_tol =
+    // 1e-9 × scale) even after the refactorisation, so it is not called Solved (the
+    // solver before issue 14 did; that point passes this file's looser 1e-6 check).
     ("QSHARE2B", Status::NumericalError),
     ("S268", Status::Solved),
     ("TAME", Status::Solved),
