@@ -38,11 +38,43 @@
 //!   (A_W ᵀ c = a_new, one back substitution) give a dual ray along which u is constant and
 //!   the dual objective decreases; λ moves along it until an inequality multiplier hits
 //!   zero, that constraint leaves W and the new one enters. If no multiplier blocks the
-//!   ray, the dual is unbounded and the problem is [`Status::Infeasible`].
+//!   ray, the dual is unbounded and the problem is [`Status::Infeasible`] — but only if
+//!   the ray is a sound Farkas certificate (see `infeasibility_certified`: the combination
+//!   of rows it implies must vanish to well below the inconsistency it proves). On
+//!   ill-conditioned data a "dependent" row often is not; it is then added on its small
+//!   positive pivot instead.
 //!
 //! The reported solution is the exact equality-constrained minimiser on the final
 //! working set (plus one step of iterative refinement on the multipliers), not an
 //! approximate iterate.
+//!
+//! # Verified statuses
+//!
+//! A wrong status is worse than a slow one. [`Status::Solved`] is returned only for a z
+//! at which every constraint, those in W included, is known to hold to `primal_tol`:
+//! * when the scan outside W finds nothing violated and the working set's residual is
+//!   already at rounding level, the final refinement is skipped and W itself is checked
+//!   at z (n dot products): the whole point is then verified at no extra cost (the common
+//!   case; the scan outside W ran at this very u);
+//! * otherwise the refined z is checked against every constraint, with the rounding bound
+//!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
+//!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
+//!   working set is refactorised from scratch and the iteration continues once; if the
+//!   check fails again the status is [`Status::NumericalError`].
+//!
+//! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
+//! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
+//! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
+//! of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
+//! regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`), no status is
+//! wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`), which is why
+//! the generator rejects cond(H) > 1e7.
+//!
+//! # Semidefinite Hessians
+//!
+//! [`solve_proximal`] solves a QP whose P is only positive semidefinite by proximal-point
+//! iterations on H = P + εI (as DAQP does); the suite's 15 problems with singular P go
+//! through it.
 //!
 //! Equalities (rows i < n_eq, and bounds with lbᵢ = ubᵢ) have free-sign multipliers and
 //! never leave W. Bounds are handled natively: bound i is the row i of R⁻¹ in the
@@ -289,17 +321,22 @@ impl<T: Real> Default for Settings<T> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {
     /// Optimal: z (in the workspace) is the exact minimiser on the final working set,
-    /// feasible to `primal_tol`, multipliers dual feasible to `dual_tol`, all finite.
+    /// checked feasible to `primal_tol` on every constraint (W included) after the last
+    /// step, multipliers dual feasible to `dual_tol`, all finite.
     Solved = 0,
     /// The `max_iter` cap on working-set changes was reached. z holds the last primal
     /// candidate computed (or the previous z if none was): finite, but possibly infeasible
     /// and suboptimal. The working set is kept, so the next solve continues from it.
     MaxIterations = 1,
-    /// The constraints are contradictory (the dual is unbounded). z is zeroed and the warm
-    /// start is cleared.
+    /// The constraints are contradictory: the dual is unbounded along a ray that was checked
+    /// to be a Farkas certificate. z is zeroed and the warm start is cleared.
     Infeasible = 2,
     /// A non-finite value appeared during the iteration (e.g. bad data in [`QpData`]), even
-    /// after a retry from a cold start. z is zeroed and the warm start is cleared.
+    /// after a retry from a cold start; or the final point failed the feasibility check
+    /// behind `Solved` even after refactorising the working set (too ill-conditioned data);
+    /// or the iteration cycled without progress (see the module docs);
+    /// or a linearly dependent constraint without an infeasibility certificate could not
+    /// be added. z is zeroed and the warm start is cleared.
     NumericalError = 3,
     /// An input was rejected before solving: non-finite f, w, lb or ub, lbᵢ > ubᵢ, a
     /// sentinel on an impossible side, `n_eq > M`, or invalid settings. Nothing in the
@@ -532,6 +569,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 
     /// Try to append constraint `idx` on side `upper` to the working set and factors.
     fn try_add(&mut self, p: &Problem<'_, T, N, M>, idx: usize, upper: bool) -> AddOutcome {
+        self.try_add_tol(p, idx, upper, p.set.zero_tol)
+    }
+
+    /// [`Self::try_add`] with the relative zero-pivot tolerance `zero_tol` (0: accept any
+    /// positive pivot).
+    fn try_add_tol(
+        &mut self,
+        p: &Problem<'_, T, N, M>,
+        idx: usize,
+        upper: bool,
+        zero_tol: T,
+    ) -> AddOutcome {
         let (Some(a), Some(lim)) = (p.row(idx), p.limits(idx)) else {
             return AddOutcome::Unusable;
         };
@@ -570,7 +619,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         if !piv.is_finite() || !nrm.is_finite() {
             return AddOutcome::Numerical;
         }
-        if n >= N || piv <= p.set.zero_tol * nrm {
+        if n >= N || piv <= zero_tol * nrm {
             return AddOutcome::Singular;
         }
         let dk = s * (bound + dot(a, &self.v));
@@ -725,6 +774,112 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             lin += p.f[i] * self.z[i];
         }
         T::HALF * half_sq + lin
+    }
+
+    /// [`Self::primal_z`] (bit for bit the same z and objective), also giving
+    /// `mag[i]` = Σⱼ|(R⁻¹)ᵢⱼ yⱼ|, y = u − v, for the rounding bound of zᵢ.
+    fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
+        let mut y = [T::ZERO; N];
+        let mut half_sq = T::ZERO;
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+            half_sq += y[i] * y[i];
+        }
+        let mut lin = T::ZERO;
+        for i in 0..N {
+            let (mut zi, mut mi) = (T::ZERO, T::ZERO);
+            for (rij, yj) in p.data.r_inv[i].iter().zip(y.iter()) {
+                zi += *rij * *yj;
+                mi += (*rij * *yj).abs();
+            }
+            self.z[i] = zi;
+            mag[i] = mi;
+            lin += p.f[i] * zi;
+        }
+        T::HALF * half_sq + lin
+    }
+
+    /// Every working-set constraint holds at z to `primal_tol` (bounds as zₖ, rows as
+    /// mₖ(u − v), both sides of an equality), z as computed by [`Self::primal_z`].
+    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>) -> bool {
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        let n = self.active_len();
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let idx = self.act[k];
+            let (Some(lim), Some(a)) = (p.limits(idx), p.row(idx)) else {
+                return false;
+            };
+            let value = if idx < N { self.z[idx] } else { dot(a, &y) };
+            let ok_hi = lim.hi.is_none_or(|hi| value - hi <= p.set.primal_tol);
+            let ok_lo = lim.lo.is_none_or(|lo| lo - value <= p.set.primal_tol);
+            if !(ok_hi && ok_lo && value.is_finite()) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// ½‖u‖², the dual objective at a primal point.
+    fn half_norm_sq_u(&self) -> T {
+        T::HALF * dot(&self.u, &self.u)
+    }
+
+    /// The largest violation at z of any constraint, inside W or not (bounds zᵢ = rᵢ·y and
+    /// rows gᵢz = mᵢ·y, y = u − v), each less the rounding error of evaluating it:
+    /// N·ε·(Σⱼ|aᵢⱼyⱼ| + |bᵢ|), the standard bound for a length-N dot product. Beyond that
+    /// the solver's own representation cannot tell feasible from infeasible. A non-finite
+    /// value gives `T::MAX`.
+    /// `bound_mag` is the magnitude sum of each zᵢ from [`Self::primal_z_with_magnitudes`].
+    fn max_violation(&self, p: &Problem<'_, T, N, M>, bound_mag: &[T; N]) -> T {
+        let mut worst = T::ZERO;
+        let round = T::from_usize(N.saturating_add(1)) * T::EPS;
+        let mut consider = |viol: T, allowance: T| {
+            let excess = viol - allowance;
+            worst = if excess.is_finite() {
+                worst.max(excess)
+            } else {
+                T::MAX
+            };
+        };
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        let value_and_magnitude = |a: &[T; N]| {
+            let (mut val, mut mag) = (T::ZERO, T::ZERO);
+            for (aj, yj) in a.iter().zip(y.iter()) {
+                val += *aj * *yj;
+                mag += (*aj * *yj).abs();
+            }
+            (val, mag)
+        };
+        for (i, (zi, mag)) in self.z.iter().zip(bound_mag.iter()).enumerate() {
+            let Some(lim) = p.limits(i) else { continue };
+            let (zi, mag) = (*zi, *mag);
+            if let Some(hi) = lim.hi {
+                consider(zi - hi, round * (mag + hi.abs()));
+            }
+            if let Some(lo) = lim.lo {
+                consider(lo - zi, round * (mag + lo.abs()));
+            }
+        }
+        for (i, mi) in p.data.m.iter().enumerate() {
+            let Some(lim) = p.limits(N + i) else { continue };
+            let (gz, mag) = value_and_magnitude(mi);
+            if let Some(hi) = lim.hi {
+                consider(gz - hi, round * (mag + hi.abs()));
+            }
+            if let Some(lo) = lim.lo {
+                consider(lo - gz, round * (mag + lo.abs()));
+            }
+        }
+        worst
     }
 
     /// The most violated constraint outside W at z: (index, upper side, violation).
@@ -924,8 +1079,10 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
 
     let mut warm = ws.active_len() > 0;
     let mut budget = settings.max_iter;
+    let mut unverified = true;
     for _attempt in 0..2 {
-        let (status, iters) = run(&p, ws, warm, budget);
+        let (status, iters, moved) = run(&p, ws, warm, budget);
+        unverified = moved;
         info.iterations = info.iterations.saturating_add(iters);
         budget = budget.saturating_sub(iters);
         info.status = status;
@@ -938,16 +1095,28 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         }
         break;
     }
-    match info.status {
-        Status::Solved => {
-            info.objective = ws.primal_z(&p);
-            if !(info.objective.is_finite() && ws.z.iter().all(|x| x.is_finite())) {
-                info.status = Status::NumericalError;
-                info.objective = T::ZERO;
-                ws.reset();
+    let mut objective = None;
+    if info.status == Status::Solved {
+        objective = checked_objective(&p, ws, unverified);
+        if objective.is_none() {
+            // The final point fails the independent check (primal feasibility of every
+            // constraint, W included): the recursively updated factors have drifted.
+            // Refactorise the final working set from scratch and continue once.
+            let (status, iters, moved) = run(&p, ws, true, budget);
+            info.iterations = info.iterations.saturating_add(iters);
+            info.status = status;
+            if status == Status::Solved {
+                objective = checked_objective(&p, ws, moved);
             }
         }
-        Status::MaxIterations => {
+    }
+    match (info.status, objective) {
+        (Status::Solved, Some(obj)) => info.objective = obj,
+        (Status::Solved, None) => {
+            info.status = Status::NumericalError;
+            ws.reset();
+        }
+        (Status::MaxIterations, _) => {
             if !ws.z.iter().all(|x| x.is_finite()) {
                 ws.reset();
             }
@@ -957,13 +1126,107 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     info
 }
 
+/// Solve a QP whose Hessian P is only positive *semi*definite, by proximal-point
+/// iterations (as DAQP does with `eps_prox`): `data` must be built from H = P + ε·I
+/// (`eps` = ε > 0), and the sequence
+///
+/// ```text
+/// z_{k+1} = argmin ½ zᵀ(P + εI)z + (f − ε z_k)ᵀz   s.t. the constraints of `solve`
+/// ```
+///
+/// (each a warm-started [`solve`]) converges to a minimiser of ½zᵀPz + fᵀz. It stops
+/// when ‖z_{k+1} − z_k‖∞ ≤ `primal_tol`·max(1, ‖z_{k+1}‖∞), where the stationarity
+/// residual of the original problem is ε‖z_{k+1} − z_k‖. `settings.max_iter` caps the
+/// working-set changes of all inner solves together, `max_outer` the proximal steps;
+/// reaching either gives [`Status::MaxIterations`] (z = the last inner solution).
+/// `objective` is ½zᵀPz + fᵀz. Any other inner status is returned as it is.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_proximal<T: Real, const N: usize, const M: usize>(
+    data: &QpData<'_, T, N, M>,
+    f: &[T; N],
+    w: &[T; M],
+    lb: &[T; N],
+    ub: &[T; N],
+    settings: &Settings<T>,
+    eps: T,
+    max_outer: u32,
+    ws: &mut Workspace<T, N, M>,
+) -> SolveInfo<T> {
+    let mut info = SolveInfo {
+        status: Status::InvalidInput,
+        iterations: 0,
+        objective: T::ZERO,
+    };
+    if !(eps.is_finite() && eps > T::ZERO) {
+        return info;
+    }
+    let mut z_prev = [T::ZERO; N];
+    let mut inner = *settings;
+    for _ in 0..max_outer {
+        let mut fk = [T::ZERO; N];
+        for i in 0..N {
+            fk[i] = f[i] - eps * z_prev[i];
+        }
+        let step = solve(data, &fk, w, lb, ub, &inner, ws);
+        info.iterations = info.iterations.saturating_add(step.iterations);
+        inner.max_iter = inner.max_iter.saturating_sub(step.iterations);
+        info.status = step.status;
+        if step.status != Status::Solved {
+            return info;
+        }
+        let z = ws.z();
+        let (mut dz, mut zmax, mut cross, mut sq) = (T::ZERO, T::ONE, T::ZERO, T::ZERO);
+        for i in 0..N {
+            dz = dz.max((z[i] - z_prev[i]).abs());
+            zmax = zmax.max(z[i].abs());
+            cross += z_prev[i] * z[i];
+            sq += z[i] * z[i];
+        }
+        // ½zᵀPz + fᵀz = [½zᵀ(P + εI)z + f_kᵀz] + ε z_kᵀz − ½ε‖z‖².
+        let objective = step.objective + eps * cross - T::HALF * eps * sq;
+        z_prev = *z;
+        if dz <= settings.primal_tol * zmax {
+            info.objective = objective;
+            return info;
+        }
+    }
+    info.status = Status::MaxIterations;
+    info
+}
+
+/// The check behind every [`Status::Solved`]: z (recomputed from the final u) is finite
+/// and violates no constraint, in the working set or not, by more than `primal_tol`.
+/// (Dual feasibility holds by construction: the reported multipliers are clipped at 0.)
+/// Returns the objective if the check passes.
+///
+/// When the final refinement left u alone (`moved = false`, see [`refine`]) the point
+/// is the one the last scan found feasible outside W, and W's residuals were within
+/// `primal_tol`: only finiteness is checked, at no extra cost.
+fn checked_objective<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+    moved: bool,
+) -> Option<T> {
+    if !moved {
+        let objective = ws.primal_z(p);
+        let ok = objective.is_finite() && ws.z.iter().all(|x| x.is_finite());
+        return ok.then_some(objective);
+    }
+    let mut mag = [T::ZERO; N];
+    let objective = ws.primal_z_with_magnitudes(p, &mut mag);
+    let ok = objective.is_finite()
+        && ws.z.iter().all(|x| x.is_finite())
+        && ws.max_violation(p, &mag) <= p.set.primal_tol;
+    ok.then_some(objective)
+}
+
 /// Rebuild the working set (equalities, then the warm entries) and iterate.
 fn run<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
     warm: bool,
     max_iter: u32,
-) -> (Status, u32) {
+) -> (Status, u32, bool) {
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
     let prev_upper = ws.upper;
@@ -974,7 +1237,7 @@ fn run<T: Real, const N: usize, const M: usize>(
     for idx in (0..N).chain(N..N.saturating_add(n_eq)) {
         let is_eq = p.limits(idx).is_some_and(|l| l.eq);
         if is_eq && matches!(ws.try_add(p, idx, true), AddOutcome::Numerical) {
-            return (Status::NumericalError, 0);
+            return (Status::NumericalError, 0, true);
         }
     }
     for (&idx, &up) in prev_act.iter().zip(prev_upper.iter()).take(n_prev) {
@@ -982,7 +1245,7 @@ fn run<T: Real, const N: usize, const M: usize>(
             continue;
         }
         if matches!(ws.try_add(p, idx, up), AddOutcome::Numerical) {
-            return (Status::NumericalError, 0);
+            return (Status::NumericalError, 0, true);
         }
     }
     iterate(p, ws, max_iter)
@@ -993,10 +1256,11 @@ fn iterate<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
     max_iter: u32,
-) -> (Status, u32) {
+) -> (Status, u32, bool) {
     let mut iter: u32 = 0;
     // A constraint waiting to enter W (after a dependent-row step), with its multiplier.
     let mut pending: Option<(usize, bool, T)> = None;
+    let mut recent = RecentAdds::<T>::new();
     ws.lam = [T::ZERO; N];
     // Every pass either terminates or is followed by one that changes W, so this bound
     // is never the binding one; it only makes termination evident.
@@ -1013,17 +1277,34 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 AddOutcome::Singular => {
                     if iter >= max_iter {
-                        return (Status::MaxIterations, iter);
+                        return (Status::MaxIterations, iter, true);
                     }
                     match singular_step(p, ws) {
-                        Some(t) => pending = Some((idx, up, lam0 + t)),
-                        None => return (Status::Infeasible, iter),
+                        Some(t) => {
+                            pending = Some((idx, up, lam0 + t));
+                            iter += 1;
+                            continue;
+                        }
+                        None if infeasibility_certified(p, ws, idx, up) => {
+                            return (Status::Infeasible, iter, true);
+                        }
+                        None => {
+                            // The dependence is numerical only (no Farkas certificate):
+                            // add the constraint on its small but positive pivot.
+                            if !matches!(ws.try_add_tol(p, idx, up, T::ZERO), AddOutcome::Added) {
+                                return (Status::NumericalError, iter, true);
+                            }
+                            let n = ws.active_len();
+                            if let Some(l) = ws.lam.get_mut(n.wrapping_sub(1)) {
+                                *l = lam0;
+                            }
+                            pending = None;
+                            iter += 1;
+                        }
                     }
-                    iter += 1;
-                    continue;
                 }
                 AddOutcome::Unusable | AddOutcome::Numerical => {
-                    return (Status::NumericalError, iter);
+                    return (Status::NumericalError, iter, true);
                 }
             }
         }
@@ -1040,7 +1321,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         ws.ldl_solve(&mut ls);
         ws.lam_star = ls;
         if !ls.iter().all(|x| x.is_finite()) {
-            return (Status::NumericalError, iter);
+            return (Status::NumericalError, iter, true);
         }
         // Most negative inequality multiplier.
         let mut min_lam = T::ZERO;
@@ -1062,21 +1343,24 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 ws.lam[k] = if ws.eq[k] { ls[k] } else { ls[k].max(T::ZERO) };
             }
             if !ws.primal_from_lam_star(p) {
-                return (Status::NumericalError, iter);
+                return (Status::NumericalError, iter, true);
             }
             let _ = ws.primal_z(p);
             if !ws.z.iter().all(|x| x.is_finite()) {
-                return (Status::NumericalError, iter);
+                return (Status::NumericalError, iter, true);
             }
             match ws.most_violated(p) {
-                Err(()) => return (Status::NumericalError, iter),
+                Err(()) => return (Status::NumericalError, iter, true),
                 Ok(None) => {
-                    refine(p, ws);
-                    return (Status::Solved, iter);
+                    let moved = refine(p, ws);
+                    return (Status::Solved, iter, moved);
                 }
                 Ok(Some((idx, up, _))) => {
                     if iter >= max_iter {
-                        return (Status::MaxIterations, iter);
+                        return (Status::MaxIterations, iter, true);
+                    }
+                    if recent.stalled(idx, up, ws.half_norm_sq_u()) {
+                        return (Status::NumericalError, iter, true);
                     }
                     pending = Some((idx, up, T::ZERO));
                     iter += 1;
@@ -1085,7 +1369,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         } else {
             // Step from λ towards λ* until the first inequality multiplier reaches zero.
             if iter >= max_iter {
-                return (Status::MaxIterations, iter);
+                return (Status::MaxIterations, iter, true);
             }
             let mut best: Option<(usize, T, T)> = None; // (pos, alpha, λ*)
             for k in 0..N {
@@ -1106,7 +1390,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
             }
             let Some((j, alpha, _)) = best else {
-                return (Status::NumericalError, iter);
+                return (Status::NumericalError, iter, true);
             };
             for k in 0..N {
                 if k >= n {
@@ -1119,7 +1403,55 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             iter += 1;
         }
     }
-    (Status::MaxIterations, iter)
+    (Status::MaxIterations, iter, true)
+}
+
+/// How many recent additions [`RecentAdds`] remembers.
+const CYCLE_MEMORY: usize = 8;
+/// Additions of the same constraint without progress that count as a cycle.
+const CYCLE_REPEATS: u8 = 3;
+
+/// Anti-cycling guard. Between two additions of the same constraint the dual objective
+/// ½‖u‖² (at the primal points, where λ = λ*) must grow; in exact arithmetic it grows
+/// strictly at every addition. On ill-conditioned data rounding can make nearly dependent
+/// rows swap in and out forever (e.g. a bound and a row exchanging through dependent-row
+/// steps, each violated by 1e-9 … 1e-7 when the other is active). A constraint re-added
+/// `CYCLE_REPEATS` times with ½‖u‖² not above its value at the previous addition (to
+/// 1000·ε relative) is a cycle: the solve stops with [`Status::NumericalError`] instead of
+/// running to the cap.
+struct RecentAdds<T> {
+    entries: [(usize, bool, T, u8); CYCLE_MEMORY],
+    next: usize,
+}
+
+impl<T: Real> RecentAdds<T> {
+    fn new() -> Self {
+        Self {
+            entries: [(usize::MAX, false, T::ZERO, 0); CYCLE_MEMORY],
+            next: 0,
+        }
+    }
+
+    /// Record the addition of (`idx`, `upper`) at dual objective `j`; `true` on a cycle.
+    fn stalled(&mut self, idx: usize, upper: bool, j: T) -> bool {
+        let slack = T::from_f64(1000.0) * T::EPS;
+        for e in self.entries.iter_mut() {
+            if e.0 == idx && e.1 == upper {
+                if j <= e.2 + slack * e.2.abs() {
+                    e.3 = e.3.saturating_add(1);
+                    return e.3 >= CYCLE_REPEATS;
+                }
+                e.2 = j;
+                e.3 = 0;
+                return false;
+            }
+        }
+        if let Some(e) = self.entries.get_mut(self.next) {
+            *e = (idx, upper, j, 0);
+        }
+        self.next = (self.next + 1) % CYCLE_MEMORY;
+        false
+    }
 }
 
 /// Dependent-row step. `ws.t2[..n]` holds l for the rejected constraint a_new. Computes
@@ -1174,24 +1506,102 @@ fn singular_step<T: Real, const N: usize, const M: usize>(
     Some(t)
 }
 
-/// One step of iterative refinement of λ* on the final working set, then u = −A_Wᵀλ*.
-fn refine<T: Real, const N: usize, const M: usize>(
+/// Is the unblocked dual ray of a dependent constraint a sound proof of infeasibility?
+///
+/// `ws.t1[..n]` holds the dependence coefficients c of the new constraint sₙ aₙ u ≤ dₙ
+/// on W (from [`singular_step`], which found no inequality with cₖ > `zero_tol`). The
+/// Farkas combination y = (1 on the new row, −c on W) gives rᵀu ≤ δ for every feasible u,
+/// with r = sₙaₙ − Σ cₖ sₖaₖ and δ = dₙ − Σ cₖ dₖ. It proves infeasibility when δ is
+/// clearly negative (by more than `primal_tol`·‖y‖₁) and the residual r is too small to
+/// matter anywhere within 100 × the current ‖u‖∞: ‖r‖₁ · 100·max(1, ‖u‖∞) < −δ.
+/// A dependence that is only numerical (ill-conditioned rows) fails the test.
+fn infeasibility_certified<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
-    ws: &mut Workspace<T, N, M>,
-) {
-    let n = ws.active_len();
-    // δ solves A_W A_Wᵀ δ = A_W u − d_W.
+    ws: &Workspace<T, N, M>,
+    idx: usize,
+    upper: bool,
+) -> bool {
+    let (Some(a_new), Some(lim)) = (p.row(idx), p.limits(idx)) else {
+        return false;
+    };
+    let Some(bound) = (if upper { lim.hi } else { lim.lo }) else {
+        return false;
+    };
+    let s = sign::<T>(upper);
     let mut r = [T::ZERO; N];
+    for i in 0..N {
+        r[i] = s * a_new[i];
+    }
+    let mut delta = s * (bound + dot(a_new, &ws.v));
+    let mut y1 = T::ONE;
+    let n = ws.active_len();
     for k in 0..N {
         if k >= n {
             break;
         }
-        let Some(a) = p.row(ws.act[k]) else { return };
-        r[k] = sign::<T>(ws.upper[k]) * dot(a, &ws.u) - ws.dw[k];
+        let Some(a) = p.row(ws.act[k]) else {
+            return false;
+        };
+        let c = ws.t1[k];
+        let cs = c * sign::<T>(ws.upper[k]);
+        for (ri, ai) in r.iter_mut().zip(a.iter()) {
+            *ri -= cs * *ai;
+        }
+        delta -= c * ws.dw[k];
+        y1 += c.abs();
+    }
+    let mut r1 = T::ZERO;
+    let mut u_max = T::ONE;
+    for i in 0..N {
+        r1 += r[i].abs();
+        u_max = u_max.max(ws.u[i].abs());
+    }
+    let margin = T::from_f64(100.0);
+    delta.is_finite()
+        && r1.is_finite()
+        && -delta > p.set.primal_tol * y1
+        && r1 * margin * u_max < -delta
+}
+
+/// One step of iterative refinement of λ* on the final working set, then u = −A_Wᵀλ*,
+/// when needed.
+///
+/// If the residual A_W u − d_W is already at the rounding level of its evaluation
+/// (|rₖ| ≤ 4(N+1)ε(Σⱼ|aₖⱼuⱼ| + |dₖ|)), a refinement step cannot improve z, and u is
+/// left alone; if moreover every working-set constraint holds at z to `primal_tol`
+/// (evaluated as aₖ(u − v) against its bound, like the scan outside W, which ran at this
+/// very u), `false` is returned: z is verified at no extra cost. Otherwise the refinement
+/// is applied and `true` returned: z must be checked in full.
+fn refine<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+) -> bool {
+    let n = ws.active_len();
+    // δ solves A_W A_Wᵀ δ = A_W u − d_W.
+    let mut r = [T::ZERO; N];
+    let mut at_rounding = true;
+    let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let Some(a) = p.row(ws.act[k]) else {
+            return true;
+        };
+        let (mut au, mut mag) = (T::ZERO, T::ZERO);
+        for (aj, uj) in a.iter().zip(ws.u.iter()) {
+            au += *aj * *uj;
+            mag += (*aj * *uj).abs();
+        }
+        r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
+        at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
+    }
+    if at_rounding && ws.working_set_feasible(p) {
+        return false;
     }
     ws.ldl_solve(&mut r);
     if !r.iter().all(|x| x.is_finite()) {
-        return;
+        return true;
     }
     let saved = ws.lam_star;
     for k in 0..N {
@@ -1203,7 +1613,7 @@ fn refine<T: Real, const N: usize, const M: usize>(
     if !ws.primal_from_lam_star(p) {
         ws.lam_star = saved;
         let _ = ws.primal_from_lam_star(p);
-        return;
+        return true;
     }
     for k in 0..N {
         if k >= n {
@@ -1215,6 +1625,7 @@ fn refine<T: Real, const N: usize, const M: usize>(
             ws.lam_star[k].max(T::ZERO)
         };
     }
+    true
 }
 
 // ---------------------------------------------------------------------------------------
