@@ -523,7 +523,7 @@ pub const SIZES: [(usize, usize, usize, usize, usize, usize); 2] = [
         shipped::NP,
         shipped::NS,
     ),
-    (20, 8, 81, 200, 6, 4),
+    (20, 8, 81, 220, 6, 4),
 ];
 
 /// The generated MPC for a design: the checked-in controller for the shipped grid, else the
@@ -550,7 +550,7 @@ fn mpc_factory(grid_text: &str, designed: &Designed) -> Result<Factory, RuntimeE
             { shipped::NP },
             { shipped::NS },
         >(designed),
-        (20, 8, 81, 200, 6, 4) => sized_factory::<20, 8, 81, 200, 6, 4>(designed),
+        (20, 8, 81, 220, 6, 4) => sized_factory::<20, 8, 81, 220, 6, 4>(designed),
         s => Err(RuntimeError::Dimensions(format!(
             "the sweep has no instance of the generated MPC for (NX, NU, NZ, NC, NP, NS) = {s:?} (it has {SIZES:?}); add it in runtime/src/sweep.rs, or sweep with \"clarabel\""
         ))),

@@ -56,7 +56,7 @@ CONTROLLER = {
         "current_polygon_facets": None,
         "voltage_polygon_facets": None,
         "voltage_penalty": None,
-        "dc_power_balance": False,
+        "dc_power_balance": True,
     },
     "solver": {"max_iterations": None},
 }
