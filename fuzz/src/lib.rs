@@ -208,16 +208,21 @@ fn check_grid_text(text: &str) {
     }
 }
 
+/// The shipped grid a selector byte picks: even grid.json, odd two_machine.json.
+pub fn base_grid(selector: u8) -> &'static str {
+    if selector.is_multiple_of(2) {
+        SHIPPED_GRID
+    } else {
+        TWO_MACHINE
+    }
+}
+
 /// Target `grid_numbers`: the first byte picks a shipped grid (even: grid.json, odd:
 /// two_machine.json), the rest are [`apply_edits`] edits; the result is parsed and
 /// validated.
 pub fn grid_numbers(data: &[u8]) {
     let mut bytes = Bytes::new(data);
-    let base = if bytes.u8() % 2 == 0 {
-        SHIPPED_GRID
-    } else {
-        TWO_MACHINE
-    };
+    let base = base_grid(bytes.u8());
     if let Some(text) = edited_text(base, &mut bytes) {
         check_grid_text(&text);
     }
@@ -303,11 +308,7 @@ pub fn pipeline(data: &[u8]) {
         }
     } else {
         let mut bytes = Bytes::new(data);
-        let base = if bytes.u8() % 2 == 0 {
-            SHIPPED_GRID
-        } else {
-            TWO_MACHINE
-        };
+        let base = base_grid(bytes.u8());
         let Some(mut v) = small_base(base) else {
             return;
         };
