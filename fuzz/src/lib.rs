@@ -298,32 +298,48 @@ pub fn within_pipeline_limits(v: &Value) -> bool {
 /// grid.json, odd: two_machine.json, both made small by [`small_base`]) and
 /// [`apply_edits`] edits. Inputs outside [`within_pipeline_limits`] are skipped.
 pub fn pipeline(data: &[u8]) {
+    let _ = pipeline_outcome(data);
+}
+
+/// How far a `pipeline` input got.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum PipelineOutcome {
+    /// Not JSON, or outside [`within_pipeline_limits`]: not designed.
+    Skipped,
+    /// The design returned an error (with a message).
+    Rejected,
+    /// Designed; both emissions returned (Ok with a `step` function, or an error).
+    Designed,
+}
+
+/// The `pipeline` target's work and checks, returning how far the input got.
+pub fn pipeline_outcome(data: &[u8]) -> PipelineOutcome {
     if data.len() > PIPELINE_MAX_TEXT_BYTES {
-        return;
+        return PipelineOutcome::Skipped;
     }
     let value = if data.first() == Some(&b'{') {
         match serde_json::from_slice::<Value>(data) {
             Ok(v) => v,
-            Err(_) => return,
+            Err(_) => return PipelineOutcome::Skipped,
         }
     } else {
         let mut bytes = Bytes::new(data);
         let base = base_grid(bytes.u8());
         let Some(mut v) = small_base(base) else {
-            return;
+            return PipelineOutcome::Skipped;
         };
         apply_edits(&mut v, &mut bytes);
         v
     };
     if !within_pipeline_limits(&value) {
-        return;
+        return PipelineOutcome::Skipped;
     }
     let text = value.to_string();
     let designed = match pipeline::design(&text) {
         Ok(d) => d,
         Err(e) => {
             assert!(!e.to_string().is_empty(), "empty error message");
-            return;
+            return PipelineOutcome::Rejected;
         }
     };
     for scalar in [Scalar::F64, Scalar::F32] {
@@ -339,6 +355,7 @@ pub fn pipeline(data: &[u8]) {
             Err(e) => assert!(!e.to_string().is_empty(), "empty error message"),
         }
     }
+    PipelineOutcome::Designed
 }
 
 /// One value of a `step` input: tag < 128 near the operating point (`centre` ± 1.5·`scale`),

@@ -162,6 +162,29 @@ fn step_check_rejects_a_wrong_sample_status() {
     );
 }
 
+/// The pipeline corpus exercises the design, not only the skip filter: how far each file
+/// gets (printed with `--nocapture`); some are designed, some rejected with an error.
+#[test]
+fn pipeline_corpus_reaches_the_design() {
+    let mut counts = std::collections::BTreeMap::new();
+    for path in corpus_files("pipeline") {
+        let data = std::fs::read(&path).expect("corpus file is readable");
+        *counts
+            .entry(harness::pipeline_outcome(&data))
+            .or_insert(0usize) += 1;
+    }
+    println!("pipeline corpus outcomes: {counts:?}");
+    for outcome in [
+        harness::PipelineOutcome::Designed,
+        harness::PipelineOutcome::Rejected,
+    ] {
+        assert!(
+            counts.get(&outcome).copied().unwrap_or(0) >= 4,
+            "fewer than 4 pipeline corpus files {outcome:?}: {counts:?}"
+        );
+    }
+}
+
 /// The pipeline harness runs the design on its small bases (not only skips): both bases
 /// are within the limits and design successfully.
 #[test]
