@@ -244,7 +244,7 @@ pub fn small_base(text: &str) -> Option<Value> {
         .or_insert_with(|| Value::Object(Default::default()));
     let s = solver.as_object_mut()?;
     s.insert("region_samples".into(), Value::from(20));
-    s.insert("region_speed_rad_s".into(), Value::from(1.0));
+    s.insert("region_speed_rad_s".into(), Value::from(3.0));
     Some(v)
 }
 
@@ -402,10 +402,9 @@ pub fn check_output<T: Copy + PartialOrd + Into<f64>>(
         assert_eq!(sample, SampleStatus::Invalid, "{what}: non-finite sample");
     }
     if status == Status::Solved {
-        assert_eq!(
-            sample,
-            SampleStatus::Fresh,
-            "{what}: Solved needs a fresh sample"
+        assert!(
+            sample.is_used(),
+            "{what}: Solved needs a sample used this period (Fresh or DelayBeyondDesign), got {sample:?}"
         );
     }
     if status == Status::FallbackSteady {
@@ -423,7 +422,8 @@ pub fn check_output<T: Copy + PartialOrd + Into<f64>>(
 /// Target `step`: a sequence of calls of the generated controllers' `step`, the same call
 /// on the f64 and the f32 controller. Every output is finite and inside [U_MIN, U_MAX]
 /// whatever the status; a lost sample is reported `Lost`, a non-finite one `Invalid`;
-/// `Solved` only on a fresh sample; `FallbackSteady` commands u_ss.
+/// `Solved` only on a sample used this period (fresh or beyond the design's delay);
+/// `FallbackSteady` commands u_ss.
 ///
 /// Layout of one call (repeated until the bytes run out, at most [`STEP_MAX_CALLS`]
 /// calls): an op byte (bit 0: arrived; bit 1: reset first; bit 2: poison the state first;

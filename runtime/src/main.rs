@@ -71,7 +71,7 @@ fn run_sweep(spec_path: &str, out: &std::path::Path) -> Result<()> {
     let grid_text = std::fs::read_to_string(&grid_path)
         .with_context(|| format!("{spec_path}: `grid` = {}: cannot read", grid_path.display()))?;
     let start = Instant::now();
-    let designed = generator::pipeline::design(&grid_text)
+    let (designed, _) = runtime::design_for(&grid_text, &spec.design)
         .with_context(|| format!("designing {}", grid_path.display()))?;
     let design_s = start.elapsed().as_secs_f64();
     let buses = spec.validate(&designed.design)?;

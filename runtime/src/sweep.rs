@@ -70,6 +70,11 @@ pub struct SweepSpec {
     /// What "survived" means.
     #[serde(default)]
     pub criterion: Criterion,
+    /// Overrides of the grid's `controller` section for the MPC's design, as in a scenario
+    /// (e.g. `{"dc_power_balance": true}`); default none. With any override the MPC runs the
+    /// generated code on constants designed in-process, not the checked-in controller.
+    #[serde(default)]
+    pub design: crate::scenario::DesignOverrides,
 }
 
 fn default_controllers() -> Vec<ControllerChoice> {
@@ -512,9 +517,10 @@ fn sized_factory<
 }
 
 /// The sizes (NX, NU, NZ, NC, NP, NS) at which the sweep instantiates the generated MPC:
-/// the shipped grid's and `scenarios/ieee39_2links/grid.json`'s. Another grid's MPC needs
+/// the shipped grid's, the shipped grid's with the DC balance (9), and
+/// `scenarios/ieee39_2links/grid.json`'s. Another grid's MPC needs
 /// its size added to the `match` in [`mpc_factory`].
-pub const SIZES: [(usize, usize, usize, usize, usize, usize); 2] = [
+pub const SIZES: [(usize, usize, usize, usize, usize, usize); 3] = [
     (
         shipped::NX,
         shipped::NU,
@@ -523,13 +529,25 @@ pub const SIZES: [(usize, usize, usize, usize, usize, usize); 2] = [
         shipped::NP,
         shipped::NS,
     ),
+    (
+        shipped::NX,
+        shipped::NU,
+        shipped::NZ,
+        controllers::NC_WITH_BALANCE,
+        shipped::NP,
+        shipped::NS,
+    ),
     (20, 8, 81, 220, 6, 4),
 ];
 
 /// The generated MPC for a design: the checked-in controller for the shipped grid, else the
 /// same generated code on the design's constants (as the emitter prints them).
-fn mpc_factory(grid_text: &str, designed: &Designed) -> Result<Factory, RuntimeError> {
-    if generator::emit::fnv1a64(grid_text.as_bytes()) == shipped::SOURCE_FNV1A64 {
+fn mpc_factory(
+    grid_text: &str,
+    overridden: bool,
+    designed: &Designed,
+) -> Result<Factory, RuntimeError> {
+    if !overridden && generator::emit::fnv1a64(grid_text.as_bytes()) == shipped::SOURCE_FNV1A64 {
         return Ok(Box::new(|ignore| Box::new(GeneratedMpc::shipped(ignore))));
     }
     let d = &designed.design;
@@ -547,6 +565,14 @@ fn mpc_factory(grid_text: &str, designed: &Designed) -> Result<Factory, RuntimeE
             { shipped::NU },
             { shipped::NZ },
             { shipped::NC },
+            { shipped::NP },
+            { shipped::NS },
+        >(designed),
+        s if s == SIZES[1] => sized_factory::<
+            { shipped::NX },
+            { shipped::NU },
+            { shipped::NZ },
+            { controllers::NC_WITH_BALANCE },
             { shipped::NP },
             { shipped::NS },
         >(designed),
@@ -807,7 +833,11 @@ pub fn run(
         spec,
         design,
         mpc: if needs_mpc {
-            Some(mpc_factory(grid_text, designed)?)
+            Some(mpc_factory(
+                grid_text,
+                spec.design != crate::scenario::DesignOverrides::default(),
+                designed,
+            )?)
         } else {
             None
         },
