@@ -36,8 +36,10 @@ pub const PIPELINE_MAX_REGION_SAMPLES: u64 = 50;
 pub const PIPELINE_MAX_ELEMENTS: usize = 16;
 /// Largest count fields (facets, sub-samples, delays, …) of a `pipeline` input.
 pub const PIPELINE_MAX_COUNT: u64 = 16;
-/// Magnitude range of every non-zero number in a `pipeline` input: [1e-6, 1e4].
-pub const PIPELINE_NUMBER_RANGE: (f64, f64) = (1e-6, 1e4);
+/// Magnitude range of every non-zero number in a `pipeline` input: every finite number
+/// (the generator's range checks of issue 14 reject what is out of range, so the target no
+/// longer needs to skip huge or tiny values; it was [1e-6, 1e4] before those checks).
+pub const PIPELINE_NUMBER_RANGE: (f64, f64) = (f64::MIN_POSITIVE, f64::MAX);
 /// Most controller calls of one `step` input.
 pub const STEP_MAX_CALLS: usize = 512;
 
