@@ -10,10 +10,14 @@
 //!    the state is plausible (|θ − θ_ss| ≤ `angle_plausible_rad` = 10⁴ rad, a range in which
 //!    f32 still resolves an angle, and |θ̇| ≤ `speed_plausible_rad_s`). Otherwise it is
 //!    treated as lost, and [`SampleStatus`] says why. The angle deviations are then reduced
-//!    by whole turns ([`unwrap_angles`]): every relative angle θ̃_i − θ̃_1 and the mean of θ̃
-//!    into [−π, π]. A turn of one machine's angle is an exact symmetry of the network
-//!    (V_g,i = |E_i| e^{jθ_i}), so a grid whose machines drift together by more than π is
-//!    never locked out, and angles may be passed in any representation modulo 2π.
+//!    by whole relative turns ([`unwrap_angles`]): every relative angle θ̃_i − θ̃_1 into
+//!    [−π, π], the machines in the majority's representation unchanged; the common mode is
+//!    kept as given. A turn of one machine's angle is an exact symmetry of the network
+//!    (V_g,i = |E_i| e^{jθ_i}), so each machine's angle may be passed modulo 2π relative to
+//!    the others, and a grid whose machines drift together by more than π is never locked
+//!    out; the common drift itself must arrive continuous (not wrapped), since a common
+//!    rotation by less than a turn is not a symmetry with the converter currents in the
+//!    synchronous frame.
 //! 2. **Estimate the current state x̃(t_k).** With a usable sample of age τ = (d + q/S)·T
 //!    (rounded to the sub-sample grid): `x(t_{k−d}) = Φ_q x̂ + Γ_q u_{k−d−1}`, then
 //!    `x(t_k) = A^d x(t_{k−d}) + Σ_{j<d} A^j B u_{k−1−j}`, with the inputs u that the

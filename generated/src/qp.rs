@@ -39,14 +39,15 @@
 //!   the dual objective decreases; λ moves along it until an inequality multiplier hits
 //!   zero, that constraint leaves W and the new one enters. If no multiplier blocks the
 //!   ray, the dual is unbounded and the problem is [`Status::Infeasible`] — but only if
-//!   the ray is a sound Farkas certificate (see `infeasibility_certified`: the combination
-//!   of rows it implies must vanish to well below the inconsistency it proves). On
+//!   the ray passes a Farkas-certificate test (see `infeasibility_certified`: inequality
+//!   multipliers of the right sign, and the combination of rows it implies vanishing to
+//!   well below the inconsistency it proves, on the iterate's scale). On
 //!   ill-conditioned data a "dependent" row often is not; it is then added on its small
 //!   positive pivot instead.
 //!
 //! The reported solution is the exact equality-constrained minimiser on the final
-//! working set (plus one step of iterative refinement on the multipliers), not an
-//! approximate iterate.
+//! working set (plus one step of iterative refinement on the multipliers, skipped when the
+//! working set's residual is already at rounding level), not an approximate iterate.
 //!
 //! # Verified statuses
 //!
@@ -321,8 +322,9 @@ impl<T: Real> Default for Settings<T> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {
     /// Optimal: z (in the workspace) is the exact minimiser on the final working set,
-    /// checked feasible to `primal_tol` on every constraint (W included) after the last
-    /// step, multipliers dual feasible to `dual_tol`, all finite.
+    /// checked feasible on every constraint (W included) after the last step to
+    /// `primal_tol` plus the rounding bound of evaluating that constraint
+    /// (N·ε·(Σ|aᵢⱼzⱼ| + |bᵢ|)), multipliers dual feasible to `dual_tol`, all finite.
     Solved = 0,
     /// The `max_iter` cap on working-set changes was reached. z holds the last primal
     /// candidate computed (or the previous z if none was): finite, but possibly infeasible
@@ -1514,7 +1516,11 @@ fn singular_step<T: Real, const N: usize, const M: usize>(
 /// with r = sₙaₙ − Σ cₖ sₖaₖ and δ = dₙ − Σ cₖ dₖ. It proves infeasibility when δ is
 /// clearly negative (by more than `primal_tol`·‖y‖₁) and the residual r is too small to
 /// matter anywhere within 100 × the current ‖u‖∞: ‖r‖₁ · 100·max(1, ‖u‖∞) < −δ.
-/// A dependence that is only numerical (ill-conditioned rows) fails the test.
+/// A dependence that is only numerical (ill-conditioned rows) fails the test, and so does
+/// one where an inequality would enter with a negative multiplier (cₖ > 0). The residual
+/// margin is a safeguard judged on the iterate's scale, not a proof over all of ℝⁿ: where
+/// the test fails the solver goes on (adds the row on its small pivot) rather than claim
+/// `Infeasible`.
 fn infeasibility_certified<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &Workspace<T, N, M>,
@@ -1543,6 +1549,12 @@ fn infeasibility_certified<T: Real, const N: usize, const M: usize>(
             return false;
         };
         let c = ws.t1[k];
+        // The certificate's multiplier of this entry is −c: an inequality needs −c ≥ 0. An
+        // inequality with c > 0 (one `singular_step` treated as non-blocking, c ≤ zero_tol)
+        // would enter with the wrong sign: no certificate then.
+        if !ws.eq[k] && c > T::ZERO {
+            return false;
+        }
         let cs = c * sign::<T>(ws.upper[k]);
         for (ri, ai) in r.iter_mut().zip(a.iter()) {
             *ri -= cs * *ai;

@@ -270,10 +270,14 @@ pub fn choose_cap(
     };
     let measured_cap = match worst {
         Some(w) => CAP_FACTOR.saturating_mul(w).saturating_add(CAP_MARGIN),
-        None => UNMEASURED_CAP_PER_CONSTRAINT.saturating_mul((nz + nc) as u32),
+        None => {
+            UNMEASURED_CAP_PER_CONSTRAINT.saturating_mul(u32::try_from(nz + nc).unwrap_or(u32::MAX))
+        }
     };
     IterationCap {
-        cap: user_cap.map(|c| c as u32).unwrap_or(measured_cap),
+        cap: user_cap
+            .map(|c| u32::try_from(c).unwrap_or(u32::MAX))
+            .unwrap_or(measured_cap),
         worst_seen: worst,
         median_seen: median,
         solves,

@@ -1238,7 +1238,7 @@ fn entries_within(
 ) -> Result<(), GenError> {
     for (k, x) in v.iter().enumerate() {
         let m = max(k);
-        if x.abs() > m {
+        if x.is_nan() || x.abs() > m {
             return Err(GenError::invalid(
                 el,
                 field,

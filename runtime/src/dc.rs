@@ -194,9 +194,20 @@ impl<'a> DcCircuit<'a> {
                     u[m] = u[m].clamp(-b, b);
                     u[nh + m] = u[nh + m].clamp(-b, b);
                 }
+                // Whatever the box: the station's current stays within its rating I_AC,max
+                // (a trim during a fault at the station's own bus, V_h → 0, would be huge).
+                if let Some(h) = self.design.grid.hvdc.get(l) {
+                    let i_abs = (u[m] * u[m] + u[nh + m] * u[nh + m]).sqrt();
+                    if i_abs > h.i_ac_max_pu && i_abs > 0.0 {
+                        let k = h.i_ac_max_pu / i_abs;
+                        u[m] *= k;
+                        u[nh + m] *= k;
+                    }
+                }
             }
         }
-        let mut u = saturate_dc(self.design, plant, x, &u);
+        let u_dc = self.voltages_pu(s);
+        let mut u = saturate_dc(self.design, plant, x, &u, Some(&u_dc));
         for (l, tripped) in s.tripped.iter().enumerate() {
             if *tripped {
                 for m in [2 * l, 2 * l + 1] {

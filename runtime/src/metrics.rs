@@ -48,7 +48,9 @@ pub struct Metrics {
     /// imbalance the AC side sees, at the sample instants).
     pub max_dc_imbalance_mw: f64,
     /// max over links and samples of the DC-voltage station's trim, MW: the active power
-    /// its end delivers beyond (or short of) the command.
+    /// its PI loop asks of its end beyond (or short of) the command, before the clipping
+    /// to the box, the station's rating and the saturation (12) (what the end delivers is
+    /// at most this).
     pub max_dc_trim_mw: f64,
     /// Protection trips of the DC links (empty if none).
     pub dc_trips: Vec<crate::dc::DcEvent>,

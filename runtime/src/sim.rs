@@ -173,12 +173,15 @@ const SATURATION_PASSES: usize = 20;
 
 /// The DC-current limit (12), as the plant's saturation: if a converter end's AC power
 /// exceeds U_DC·I_DC,max, both ends of that link are scaled down together (repeated until
-/// no end exceeds the limit, as V_h depends on I_h).
+/// no end exceeds the limit, as V_h depends on I_h). `u_dc_pu`: the links' present DC
+/// voltages U_DC(t) (pu, one per link, from the plant's DC circuit); `None`, or a missing
+/// entry, uses the link's set-point `u_dc_pu`.
 pub fn saturate_dc(
     design: &Design,
     plant: &PlantModel,
     x: &DVector<f64>,
     u: &DVector<f64>,
+    u_dc_pu: Option<&[f64]>,
 ) -> DVector<f64> {
     let nh = plant.nh();
     let mut u = u.clone();
@@ -187,7 +190,11 @@ pub fn saturate_dc(
         let v = plant.converter_voltages(x, &u);
         let i = plant.converter_currents(&u);
         for (l, link) in design.grid.hvdc.iter().enumerate() {
-            let limit = link.u_dc_pu * link.i_dc_max_pu;
+            let u_dc = u_dc_pu
+                .and_then(|v| v.get(l).copied())
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .unwrap_or(link.u_dc_pu);
+            let limit = u_dc * link.i_dc_max_pu;
             let worst = [2 * l, 2 * l + 1]
                 .iter()
                 .map(|&m| (v[m] * i[m].conj()).re.abs())

@@ -576,7 +576,7 @@ fn mpc_factory(
             { shipped::NP },
             { shipped::NS },
         >(designed),
-        (20, 8, 81, 220, 6, 4) => sized_factory::<20, 8, 81, 220, 6, 4>(designed),
+        s if s == SIZES[2] => sized_factory::<20, 8, 81, 220, 6, 4>(designed),
         s => Err(RuntimeError::Dimensions(format!(
             "the sweep has no instance of the generated MPC for (NX, NU, NZ, NC, NP, NS) = {s:?} (it has {SIZES:?}); add it in runtime/src/sweep.rs, or sweep with \"clarabel\""
         ))),

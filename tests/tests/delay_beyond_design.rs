@@ -52,17 +52,16 @@ fn past_d_max_up_to_the_bound_it_degrades_gracefully_then_refuses() {
     let d_max_s =
         generated::controller_f64::MAX_DELAY_SAMPLES as f64 * generated::controller_f64::DT_S;
     let bound_s = generated::mpc::MAX_AGE_FACTOR as f64 * d_max_s;
-    let mut last = 0.0;
     for delay_s in [d_max_s, 0.15, bound_s] {
         let (t, m) = run(&delayed(delay_s, ControllerChoice::Mpc));
         let e = final_error(&t);
         eprintln!("{}: final {e:.3e}; samples {:?}", t.name, m.sample_counts);
         assert_eq!(count_status(&t, "solved"), t.rows.len(), "{}", t.name);
         // At most half the 0.1 rad start after 10 s (the criterion of `runtime delay-curve`,
-        // with a margin), degrading monotonically with the delay (5.1e-3, 1.2e-2, 2.5e-2).
+        // with a margin). Not necessarily monotone in the delay: with the plant's DC circuit
+        // 100 ms ends at 6.9e-3 and 150 ms at 6.3e-3 (the DC-voltage station's trim shapes
+        // the transient); what must hold is that every age up to the bound still converges.
         assert!(e < 0.05, "{}: {e}", t.name);
-        assert!(e > last, "{}: {e} after {last}", t.name);
-        last = e;
     }
     // Beyond the bound the samples are refused: the controller predicts for K samples,
     // then holds u_ss, and the grid is lost as in open loop.

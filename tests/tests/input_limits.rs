@@ -379,7 +379,7 @@ fn every_numeric_field_is_accepted_or_names_itself() {
     solver["region_samples"] = json!(20);
     solver["region_speed_rad_s"] = json!(3.0);
     solver["max_iterations"] = json!(300);
-    base["controller"]["constraints"]["angle_penalty"] = json!(1e7);
+    base["controller"]["constraints"]["angle_penalty"] = json!(1e5);
     let mut pointers = Vec::new();
     numeric_pointers(&base, String::new(), &mut pointers);
     assert!(pointers.len() > 100, "{}", pointers.len());

@@ -177,7 +177,7 @@ fn dc_saturation_never_exceeds_the_limit() {
         // Currents up to ±7 pu per component: |I| up to ~10 pu, |P| up to ~2.5× the limit.
         let u = DVector::from_fn(2 * nh, |_, _| 7.0 * rng.sym());
         let before = p_ac(&x, &u).into_iter().fold(0.0, f64::max);
-        let s = sim::saturate_dc(d, plant, &x, &u);
+        let s = sim::saturate_dc(d, plant, &x, &u, None);
         let after = p_ac(&x, &s);
         for (m, p) in after.iter().enumerate() {
             assert!(
@@ -210,7 +210,7 @@ fn dc_saturation_never_exceeds_the_limit() {
         }
         let u = DVector::from_fn(2 * nh, |_, _| 1.5 * rng.sym());
         assert!(p_ac(&x, &u).iter().all(|p| *p < limit));
-        assert_eq!(sim::saturate_dc(d, plant, &x, &u), u);
+        assert_eq!(sim::saturate_dc(d, plant, &x, &u, None), u);
     }
     eprintln!(
         "DC limit {limit} pu: {active}/2000 random inputs saturated (up to {worst_before:.2}× the \
@@ -220,6 +220,53 @@ fn dc_saturation_never_exceeds_the_limit() {
     assert!(
         active > 200,
         "too few saturated cases ({active}) to test anything"
+    );
+}
+
+/// The limit (12) follows the DC voltage of the plant's DC circuit: U_DC(t)·I_DC,max, not
+/// the set-point's. At 80 % of the set-point (the default under-voltage threshold), inputs
+/// that pass at the set-point are scaled down to 80 % of its power limit.
+#[test]
+fn dc_saturation_follows_the_dc_voltage() {
+    let v = design(None);
+    let d = &v.designed.design;
+    let plant = &d.op.plant;
+    let nh = plant.nh();
+    let link = &d.grid.hvdc[0];
+    let limit = link.u_dc_pu * link.i_dc_max_pu;
+    let p_max = |x: &DVector<f64>, u: &DVector<f64>| -> f64 {
+        let vh = plant.converter_voltages(x, u);
+        let ih = plant.converter_currents(u);
+        (0..nh)
+            .map(|m| (vh[m] * ih[m].conj()).re.abs())
+            .fold(0.0, f64::max)
+    };
+    let x = d.op.x_ss.clone();
+    let mut rng = Rng(0x5EED_1234_ABCD_0002);
+    let mut bound = 0;
+    for _ in 0..500 {
+        let u = DVector::from_fn(2 * nh, |_, _| 4.5 * rng.sym());
+        let before = p_max(&x, &u);
+        let at_ref = sim::saturate_dc(d, plant, &x, &u, Some(&[link.u_dc_pu]));
+        assert_eq!(at_ref, sim::saturate_dc(d, plant, &x, &u, None));
+        let low = sim::saturate_dc(d, plant, &x, &u, Some(&[0.8 * link.u_dc_pu]));
+        let after = p_max(&x, &low);
+        assert!(
+            after <= 0.8 * limit * (1.0 + DC_LIMIT_REL_TOL),
+            "{after} > 0.8 × {limit}"
+        );
+        if before > 0.8 * limit && before <= limit {
+            bound += 1;
+            assert_eq!(at_ref, u, "within the set-point's limit: untouched");
+            assert!(
+                after < before,
+                "at 0.8 U_DC the same input must be scaled down"
+            );
+        }
+    }
+    assert!(
+        bound > 20,
+        "too few inputs between the two limits ({bound})"
     );
 }
 
