@@ -1,11 +1,15 @@
 //! No lock-out (issue 14, defect 4): after a bus-8 fault cleared at 350 or 500 ms the
-//! machines stay within ~0.3 rad of each other but drift together by several turns
-//! (|θ − θ_ss| up to 7–14 rad). The generated controller must keep using the samples (its
-//! gate accepts any angle up to `ANGLE_PLAUSIBLE_RAD` = 10⁴ rad, relative turns reduced by
-//! `generated::mpc::unwrap_angles`) and bring the grid back near the equilibrium, as the
-//! clarabel MPC does on the same scenario. Before the fix every sample after the drift was
-//! `invalid`, the controller sat in `fallback_steady` and the final ‖x − x_ss‖ was 7.1e2
-//! (350 ms) and 1.1e3 (500 ms).
+//! machines drift together by many turns. The generated controller must keep using the
+//! samples (its gate accepts any angle up to `ANGLE_PLAUSIBLE_RAD` = 10⁴ rad, relative turns
+//! reduced by `generated::mpc::unwrap_angles`) and do what the clarabel MPC, which has no
+//! plausibility gate, does on the same scenario. Before the fix every sample after the drift
+//! passed π was `invalid` and the controller sat in `fallback_steady`, while the clarabel MPC
+//! (on the plant of the time, with ideal converters) recovered to 0.3–0.7.
+//!
+//! With the plant's DC circuit (issue 15) these faults trip the link on U_DC (the MPC's CCT
+//! at bus 8 is now about 195 ms, `docs/sweep/`), and then both controllers lose the grid:
+//! the test therefore checks that nothing is rejected and that the generated MPC follows the
+//! gate-free clarabel MPC to the end, not that the grid comes back.
 //!
 //! Numbers are printed: `cargo test -p e2e --test fault_reacquire -- --nocapture`.
 
@@ -80,13 +84,14 @@ fn generated_mpc_reacquires_after_a_common_drift_past_pi() {
         // `invalid`, from the fault to the end of the run.
         assert_eq!(count_sample(&g, "fresh"), g.rows.len(), "{}", g.name);
         assert_eq!(count_status(&g, "solved"), g.rows.len(), "{}", g.name);
-        // Back near the equilibrium, as the clarabel MPC (both measured 3.7e-2 / 1.1e-1
-        // relative, 0.32 / 0.71 absolute at 350 / 500 ms; open loop: > 10, the grid is lost).
-        assert!(ge < 0.3, "{}: relative final error {ge}", g.name);
-        assert!(final_error(&g) < 1.0, "{}: final error", g.name);
+        // As the clarabel MPC (which has no plausibility gate) on the same scenario: the
+        // same trajectory to the end, whatever the outcome.
+        let gap = (0..g.x_final.len())
+            .map(|i| (g.x_final[i] - r.x_final[i]).abs())
+            .fold(0.0, f64::max);
         assert!(
-            ge <= 1.5 * re + 1e-3,
-            "{}: {ge} against clarabel's {re}",
+            gap <= 1e-3 * (1.0 + final_error(&r)),
+            "{}: final state differs from clarabel's by {gap}",
             g.name
         );
     }
