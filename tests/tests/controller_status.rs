@@ -282,6 +282,64 @@ fn past_d_max_the_estimate_is_exact_where_the_inputs_are_known() {
 }
 
 #[test]
+fn past_the_record_the_oldest_recorded_input_is_held() {
+    // Varying, non-zero commands (a closed loop on the linear model), then a sample
+    // d_max + 2 samples old: the one input older than the record must be replaced by the
+    // oldest recorded one, the others taken from the record. The test's own prediction
+    // with exactly that input sequence must match the estimate, and differ from the true
+    // state (the held input is not the one that acted).
+    assert_eq!(c::CONTROL_DELAY_SAMPLES, 0);
+    let d_max = c::MAX_DELAY_SAMPLES;
+    let d = d_max + 2;
+    let mut ctrl = Ctrl::new();
+    let mut xs: Vec<[f64; c::NX]> = vec![small_dev()];
+    let mut dus: Vec<[f64; c::NU]> = Vec::new();
+    for k in 0..20 {
+        let out = step(&c::DATA, &mut ctrl, &meas(xs[k]), 0.0, true);
+        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
+        xs.push(linear_step(&xs[k], &du));
+        dus.push(du);
+    }
+    // Then lost samples (the controller predicts and keeps commanding), so that the late
+    // sample is newer than the last one used.
+    for _ in 0..d + 2 {
+        let x = *xs.last().expect("a state");
+        let out = step(&c::DATA, &mut ctrl, &meas(x), 0.0, false);
+        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
+        xs.push(linear_step(&x, &du));
+        dus.push(du);
+    }
+    let now = xs.len() - 1;
+    let oldest = dus[now - 1 - d_max];
+    assert!(
+        max_abs_diff(&oldest, &dus[now - d]) > 1e-6,
+        "the held input must differ from the one that acted"
+    );
+    let mut expected = xs[now - d];
+    for (j, du) in dus.iter().enumerate().take(now).skip(now - d) {
+        let u = if j + 1 + d_max >= now { *du } else { oldest };
+        expected = linear_step(&expected, &u);
+    }
+    let out = step(
+        &c::DATA,
+        &mut ctrl,
+        &meas(xs[now - d]),
+        d as f64 * c::DT_S,
+        true,
+    );
+    assert_eq!(out.sample, SampleStatus::DelayBeyondDesign);
+    let est = ctrl.estimate().expect("an estimate");
+    let err = max_abs_diff(est, &expected);
+    let off = max_abs_diff(est, &xs[now]);
+    eprintln!("age {d} T, varying inputs: |x̃ − prediction| = {err:.2e}, |x̃ − x| = {off:.2e}");
+    assert!(err < 1e-12, "estimate {est:?} against {expected:?}");
+    assert!(
+        off > 1e-9,
+        "the held input made no difference: the test would not see it"
+    );
+}
+
+#[test]
 fn angles_count_modulo_whole_turns_of_each_machine() {
     use std::f64::consts::TAU;
     let reference = step(&c::DATA, &mut Ctrl::new(), &meas(small_dev()), 0.0, true);
