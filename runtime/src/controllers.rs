@@ -70,80 +70,93 @@ pub fn sample_name(s: SampleStatus) -> &'static str {
 /// on top of the shipped rows (the shipped grid.json has (9) off).
 pub const NC_WITH_BALANCE: usize = shipped::NC + shipped::N_HORIZON * (shipped::NH / 2);
 
-/// `generated::mpc::step` on constants of one size.
-struct SizedMpc<const NZ: usize, const NC: usize, const NP: usize> {
-    data: &'static ControllerData<
-        'static,
-        f64,
-        { shipped::NX },
-        { shipped::NU },
-        NZ,
-        NC,
-        NP,
-        { shipped::NS },
-    >,
-    controller: Box<Controller<f64, { shipped::NX }, { shipped::NU }, NZ, NC, NP>>,
+/// The generated MPC (`generated::mpc::step`) on constants of any size: the one loop
+/// adapter of the generated code, used by [`GeneratedMpc`] and by the sweep.
+pub struct SizedMpc<
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+> {
+    data: &'static ControllerData<'static, f64, NX, NU, NZ, NC, NP, NS>,
+    controller: Box<Controller<f64, NX, NU, NZ, NC, NP>>,
+    ignore_delay: bool,
 }
 
-/// One step of a sized controller.
-trait SizedStep {
-    fn step(&mut self, m: &Measurement, ignore_delay: bool) -> StepOut;
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+> SizedMpc<NX, NU, NZ, NC, NP, NS>
+{
+    /// A fresh controller on `data` (age 0 for every sample if `ignore_delay`).
+    pub fn new(
+        data: &'static ControllerData<'static, f64, NX, NU, NZ, NC, NP, NS>,
+        ignore_delay: bool,
+    ) -> Self {
+        SizedMpc {
+            data,
+            controller: Box::new(Controller::new()),
+            ignore_delay,
+        }
+    }
 }
 
-impl<const NZ: usize, const NC: usize, const NP: usize> SizedStep for SizedMpc<NZ, NC, NP> {
-    fn step(&mut self, m: &Measurement, ignore_delay: bool) -> StepOut {
-        generated_step(self.data, &mut self.controller, m, ignore_delay)
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+> LoopController for SizedMpc<NX, NU, NZ, NC, NP, NS>
+{
+    fn step(&mut self, m: &Measurement) -> StepOut {
+        generated_step(self.data, &mut self.controller, m, self.ignore_delay)
     }
 }
 
 /// The generated MPC: `generated::mpc::step` on generated constants.
 pub struct GeneratedMpc {
-    inner: Box<dyn SizedStep>,
-    ignore_delay: bool,
+    inner: Box<dyn LoopController>,
 }
 
 impl GeneratedMpc {
     /// The checked-in controller generated from the shipped grid.json.
     pub fn shipped(ignore_delay: bool) -> Self {
         GeneratedMpc {
-            inner: Box::new(SizedMpc {
-                data: &shipped::DATA,
-                controller: Box::new(Controller::new()),
-            }),
-            ignore_delay,
+            inner: Box::new(SizedMpc::new(&shipped::DATA, ignore_delay)),
         }
     }
     /// The same generated code on constants of another design produced in-process by the
     /// generator's pipeline: of the shipped dimensions (e.g. another δ_max), or with the
     /// DC power balance (9) added ([`NC_WITH_BALANCE`] rows).
     pub fn from_design(designed: &Designed, ignore_delay: bool) -> Result<Self, RuntimeError> {
-        let inner: Box<dyn SizedStep> = if designed.design.qp.nc() == NC_WITH_BALANCE
-            && NC_WITH_BALANCE != shipped::NC
-        {
-            Box::new(SizedMpc {
-                data: crate::data::build::<f64, { shipped::NZ }, NC_WITH_BALANCE, { shipped::NP }>(
-                    designed,
-                    generator::grid::Scalar::F64,
-                )
-                .map_err(RuntimeError::Dimensions)?,
-                controller: Box::new(Controller::new()),
-            })
-        } else {
-            Box::new(SizedMpc {
-                data: leak_data(designed)?,
-                controller: Box::new(Controller::new()),
-            })
-        };
-        Ok(GeneratedMpc {
-            inner,
-            ignore_delay,
-        })
+        let inner: Box<dyn LoopController> =
+            if designed.design.qp.nc() == NC_WITH_BALANCE && NC_WITH_BALANCE != shipped::NC {
+                Box::new(SizedMpc::new(
+                    crate::data::build::<f64, { shipped::NZ }, NC_WITH_BALANCE, { shipped::NP }>(
+                        designed,
+                        generator::grid::Scalar::F64,
+                    )
+                    .map_err(RuntimeError::Dimensions)?,
+                    ignore_delay,
+                ))
+            } else {
+                Box::new(SizedMpc::new(leak_data(designed)?, ignore_delay))
+            };
+        Ok(GeneratedMpc { inner })
     }
 }
 
 impl LoopController for GeneratedMpc {
     fn step(&mut self, m: &Measurement) -> StepOut {
-        self.inner.step(m, self.ignore_delay)
+        self.inner.step(m)
     }
 }
 

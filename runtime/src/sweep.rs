@@ -19,15 +19,14 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use generated::controller_f64 as shipped;
-use generated::mpc::Controller;
 use generator::design::Design;
 use generator::pipeline::Designed;
 
 use crate::RuntimeError;
-use crate::controllers::{self, GeneratedMpc, LoopController, OpenLoop, StepOut};
-use crate::data::{SizedData, build_sized};
+use crate::controllers::{self, GeneratedMpc, LoopController, OpenLoop, SizedMpc};
+use crate::data::build_sized;
 use crate::scenario::{ControllerChoice, Fault, Initial, MeasurementSpec, Scenario};
-use crate::sim::{Measurement, Plant, simulate};
+use crate::sim::{Plant, simulate};
 
 /// Most runs one sweep may ask for (CCT runs + survival runs), so that a spec's work is
 /// bounded and predictable.
@@ -464,34 +463,6 @@ pub fn judge(design: &Design, trace: &crate::sim::Trace, criterion: &Criterion) 
     }
 }
 
-/// The generated MPC (`generated::mpc::step`) at any instantiated size.
-struct SizedMpc<
-    const NX: usize,
-    const NU: usize,
-    const NZ: usize,
-    const NC: usize,
-    const NP: usize,
-    const NS: usize,
-> {
-    data: &'static SizedData<f64, NX, NU, NZ, NC, NP, NS>,
-    controller: Box<Controller<f64, NX, NU, NZ, NC, NP>>,
-    ignore_delay: bool,
-}
-
-impl<
-    const NX: usize,
-    const NU: usize,
-    const NZ: usize,
-    const NC: usize,
-    const NP: usize,
-    const NS: usize,
-> LoopController for SizedMpc<NX, NU, NZ, NC, NP, NS>
-{
-    fn step(&mut self, m: &Measurement) -> StepOut {
-        controllers::generated_step(self.data, &mut self.controller, m, self.ignore_delay)
-    }
-}
-
 /// Makes a fresh controller for each run.
 type Factory = Box<dyn Fn(bool) -> Box<dyn LoopController> + Sync>;
 
@@ -508,11 +479,7 @@ fn sized_factory<
     let data = build_sized::<f64, NX, NU, NZ, NC, NP, NS>(designed, generator::grid::Scalar::F64)
         .map_err(RuntimeError::Dimensions)?;
     Ok(Box::new(move |ignore_delay| {
-        Box::new(SizedMpc {
-            data,
-            controller: Box::new(Controller::new()),
-            ignore_delay,
-        })
+        Box::new(SizedMpc::new(data, ignore_delay))
     }))
 }
 
