@@ -762,14 +762,21 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         true
     }
 
-    /// z ← R⁻¹(u − v); returns ½‖u − v‖² + fᵀz (the objective).
-    fn primal_z(&mut self, p: &Problem<'_, T, N, M>) -> T {
+    /// y = u − v and ½‖y‖², shared by [`Self::primal_z`] and
+    /// [`Self::primal_z_with_magnitudes`].
+    fn u_minus_v(&self) -> ([T; N], T) {
         let mut y = [T::ZERO; N];
         let mut half_sq = T::ZERO;
         for i in 0..N {
             y[i] = self.u[i] - self.v[i];
             half_sq += y[i] * y[i];
         }
+        (y, half_sq)
+    }
+
+    /// z ← R⁻¹(u − v); returns ½‖u − v‖² + fᵀz (the objective).
+    fn primal_z(&mut self, p: &Problem<'_, T, N, M>) -> T {
+        let (y, half_sq) = self.u_minus_v();
         let mut lin = T::ZERO;
         for i in 0..N {
             self.z[i] = dot(&p.data.r_inv[i], &y);
@@ -781,12 +788,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// [`Self::primal_z`] (bit for bit the same z and objective), also giving
     /// `mag[i]` = Σⱼ|(R⁻¹)ᵢⱼ yⱼ|, y = u − v, for the rounding bound of zᵢ.
     fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
-        let mut y = [T::ZERO; N];
-        let mut half_sq = T::ZERO;
-        for i in 0..N {
-            y[i] = self.u[i] - self.v[i];
-            half_sq += y[i] * y[i];
-        }
+        let (y, half_sq) = self.u_minus_v();
         let mut lin = T::ZERO;
         for i in 0..N {
             let (mut zi, mut mi) = (T::ZERO, T::ZERO);

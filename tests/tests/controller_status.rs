@@ -218,6 +218,25 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// `n` samples of the controller in closed loop with its own linear model, from the last
+/// state of `xs`: fresh samples of age 0 if `arrived`, else lost ones. Appends the states to
+/// `xs` and the applied deviations ũ to `dus`.
+fn run_on_linear_model(
+    ctrl: &mut Ctrl,
+    xs: &mut Vec<[f64; c::NX]>,
+    dus: &mut Vec<[f64; c::NU]>,
+    n: usize,
+    arrived: bool,
+) {
+    for _ in 0..n {
+        let x = *xs.last().expect("a state");
+        let out = step(&c::DATA, ctrl, &meas(x), 0.0, arrived);
+        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
+        xs.push(linear_step(&x, &du));
+        dus.push(du);
+    }
+}
+
 #[test]
 fn past_d_max_the_estimate_is_exact_where_the_inputs_are_known() {
     // On the controller's own linear model x_{k+1} = A x_k + B ũ_k, in closed loop with
@@ -239,12 +258,7 @@ fn past_d_max_the_estimate_is_exact_where_the_inputs_are_known() {
         );
         xs.push(linear_step(&x, &du));
     }
-    for _ in 0..7 {
-        let x = *xs.last().expect("a state");
-        let out = step(&c::DATA, &mut ctrl, &meas(x), 0.0, false);
-        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
-        xs.push(linear_step(&x, &du));
-    }
+    run_on_linear_model(&mut ctrl, &mut xs, &mut Vec::new(), 7, false);
     let now = xs.len() - 1;
     let out = step(
         &c::DATA,
@@ -294,21 +308,10 @@ fn past_the_record_the_oldest_recorded_input_is_held() {
     let mut ctrl = Ctrl::new();
     let mut xs: Vec<[f64; c::NX]> = vec![small_dev()];
     let mut dus: Vec<[f64; c::NU]> = Vec::new();
-    for k in 0..20 {
-        let out = step(&c::DATA, &mut ctrl, &meas(xs[k]), 0.0, true);
-        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
-        xs.push(linear_step(&xs[k], &du));
-        dus.push(du);
-    }
+    run_on_linear_model(&mut ctrl, &mut xs, &mut dus, 20, true);
     // Then lost samples (the controller predicts and keeps commanding), so that the late
     // sample is newer than the last one used.
-    for _ in 0..d + 2 {
-        let x = *xs.last().expect("a state");
-        let out = step(&c::DATA, &mut ctrl, &meas(x), 0.0, false);
-        let du: [f64; c::NU] = std::array::from_fn(|i| out.command[i] - c::U_SS[i]);
-        xs.push(linear_step(&x, &du));
-        dus.push(du);
-    }
+    run_on_linear_model(&mut ctrl, &mut xs, &mut dus, d + 2, false);
     let now = xs.len() - 1;
     let oldest = dus[now - 1 - d_max];
     assert!(
