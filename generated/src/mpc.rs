@@ -1,3 +1,4 @@
+// Copied from mpc-core/src/mpc.rs by the generator; do not edit (edit that file and regenerate).
 //! The embedded MPC step: delay compensation, the QP, and a safe command, always.
 //!
 //! Hand-written, generic over the scalar type and the dimensions; the emitted

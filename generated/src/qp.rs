@@ -1,3 +1,4 @@
+// Copied from mpc-core/src/qp.rs by the generator; do not edit (edit that file and regenerate).
 //! Dense dual active-set QP solver (DAQP family), `no_std`, no allocation, no panics.
 //!
 //! # Problem

@@ -9,6 +9,7 @@
 pub mod cap;
 pub mod condense;
 pub mod constraints;
+pub mod crate_out;
 pub mod dc;
 pub mod dense_qp;
 pub mod design;
@@ -26,10 +27,9 @@ pub mod network;
 pub mod operating_point;
 pub mod pipeline;
 pub mod powerflow;
-/// The embedded QP solver, compiled from `generated/src/qp.rs` so the generator measures
-/// the very code the controller runs.
-#[path = "../../generated/src/qp.rs"]
-pub mod qp;
+/// The embedded QP solver (`mpc-core/src/qp.rs`, the source every emitted crate copies),
+/// so the generator measures the very code the controller runs.
+pub use mpc_core::qp;
 pub mod reference;
 pub mod report;
 

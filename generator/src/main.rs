@@ -1,23 +1,26 @@
-//! `generator` CLI.
+//! `generator` CLI (clap; `generator --help`, `generator SUBCOMMAND --help`).
 //!
-//! - `generator GRID [--export-qp PATH]`: run the pipeline on GRID and print a summary;
-//!   with `--export-qp`, also write the QP batch.
+//! - `generator [generate] GRID [--crate DIR] [--name NAME] [--force] [--check]
+//!   [--scalar f64|f32 --out PATH] [--export-qp PATH]`: run the pipeline on GRID, print a
+//!   summary, and write the controller crate (default `generated/`, only for the grid
+//!   recorded there) or one module; `generate` is the default subcommand.
 //! - `generator inspect GRID [--json]`: the model and design report.
+//! - `generator import …`: the slot for the importers (see `Command`).
 //!
-//! Files are written only after everything succeeded, through a temporary file renamed
-//! into place, so a failure never leaves a half-written or overwritten output.
+//! Files are written only after everything succeeded, through a temporary file or folder
+//! renamed into place, so a failure never leaves a half-written or overwritten output.
 
 use std::cell::RefCell;
+use std::ffi::OsString;
 use std::io::IsTerminal;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
+use generator::crate_out::{self, CrateOptions};
 use generator::grid::{Grid, Scalar};
 use generator::{design, export, linearise, operating_point, pipeline, report};
-
-const USAGE: &str =
-    "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]";
 
 /// A progress bar on stderr for the long, sampled stages, drawn only when stderr is a
 /// terminal (so tests, pipes and CI logs stay clean).
@@ -55,6 +58,20 @@ impl Bar {
             bar.set_message(stage.to_string());
         }
         bar.set_position(done as u64);
+    }
+
+    /// A spinner for a stage without progress reports, shown once it has run for a second.
+    fn spinner(message: &str) -> Bar {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new_spinner();
+            b.set_message(message.to_string());
+            b.enable_steady_tick(std::time::Duration::from_millis(1000));
+            b
+        });
+        Bar {
+            bar,
+            stage: RefCell::new(message.to_string()),
+        }
     }
 
     fn finish(&self) {
@@ -112,51 +129,101 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     Ok(())
 }
 
+/// hvdc-mpc generator: grid.json → Kron-reduced model → delay-compensated MPC → a
+/// self-contained `no_std` controller crate.
+#[derive(Debug, Parser)]
+#[command(
+    name = "generator",
+    version,
+    arg_required_else_help = true,
+    after_help = "`generator GRID [OPTIONS]` is short for `generator generate GRID [OPTIONS]`.\n\
+                  Set-up: `cargo run -p generator -- grid.json` regenerates the checked-in `generated/`."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Design the MPC for GRID and write the controller crate (the default subcommand).
+    Generate(GenerateArgs),
+    /// Print the model (power flow, Kron reduction, modes) and the design report of GRID.
+    Inspect(InspectArgs),
+    // The importers' subcommand (branch import-format): add
+    //     /// Convert a PSS/E RAW (+ DYR) or MATPOWER case into a grid.json.
+    //     Import(import_cmd::ImportArgs),
+    // with `mod import_cmd;` above and `Command::Import(a) => import_cmd::run(&a)` in `run`.
+}
+
+/// The scalar type of one emitted module.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ScalarArg {
+    /// Double precision.
+    F64,
+    /// Single precision (the Cortex-M4F's native one).
+    F32,
+}
+
+impl ScalarArg {
+    fn scalar(self) -> Scalar {
+        match self {
+            ScalarArg::F64 => Scalar::F64,
+            ScalarArg::F32 => Scalar::F32,
+        }
+    }
+}
+
+/// The default controller crate: the checked-in one, for the grid it records.
+const DEFAULT_CRATE: &str = "generated";
+
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Output: without --crate and --out, the crate goes to `generated/`, but only if \
+                  `generated/` was generated from this very GRID (its preamble names it); for any \
+                  other grid pass --crate DIR (or --force). Files are written only after every \
+                  stage succeeded, through a temporary file or folder moved into place."
+)]
 struct GenerateArgs {
+    /// The grid description (grid.json; see docs/grid-json.md).
+    #[arg(value_name = "GRID")]
     grid: String,
-    scalar: Option<Scalar>,
+    /// Write the self-contained no_std controller crate (Cargo.toml, src/lib.rs, solver,
+    /// MPC step, f64 and f32 constants) into DIR, replacing the crate there. DIR must be
+    /// absent, empty, or a crate this generator emitted.
+    #[arg(long = "crate", value_name = "DIR", conflicts_with = "out")]
+    crate_dir: Option<String>,
+    /// Package name of the crate [default: `generated` for the default output, else derived
+    /// from the grid's `name`].
+    #[arg(long, value_name = "NAME", conflicts_with = "out")]
+    name: Option<String>,
+    /// Write `generated/` even though it was generated from another grid.
+    #[arg(long, conflicts_with_all = ["crate_dir", "out"])]
+    force: bool,
+    /// Write only the controller module of this scalar type (needs --out).
+    #[arg(long, value_enum, value_name = "TYPE", requires = "out")]
+    scalar: Option<ScalarArg>,
+    /// Write the one module chosen by --scalar to PATH instead of a crate.
+    #[arg(long, value_name = "PATH", requires = "scalar")]
     out: Option<String>,
+    /// Write nothing; compare the output (every file of the crate, and no stray file; or
+    /// the --out module) with what is on disk and fail if it differs.
+    #[arg(long)]
     check: bool,
+    /// Also write a batch of 1000 condensed QPs of the design (JSON) to PATH, for solver
+    /// comparisons (see `tests/tests/export_qp.rs`).
+    #[arg(long, value_name = "PATH")]
     export_qp: Option<String>,
 }
 
-fn parse_generate(args: &[String]) -> Result<GenerateArgs> {
-    let mut g = GenerateArgs {
-        grid: String::new(),
-        scalar: None,
-        out: None,
-        check: false,
-        export_qp: None,
-    };
-    let mut grid = None;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--export-qp" => {
-                g.export_qp = Some(it.next().context("--export-qp needs a PATH")?.clone())
-            }
-            "--out" => g.out = Some(it.next().context("--out needs a PATH")?.clone()),
-            "--check" => g.check = true,
-            "--scalar" => {
-                g.scalar = Some(match it.next().map(String::as_str) {
-                    Some("f64") => Scalar::F64,
-                    Some("f32") => Scalar::F32,
-                    other => bail!("--scalar takes f64 or f32, not {other:?}"),
-                })
-            }
-            s if s.starts_with('-') => bail!("unknown option {s}\n{USAGE}"),
-            s => {
-                if grid.replace(s.to_string()).is_some() {
-                    bail!("more than one grid file given\n{USAGE}");
-                }
-            }
-        }
-    }
-    g.grid = grid.context(USAGE)?;
-    if g.out.is_some() && g.scalar.is_none() {
-        bail!("--out writes one module: say which with --scalar f64 or --scalar f32");
-    }
-    Ok(g)
+#[derive(Debug, Args)]
+struct InspectArgs {
+    /// The grid description (grid.json).
+    #[arg(value_name = "GRID")]
+    grid: String,
+    /// Print the report as JSON (`{"model": …, "design": …}`) instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 fn scalar_name(s: Scalar) -> &'static str {
@@ -166,7 +233,69 @@ fn scalar_name(s: Scalar) -> &'static str {
     }
 }
 
+/// A path as it may appear in a preamble: as given, but never absolute (then its last
+/// component only).
+fn relative_name(path: &str) -> String {
+    let p = Path::new(path);
+    if p.is_absolute() {
+        p.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    } else {
+        path.to_string()
+    }
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
+/// Where the output goes.
+enum Target {
+    /// One module.
+    Module { path: String, scalar: Scalar },
+    /// A crate folder (`default` = `generated/` chosen without --crate).
+    Crate { dir: String, default: bool },
+}
+
+/// The no-overwrite rule: the default output `generated/` only for the grid it records.
+fn check_default_target(grid: &str) -> Result<()> {
+    let dir = Path::new(DEFAULT_CRATE);
+    let hint = "pass --crate DIR to write this grid's controller crate elsewhere (or --force to replace generated/)";
+    match crate_out::generated_crate_source(dir) {
+        Some(recorded) if same_file(&dir.join("..").join(&recorded), Path::new(grid)) => Ok(()),
+        Some(recorded) => bail!(
+            "{DEFAULT_CRATE}/ holds the controller of `{recorded}`, not of {grid}: not overwritten; {hint}"
+        ),
+        None => {
+            bail!("no {DEFAULT_CRATE}/ generated by this generator in the current folder: {hint}")
+        }
+    }
+}
+
 fn generate(args: &GenerateArgs) -> Result<ExitCode> {
+    let target = match (&args.out, args.scalar, &args.crate_dir) {
+        (Some(path), Some(s), _) => Target::Module {
+            path: path.clone(),
+            scalar: s.scalar(),
+        },
+        (_, _, Some(dir)) => Target::Crate {
+            dir: dir.clone(),
+            default: false,
+        },
+        _ => Target::Crate {
+            dir: DEFAULT_CRATE.into(),
+            default: true,
+        },
+    };
+    if let Target::Crate { default: true, .. } = target
+        && !args.force
+    {
+        check_default_target(&args.grid)?;
+    }
     let text = std::fs::read_to_string(&args.grid)
         .with_context(|| format!("cannot read {}", args.grid))?;
     let bar = Bar::new();
@@ -176,24 +305,20 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let d = &designed.design;
     print!("{}", report::design_report(d)?.to_text());
     // The preamble names the input as given, but never an absolute path.
-    let source_name = if Path::new(&args.grid).is_absolute() {
-        Path::new(&args.grid)
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    } else {
-        args.grid.clone()
-    };
-    let scalars = match args.scalar {
-        Some(s) => vec![s],
-        None => vec![Scalar::F64, Scalar::F32],
-    };
+    let source_name = relative_name(&args.grid);
     let mut command = format!("cargo run -p generator -- {source_name}");
-    if let Some(s) = args.scalar {
-        command.push_str(&format!(" --scalar {}", scalar_name(s)));
+    match &target {
+        Target::Module { path, scalar } => {
+            command.push_str(&format!(" --scalar {} --out {path}", scalar_name(*scalar)));
+        }
+        Target::Crate { dir, default } => {
+            if !default {
+                command.push_str(&format!(" --crate {}", relative_name(dir)));
+            }
+        }
     }
-    if let Some(out) = &args.out {
-        command.push_str(&format!(" --out {out}"));
+    if let (Some(name), Target::Crate { .. }) = (&args.name, &target) {
+        command.push_str(&format!(" --name {name}"));
     }
     let cap = &designed.cap;
     println!(
@@ -208,19 +333,25 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
             .unwrap_or_else(|| "-".into()),
         cap.unsolved
     );
-    let mut stale = false;
-    let mut outputs = Vec::new();
-    for scalar in scalars {
-        let options = pipeline::Options {
-            scalar,
-            source_name: source_name.clone(),
-            command: command.clone(),
+    let scalars = match &target {
+        Target::Module { scalar, .. } => vec![*scalar],
+        Target::Crate { .. } => vec![Scalar::F64, Scalar::F32],
+    };
+    let mut modules = Vec::new();
+    for &scalar in &scalars {
+        let g = pipeline::emit(
+            &designed,
+            &text,
+            &pipeline::Options {
+                scalar,
+                source_name: source_name.clone(),
+                command: command.clone(),
+            },
+        )?;
+        let path = match &target {
+            Target::Module { path, .. } => path.clone(),
+            Target::Crate { dir, .. } => format!("{dir}/{}", crate_out::controller_file(scalar)),
         };
-        let g = pipeline::emit(&designed, &text, &options)?;
-        let path = args
-            .out
-            .clone()
-            .unwrap_or_else(|| format!("generated/src/controller_{}.rs", scalar_name(scalar)));
         println!(
             "{}: NX = {}, NU = {}, N = {}, NZ = {}, NC = {}; constants {} bytes, state {} bytes -> {path}",
             scalar_name(scalar),
@@ -232,30 +363,78 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
             g.constant_bytes(),
             pipeline::state_bytes(&designed, scalar)
         );
-        outputs.push((path, g.text));
+        modules.push(g.text);
     }
-    if args.check {
-        for (path, text) in &outputs {
-            let old = std::fs::read_to_string(path)
-                .unwrap_or_default()
-                .replace("\r\n", "\n");
-            if &old != text {
-                eprintln!("{path} is stale: run `{command}` and commit the result");
-                stale = true;
+    // (path, bytes) of everything written, for the summary.
+    let mut written: Vec<(String, usize)> = Vec::new();
+    let mut stale = false;
+    match &target {
+        Target::Module { path, .. } => {
+            let module = modules.concat();
+            if args.check {
+                let old = std::fs::read_to_string(path)
+                    .unwrap_or_default()
+                    .replace("\r\n", "\n");
+                if old != module {
+                    eprintln!("{path} is stale: run `{command}` and commit the result");
+                    stale = true;
+                } else {
+                    println!("{path} is up to date");
+                }
             } else {
-                println!("{path} is up to date");
+                write_atomic(Path::new(path), &module)?;
+                written.push((path.clone(), module.len()));
             }
         }
-    } else {
-        for (path, text) in &outputs {
-            write_atomic(Path::new(path), text)?;
+        Target::Crate { dir, default } => {
+            let name = match (&args.name, default) {
+                (Some(n), _) => n.clone(),
+                (None, true) => DEFAULT_CRATE.to_string(),
+                (None, false) => crate_out::crate_name_from_case(&d.grid.name),
+            };
+            let opts = CrateOptions {
+                name: name.clone(),
+                source_name: source_name.clone(),
+                command: command.clone(),
+            };
+            let files = crate_out::crate_files(&designed, &text, &opts)?;
+            let dir_path = PathBuf::from(dir);
+            if args.check {
+                let diffs = crate_out::compare_crate(&dir_path, &files)?;
+                for diff in &diffs {
+                    eprintln!("{dir}/{diff}: run `{command}` and commit the result");
+                }
+                stale = !diffs.is_empty();
+                if !stale {
+                    println!("{dir}/: crate `{name}` up to date ({} files)", files.len());
+                }
+            } else {
+                crate_out::write_crate(&dir_path, &files)?;
+                println!("Crate `{name}`: {} files in {dir}/", files.len());
+                written.extend(
+                    files
+                        .iter()
+                        .map(|f| (format!("{dir}/{}", f.path), f.text.len())),
+                );
+            }
         }
     }
     if let Some(path) = &args.export_qp {
-        let params = export::export_parameters(d, 1000, 250, 0.1)?;
-        let batch = export::export_batch(d, &params)?;
-        write_atomic(Path::new(path), &serde_json::to_string(&batch)?)?;
-        println!("QP batch: {} instances written to {path}", params.len());
+        let spinner = Bar::spinner("exporting the QP batch");
+        let params = export::export_parameters(d, 1000, 250, 0.1);
+        let batch = params.and_then(|p| Ok((export::export_batch(d, &p)?, p.len())));
+        spinner.finish();
+        let (batch, count) = batch?;
+        let json = serde_json::to_string(&batch)?;
+        write_atomic(Path::new(path), &json)?;
+        println!("QP batch: {count} instances");
+        written.push((path.clone(), json.len()));
+    }
+    if !written.is_empty() {
+        println!("Files written:");
+        for (path, bytes) in &written {
+            println!("  {path} ({bytes} bytes)");
+        }
     }
     Ok(if stale {
         ExitCode::FAILURE
@@ -264,25 +443,37 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     })
 }
 
-fn run(args: &[String]) -> Result<ExitCode> {
-    match args {
-        [cmd, path, rest @ ..] if cmd == "inspect" => {
-            let json = match rest {
-                [] => false,
-                [flag] if flag == "--json" => true,
-                _ => bail!("{USAGE}"),
-            };
-            inspect(path, json)?;
+/// `generate` is the default subcommand: insert it when the first argument is not a
+/// subcommand (nor `help`, `--help`, `--version`).
+fn with_default_subcommand(mut args: Vec<OsString>) -> Vec<OsString> {
+    let cmd = Cli::command();
+    let known = |a: &str| {
+        matches!(a, "help" | "-h" | "--help" | "-V" | "--version")
+            || cmd
+                .get_subcommands()
+                .any(|s| s.get_name() == a || s.get_all_aliases().any(|al| al == a))
+    };
+    if let Some(first) = args.get(1)
+        && !known(&first.to_string_lossy())
+    {
+        args.insert(1, OsString::from("generate"));
+    }
+    args
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Generate(args) => generate(&args),
+        Command::Inspect(args) => {
+            inspect(&args.grid, args.json)?;
             Ok(ExitCode::SUCCESS)
         }
-        [] => bail!("{USAGE}"),
-        _ => generate(&parse_generate(args)?),
     }
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match run(&args) {
+    let cli = Cli::parse_from(with_default_subcommand(std::env::args_os().collect()));
+    match run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");

@@ -1,0 +1,2602 @@
+//! Dense dual active-set QP solver (DAQP family), `no_std`, no allocation, no panics.
+//!
+//! # Problem
+//!
+//! ```text
+//! minimise    ½ zᵀ H z + fᵀ z                       z ∈ ℝᴺ
+//! subject to  lbᵢ ≤ zᵢ ≤ ubᵢ        i = 0 … N−1     (simple bounds)
+//!             gᵢ z = wᵢ             i < n_eq        (equality rows of G)
+//!             gᵢ z ≤ wᵢ             n_eq ≤ i < M    (inequality rows of G)
+//! ```
+//!
+//! with H = RᵀR symmetric positive definite and constant. The generator supplies R⁻¹ and
+//! M = G R⁻¹ (see [`QpData`]); everything else is an online input of [`solve`].
+//!
+//! # Algorithm
+//!
+//! With v = R⁻ᵀ f and u = R z + v the problem becomes the least-distance problem
+//!
+//! ```text
+//! minimise ½‖u‖²  subject to  aₖ u ≤ dₖ,   aₖ = row k of R⁻¹ (bounds) or of M (rows),
+//! ```
+//!
+//! which is solved by the dual active-set method of Arnström, Bemporad and Axehill
+//! ("A dual active-set solver for embedded quadratic programming using recursive LDLᵀ
+//! updates", IEEE TAC 2022). The working set W holds signed constraint rows; the Gram
+//! matrix A_W A_Wᵀ is kept as a unit-lower-triangular LDLᵀ factorisation that is updated
+//! (never recomputed) when a constraint is added (one forward substitution) or removed (a
+//! square-root-free rank-one update). No square root is needed anywhere.
+//!
+//! Each iteration solves A_W A_Wᵀ λ* = −d_W.
+//! * If λ* ≥ 0 on the inequalities of W, the primal point u = −A_Wᵀ λ* is formed and the
+//!   most violated constraint outside W is added (or, if none is violated by more than
+//!   [`Settings::primal_tol`], the problem is solved).
+//! * Otherwise λ moves from its current (dual feasible) value towards λ* until the first
+//!   inequality multiplier hits zero, and that constraint leaves W.
+//! * If the constraint being added is linearly dependent on W (zero LDLᵀ pivot, relative
+//!   to its squared norm, below [`Settings::zero_tol`]), its dependence coefficients c
+//!   (A_W ᵀ c = a_new, one back substitution) give a dual ray along which u is constant and
+//!   the dual objective decreases; λ moves along it until an inequality multiplier hits
+//!   zero, that constraint leaves W and the new one enters. If no multiplier blocks the
+//!   ray, the dual is unbounded and the problem is [`Status::Infeasible`] — but only if
+//!   the ray passes a Farkas-certificate test (see `infeasibility_certified`: inequality
+//!   multipliers of the right sign, and the combination of rows it implies vanishing to
+//!   well below the inconsistency it proves, on the iterate's scale). On
+//!   ill-conditioned data a "dependent" row often is not; it is then added on its small
+//!   positive pivot instead.
+//!
+//! The reported solution is the exact equality-constrained minimiser on the final
+//! working set (plus one step of iterative refinement on the multipliers, skipped when the
+//! working set's residual is already at rounding level), not an approximate iterate.
+//!
+//! # Verified statuses
+//!
+//! A wrong status is worse than a slow one. [`Status::Solved`] is returned only for a z
+//! at which every constraint, those in W included, is known to hold to `primal_tol`:
+//! * when the scan outside W finds nothing violated and the working set's residual is
+//!   already at rounding level, the final refinement is skipped and W itself is checked
+//!   at z (n dot products): the whole point is then verified at no extra cost (the common
+//!   case; the scan outside W ran at this very u);
+//! * otherwise the refined z is checked against every constraint, with the rounding bound
+//!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
+//!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
+//!   working set is refactorised from scratch and the iteration continues once; if the
+//!   check fails again the status is [`Status::NumericalError`].
+//!
+//! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
+//! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
+//! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
+//! of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
+//! regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`), no status is
+//! wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`), which is why
+//! the generator rejects cond(H) > 1e7.
+//!
+//! # Semidefinite Hessians
+//!
+//! [`solve_proximal`] solves a QP whose P is only positive semidefinite by proximal-point
+//! iterations on H = P + εI (as DAQP does); the suite's 15 problems with singular P go
+//! through it.
+//!
+//! Equalities (rows i < n_eq, and bounds with lbᵢ = ubᵢ) have free-sign multipliers and
+//! never leave W. Bounds are handled natively: bound i is the row i of R⁻¹ in the
+//! transformed space, so no storage beyond R⁻¹ is needed.
+//!
+//! # Constraint numbering
+//!
+//! Constraint index k < N is the simple bound on zₖ; index N + i is row i of G (and M).
+//! A bound or row may be active at its upper side (`upper = true`: zₖ ≤ ubₖ, gᵢ z ≤ wᵢ)
+//! or at its lower side (`upper = false`: zₖ ≥ lbₖ, or −gᵢ z ≤ −wᵢ for an equality row,
+//! which may enter the working set from either side).
+//!
+//! # Infinite bounds
+//!
+//! All inputs must be finite (NaN or ±∞ give [`Status::InvalidInput`]). A missing bound is
+//! expressed by a large finite sentinel: any lbᵢ ≤ −`inf_bound`, ubᵢ ≥ `inf_bound`, or
+//! inequality wᵢ ≥ `inf_bound` (default 10³⁰, see [`Settings::inf_bound`]; so ±`T::MAX`
+//! works) disables that side. A sentinel on the impossible side (lbᵢ ≥ `inf_bound`,
+//! ubᵢ ≤ −`inf_bound`, inequality wᵢ ≤ −`inf_bound`, or |wᵢ| ≥ `inf_bound` for an equality)
+//! is [`Status::InvalidInput`], as is lbᵢ > ubᵢ.
+
+// Dense linear algebra on fixed-size arrays reads clearer with explicit indices; every
+// such loop runs over a range ending at `N` (breaking at the working-set size n ≤ N), so
+// the indexing is provably in range (checked with a panic-free link probe at -O1/2/3/s/z).
+#![allow(clippy::needless_range_loop)]
+
+use core::fmt;
+use core::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
+
+// ---------------------------------------------------------------------------------------
+// Scalar type
+// ---------------------------------------------------------------------------------------
+
+/// The floating-point scalar the solver works in (implemented for `f32` and `f64`).
+///
+/// Only `core` operations are used: no square root, no fused multiply-add.
+pub trait Real:
+    Copy
+    + PartialOrd
+    + fmt::Debug
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+{
+    /// 0.
+    const ZERO: Self;
+    /// 1.
+    const ONE: Self;
+    /// ½.
+    const HALF: Self;
+    /// Machine epsilon (distance from 1 to the next representable number).
+    const EPS: Self;
+    /// Largest finite value.
+    const MAX: Self;
+    /// Quiet NaN.
+    const NAN: Self;
+    /// Default [`Settings::primal_tol`] for this type.
+    const DEFAULT_PRIMAL_TOL: Self;
+    /// Default [`Settings::dual_tol`] for this type.
+    const DEFAULT_DUAL_TOL: Self;
+    /// Default [`Settings::zero_tol`] for this type.
+    const DEFAULT_ZERO_TOL: Self;
+    /// Default [`Settings::inf_bound`] for this type.
+    const DEFAULT_INF_BOUND: Self;
+    /// Absolute value.
+    fn abs(self) -> Self;
+    /// `true` unless NaN or ±∞.
+    fn is_finite(self) -> bool;
+    /// The larger of the two (the non-NaN one if one is NaN).
+    fn max(self, other: Self) -> Self;
+    /// The smaller of the two (the non-NaN one if one is NaN).
+    fn min(self, other: Self) -> Self;
+    /// Conversion from `f64` (rounding for `f32`).
+    fn from_f64(x: f64) -> Self;
+    /// Conversion to `f64` (exact).
+    fn to_f64(self) -> f64;
+    /// Truncating conversion to `usize` (saturating; NaN gives 0), without passing through `f64`.
+    fn to_usize(self) -> usize;
+    /// Conversion from `usize` (rounding), without passing through `f64`.
+    fn from_usize(n: usize) -> Self;
+}
+
+impl Real for f64 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const HALF: Self = 0.5;
+    const EPS: Self = f64::EPSILON;
+    const MAX: Self = f64::MAX;
+    const NAN: Self = f64::NAN;
+    const DEFAULT_PRIMAL_TOL: Self = 1e-9;
+    const DEFAULT_DUAL_TOL: Self = 1e-12;
+    const DEFAULT_ZERO_TOL: Self = 1e-11;
+    const DEFAULT_INF_BOUND: Self = 1e30;
+    #[inline]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline]
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+    #[inline]
+    fn max(self, other: Self) -> Self {
+        f64::max(self, other)
+    }
+    #[inline]
+    fn min(self, other: Self) -> Self {
+        f64::min(self, other)
+    }
+    #[inline]
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline]
+    fn to_usize(self) -> usize {
+        self as usize
+    }
+    #[inline]
+    fn from_usize(n: usize) -> Self {
+        n as f64
+    }
+}
+
+impl Real for f32 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const HALF: Self = 0.5;
+    const EPS: Self = f32::EPSILON;
+    const MAX: Self = f32::MAX;
+    const NAN: Self = f32::NAN;
+    const DEFAULT_PRIMAL_TOL: Self = 1e-5;
+    const DEFAULT_DUAL_TOL: Self = 1e-6;
+    const DEFAULT_ZERO_TOL: Self = 1e-5;
+    const DEFAULT_INF_BOUND: Self = 1e30;
+    #[inline]
+    fn abs(self) -> Self {
+        f32::abs(self)
+    }
+    #[inline]
+    fn is_finite(self) -> bool {
+        f32::is_finite(self)
+    }
+    #[inline]
+    fn max(self, other: Self) -> Self {
+        f32::max(self, other)
+    }
+    #[inline]
+    fn min(self, other: Self) -> Self {
+        f32::min(self, other)
+    }
+    #[inline]
+    fn from_f64(x: f64) -> Self {
+        x as f32
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+    #[inline]
+    fn to_usize(self) -> usize {
+        self as usize
+    }
+    #[inline]
+    fn from_usize(n: usize) -> Self {
+        n as f32
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Public types
+// ---------------------------------------------------------------------------------------
+
+/// Offline (constant) problem data, precomputed by the generator.
+///
+/// Matrices are row-major: `r_inv[i][j]` = (R⁻¹)ᵢⱼ, `m[i][j]` = Mᵢⱼ.
+#[derive(Clone, Copy, Debug)]
+pub struct QpData<'a, T, const N: usize, const M: usize> {
+    /// R⁻¹, N × N: inverse of the upper-triangular Cholesky factor R of the Hessian,
+    /// H = RᵀR (so R⁻¹ is upper triangular). Row i is the bound zᵢ in the transformed
+    /// space u = R z + R⁻ᵀ f. (Triangularity is not exploited; any R with H = RᵀR works.)
+    pub r_inv: &'a [[T; N]; N],
+    /// M = G R⁻¹, M × N: the general constraint rows in the transformed space.
+    pub m: &'a [[T; N]; M],
+    /// n_eq ≤ M: the first `n_eq` rows of G are equalities gᵢ z = wᵢ, the rest gᵢ z ≤ wᵢ.
+    pub n_eq: usize,
+}
+
+/// Solver tolerances and limits. `Settings::<f64>::default()` (or the `const`
+/// [`Settings::new`]) gives values scaled to the type.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings<T> {
+    /// Primal feasibility tolerance, absolute, in the units of the constraint (z for a
+    /// bound, w for a row): a constraint violated by at most this is accepted.
+    /// Default 1e-9 (f64), 1e-5 (f32).
+    pub primal_tol: T,
+    /// Dual feasibility tolerance: inequality multipliers ≥ −`dual_tol` are accepted.
+    /// Default 1e-12 (f64), 1e-6 (f32).
+    pub dual_tol: T,
+    /// Relative zero-pivot tolerance: a constraint a is linearly dependent on the working
+    /// set when its LDLᵀ pivot is ≤ `zero_tol`·‖a‖²; also the threshold above which a
+    /// dependence coefficient counts as positive. Default 1e-11 (f64), 1e-5 (f32).
+    pub zero_tol: T,
+    /// Magnitude from which a bound or right-hand side counts as infinite (absent).
+    /// Default 1e30 (both types), so `±T::MAX` also means "no bound".
+    pub inf_bound: T,
+    /// Hard cap on the number of working-set changes per solve. Default 1000.
+    pub max_iter: u32,
+}
+
+impl<T: Real> Settings<T> {
+    /// The default settings for `T`, usable in `const`/`static` context.
+    pub const fn new() -> Self {
+        Self {
+            primal_tol: T::DEFAULT_PRIMAL_TOL,
+            dual_tol: T::DEFAULT_DUAL_TOL,
+            zero_tol: T::DEFAULT_ZERO_TOL,
+            inf_bound: T::DEFAULT_INF_BOUND,
+            max_iter: 1000,
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        let pos = |x: T| x.is_finite() && x >= T::ZERO;
+        pos(self.primal_tol) && pos(self.dual_tol) && pos(self.zero_tol) && pos(self.inf_bound)
+    }
+}
+
+impl<T: Real> Default for Settings<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Outcome of a solve.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// Optimal: z (in the workspace) is the exact minimiser on the final working set,
+    /// checked feasible on every constraint (W included) after the last step to
+    /// `primal_tol` plus the rounding bound of evaluating that constraint
+    /// (N·ε·(Σ|aᵢⱼzⱼ| + |bᵢ|)), multipliers dual feasible to `dual_tol`, all finite.
+    Solved = 0,
+    /// The `max_iter` cap on working-set changes was reached. z holds the last primal
+    /// candidate computed (or the previous z if none was): finite, but possibly infeasible
+    /// and suboptimal. The working set is kept, so the next solve continues from it.
+    MaxIterations = 1,
+    /// The constraints are contradictory: the dual is unbounded along a ray that was checked
+    /// to be a Farkas certificate. z is zeroed and the warm start is cleared.
+    Infeasible = 2,
+    /// A non-finite value appeared during the iteration (e.g. bad data in [`QpData`]), even
+    /// after a retry from a cold start; or the final point failed the feasibility check
+    /// behind `Solved` even after refactorising the working set (too ill-conditioned data);
+    /// or the iteration cycled without progress (see the module docs);
+    /// or a linearly dependent constraint without an infeasibility certificate could not
+    /// be added. z is zeroed and the warm start is cleared.
+    NumericalError = 3,
+    /// An input was rejected before solving: non-finite f, w, lb or ub, lbᵢ > ubᵢ, a
+    /// sentinel on an impossible side, `n_eq > M`, or invalid settings. Nothing in the
+    /// workspace (z, warm start) was touched.
+    InvalidInput = 4,
+}
+
+impl Status {
+    /// `true` for [`Status::Solved`].
+    pub const fn is_solved(self) -> bool {
+        matches!(self, Status::Solved)
+    }
+
+    /// Short lower-case name, e.g. `"solved"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Status::Solved => "solved",
+            Status::MaxIterations => "iteration limit reached",
+            Status::Infeasible => "infeasible",
+            Status::NumericalError => "numerical error",
+            Status::InvalidInput => "invalid input",
+        }
+    }
+}
+
+impl fmt::Display for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// What [`solve`] returns; the primal solution itself is [`Workspace::z`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolveInfo<T> {
+    /// Outcome.
+    pub status: Status,
+    /// Number of working-set changes (additions plus removals) made in this solve; the
+    /// reconstruction of the warm-start working set is not counted.
+    pub iterations: u32,
+    /// ½ zᵀHz + fᵀz at the solution if `status` is `Solved`, otherwise 0.
+    pub objective: T,
+}
+
+/// One member of the final working set (see [`Workspace::active`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActiveConstraint<T> {
+    /// Constraint index: k < N is the bound on zₖ, N + i is row i of G.
+    pub index: usize,
+    /// `true`: upper side (zₖ ≤ ubₖ, gᵢ z ≤ wᵢ, or an equality); `false`: zₖ ≥ lbₖ.
+    pub upper: bool,
+    /// Lagrange multiplier (≥ 0 for inequalities, any sign for equalities) of the
+    /// constraint written as aᵢ z ≤ bᵢ (the lower side as −zₖ ≤ −lbₖ).
+    pub multiplier: T,
+}
+
+/// Caller-owned solver state: working set, LDLᵀ factors, iterates and the solution.
+///
+/// Create it once (`const fn new`, so it may live in a `static` or a controller struct)
+/// and pass it to every [`solve`]; it carries the warm start between solves.
+#[derive(Clone, Debug)]
+pub struct Workspace<T, const N: usize, const M: usize> {
+    /// Size of the working set, n ≤ N.
+    n: usize,
+    /// Constraint index of each working-set entry.
+    act: [usize; N],
+    /// Side of each entry.
+    upper: [bool; N],
+    /// Whether each entry is an equality (free multiplier, never removed).
+    eq: [bool; N],
+    /// Membership markers for bounds and rows.
+    in_b: [bool; N],
+    in_g: [bool; M],
+    /// Unit lower-triangular L (strict lower part used) and diagonal D of A_W A_Wᵀ.
+    l: [[T; N]; N],
+    d: [T; N],
+    /// Signed right-hand sides d_W of the entries.
+    dw: [T; N],
+    /// Current dual iterate λ and the subspace minimiser λ*.
+    lam: [T; N],
+    lam_star: [T; N],
+    /// Scratch vectors.
+    t1: [T; N],
+    t2: [T; N],
+    /// v = R⁻ᵀ f, u (transformed primal) and z (primal solution).
+    v: [T; N],
+    u: [T; N],
+    z: [T; N],
+}
+
+impl<T: Real, const N: usize, const M: usize> Default for Workspace<T, N, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Result of trying to add a constraint to the factorisation.
+enum AddOutcome {
+    Added,
+    /// Linearly dependent on W; `t2[..n]` holds l = D⁻¹L⁻¹A_W a.
+    Singular,
+    /// The constraint index or side is unusable (not an error in the warm start).
+    Unusable,
+    Numerical,
+}
+
+impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
+    /// An empty workspace (cold start).
+    pub const fn new() -> Self {
+        Self {
+            n: 0,
+            act: [0; N],
+            upper: [false; N],
+            eq: [false; N],
+            in_b: [false; N],
+            in_g: [false; M],
+            l: [[T::ZERO; N]; N],
+            d: [T::ZERO; N],
+            dw: [T::ZERO; N],
+            lam: [T::ZERO; N],
+            lam_star: [T::ZERO; N],
+            t1: [T::ZERO; N],
+            t2: [T::ZERO; N],
+            v: [T::ZERO; N],
+            u: [T::ZERO; N],
+            z: [T::ZERO; N],
+        }
+    }
+
+    /// Forget the warm start (and zero all internal state): the next solve is cold.
+    pub fn reset(&mut self) {
+        *self = Self::new();
+    }
+
+    /// The primal solution z of the last solve (see [`Status`] for its meaning when not
+    /// solved).
+    pub const fn z(&self) -> &[T; N] {
+        &self.z
+    }
+
+    /// Number of constraints in the working set after the last solve.
+    pub const fn active_len(&self) -> usize {
+        if self.n < N { self.n } else { N }
+    }
+
+    /// Entry `k < active_len()` of the working set, `None` otherwise.
+    pub fn active(&self, k: usize) -> Option<ActiveConstraint<T>> {
+        if k >= self.active_len() {
+            return None;
+        }
+        Some(ActiveConstraint {
+            index: *self.act.get(k)?,
+            upper: *self.upper.get(k)?,
+            multiplier: *self.lam.get(k)?,
+        })
+    }
+
+    /// Test hook: corrupt the whole state (NaNs, out-of-range indices).
+    #[cfg(test)]
+    pub(crate) fn poison_for_test(&mut self) {
+        self.n = N;
+        for k in 0..N {
+            self.act[k] = usize::MAX - k;
+            self.d[k] = T::NAN;
+            self.lam[k] = T::NAN;
+            self.z[k] = T::NAN;
+            self.l[k] = [T::NAN; N];
+        }
+    }
+
+    /// Test hook: only NaNs, valid indices (so only the finiteness scan catches it).
+    #[cfg(test)]
+    pub(crate) fn poison_values_for_test(&mut self) {
+        for k in 0..N {
+            self.lam[k] = T::NAN;
+            self.d[k] = T::NAN;
+            self.l[k] = [T::NAN; N];
+        }
+    }
+
+    /// Is the persistent state plausible (indices in range, no duplicates, everything
+    /// finite)?
+    fn is_sane(&self) -> bool {
+        if self.n > N {
+            return false;
+        }
+        let total = N.saturating_add(M);
+        let n = self.active_len();
+        for (k, &idx) in self.act.iter().enumerate().take(n) {
+            if idx >= total || self.act.iter().take(k).any(|&j| j == idx) {
+                return false;
+            }
+        }
+        let fin = |a: &[T; N]| a.iter().all(|x| x.is_finite());
+        fin(&self.d)
+            && fin(&self.dw)
+            && fin(&self.lam)
+            && fin(&self.lam_star)
+            && fin(&self.t1)
+            && fin(&self.t2)
+            && fin(&self.v)
+            && fin(&self.u)
+            && fin(&self.z)
+            && self.l.iter().all(fin)
+    }
+
+    fn mark(&mut self, idx: usize, on: bool) {
+        if idx < N {
+            if let Some(b) = self.in_b.get_mut(idx) {
+                *b = on;
+            }
+        } else if let Some(b) = self.in_g.get_mut(idx - N) {
+            *b = on;
+        }
+    }
+
+    fn is_marked(&self, idx: usize) -> bool {
+        if idx < N {
+            self.in_b.get(idx).copied().unwrap_or(true)
+        } else {
+            self.in_g.get(idx - N).copied().unwrap_or(true)
+        }
+    }
+
+    /// Empty working set (keeps the numeric scratch).
+    fn clear_working_set(&mut self) {
+        self.n = 0;
+        self.in_b = [false; N];
+        self.in_g = [false; M];
+    }
+
+    /// Try to append constraint `idx` on side `upper` to the working set and factors.
+    fn try_add(&mut self, p: &Problem<'_, T, N, M>, idx: usize, upper: bool) -> AddOutcome {
+        self.try_add_tol(p, idx, upper, p.set.zero_tol)
+    }
+
+    /// [`Self::try_add`] with the relative zero-pivot tolerance `zero_tol` (0: accept any
+    /// positive pivot).
+    fn try_add_tol(
+        &mut self,
+        p: &Problem<'_, T, N, M>,
+        idx: usize,
+        upper: bool,
+        zero_tol: T,
+    ) -> AddOutcome {
+        let (Some(a), Some(lim)) = (p.row(idx), p.limits(idx)) else {
+            return AddOutcome::Unusable;
+        };
+        let bound = if upper { lim.hi } else { lim.lo };
+        let Some(bound) = bound else {
+            return AddOutcome::Unusable;
+        };
+        let s = sign::<T>(upper);
+        let n = self.active_len();
+        let nrm = dot(a, a);
+        // g = A_W a (signed), into t1.
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let Some(ak) = p.row(self.act[k]) else {
+                return AddOutcome::Numerical;
+            };
+            self.t1[k] = sign::<T>(self.upper[k]) * s * dot(ak, a);
+        }
+        // Forward substitution L y = g (y in t1), l = D⁻¹ y (in t2), pivot.
+        let mut piv = nrm;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let mut yk = self.t1[k];
+            for (lkj, yj) in self.l[k].iter().zip(self.t1.iter()).take(k) {
+                yk -= *lkj * *yj;
+            }
+            self.t1[k] = yk;
+            let lk = yk / self.d[k];
+            self.t2[k] = lk;
+            piv -= yk * lk;
+        }
+        if !piv.is_finite() || !nrm.is_finite() {
+            return AddOutcome::Numerical;
+        }
+        if n >= N || piv <= zero_tol * nrm {
+            return AddOutcome::Singular;
+        }
+        let dk = s * (bound + dot(a, &self.v));
+        if !dk.is_finite() {
+            return AddOutcome::Numerical;
+        }
+        let Some(row) = self.l.get_mut(n) else {
+            return AddOutcome::Singular;
+        };
+        for (dst, src) in row.iter_mut().zip(self.t2.iter()).take(n) {
+            *dst = *src;
+        }
+        self.d[n] = piv;
+        self.act[n] = idx;
+        self.upper[n] = upper;
+        self.eq[n] = lim.eq;
+        self.dw[n] = dk;
+        self.lam[n] = T::ZERO;
+        self.lam_star[n] = T::ZERO;
+        self.n = n + 1;
+        self.mark(idx, true);
+        AddOutcome::Added
+    }
+
+    /// Remove working-set entry `pos`, downdating the LDLᵀ factors.
+    fn remove(&mut self, pos: usize) {
+        // Every loop below runs over a range ending at N and every `[r + 1]`/`[c + 1]` is
+        // guarded by an explicit `< N` test, so the optimiser can drop all bounds checks
+        // at any optimisation level.
+        let n = self.active_len();
+        if pos >= n || pos >= N {
+            return;
+        }
+        let n1 = n - 1;
+        let idx = self.act[pos];
+        let dp = self.d[pos];
+        // Column `pos` below the diagonal, re-indexed to the new positions (t1[r-1]).
+        for r in 1..N {
+            if r > pos && r < n {
+                self.t1[r - 1] = self.l[r][pos];
+            }
+        }
+        // Delete column `pos` in the rows below it, then shift those rows up.
+        for r in pos..N {
+            if r + 1 >= n || r + 1 >= N {
+                break;
+            }
+            let mut next = self.l[r + 1];
+            for c in pos..N {
+                if c + 1 >= N {
+                    break;
+                }
+                next[c] = next[c + 1];
+            }
+            self.l[r] = next;
+            self.d[r] = self.d[r + 1];
+            self.act[r] = self.act[r + 1];
+            self.upper[r] = self.upper[r + 1];
+            self.eq[r] = self.eq[r + 1];
+            self.dw[r] = self.dw[r + 1];
+            self.lam[r] = self.lam[r + 1];
+            self.lam_star[r] = self.lam_star[r + 1];
+        }
+        // Rank-one update of the trailing block: L̃D̃L̃ᵀ = LDLᵀ + dp·t1 t1ᵀ (Gill et al. C1,
+        // square-root free; dp > 0 so it is stable).
+        let mut alpha = dp;
+        for j in pos..N {
+            if j >= n1 {
+                break;
+            }
+            let pj = self.t1[j];
+            let dj = self.d[j] + alpha * pj * pj;
+            let beta = pj * alpha / dj;
+            alpha = self.d[j] * alpha / dj;
+            self.d[j] = dj;
+            for r in j + 1..N {
+                if r >= n1 {
+                    break;
+                }
+                self.t1[r] -= pj * self.l[r][j];
+                self.l[r][j] += beta * self.t1[r];
+            }
+        }
+        self.n = n1;
+        self.mark(idx, false);
+    }
+
+    /// x ← (LDLᵀ)⁻¹ x on the first n entries.
+    fn ldl_solve(&self, x: &mut [T; N]) {
+        let n = self.active_len();
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let mut s = x[k];
+            for (lkj, xj) in self.l[k].iter().zip(x.iter()).take(k) {
+                s -= *lkj * *xj;
+            }
+            x[k] = s;
+        }
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            x[k] = x[k] / self.d[k];
+        }
+        for k in (0..N).rev() {
+            if k >= n {
+                continue;
+            }
+            let mut s = x[k];
+            for j in k + 1..N {
+                if j >= n {
+                    break;
+                }
+                s -= self.l[j][k] * x[j];
+            }
+            x[k] = s;
+        }
+    }
+
+    /// u ← −A_Wᵀ λ*.
+    fn primal_from_lam_star(&mut self, p: &Problem<'_, T, N, M>) -> bool {
+        self.u = [T::ZERO; N];
+        let n = self.active_len();
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let Some(a) = p.row(self.act[k]) else {
+                return false;
+            };
+            let c = sign::<T>(self.upper[k]) * self.lam_star[k];
+            for (ui, ai) in self.u.iter_mut().zip(a.iter()) {
+                *ui -= c * *ai;
+            }
+        }
+        true
+    }
+
+    /// y = u − v and ½‖y‖², shared by [`Self::primal_z`] and
+    /// [`Self::primal_z_with_magnitudes`].
+    fn u_minus_v(&self) -> ([T; N], T) {
+        let mut y = [T::ZERO; N];
+        let mut half_sq = T::ZERO;
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+            half_sq += y[i] * y[i];
+        }
+        (y, half_sq)
+    }
+
+    /// z ← R⁻¹(u − v); returns ½‖u − v‖² + fᵀz (the objective).
+    fn primal_z(&mut self, p: &Problem<'_, T, N, M>) -> T {
+        let (y, half_sq) = self.u_minus_v();
+        let mut lin = T::ZERO;
+        for i in 0..N {
+            self.z[i] = dot(&p.data.r_inv[i], &y);
+            lin += p.f[i] * self.z[i];
+        }
+        T::HALF * half_sq + lin
+    }
+
+    /// [`Self::primal_z`] (bit for bit the same z and objective), also giving
+    /// `mag[i]` = Σⱼ|(R⁻¹)ᵢⱼ yⱼ|, y = u − v, for the rounding bound of zᵢ.
+    fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
+        let (y, half_sq) = self.u_minus_v();
+        let mut lin = T::ZERO;
+        for i in 0..N {
+            let (mut zi, mut mi) = (T::ZERO, T::ZERO);
+            for (rij, yj) in p.data.r_inv[i].iter().zip(y.iter()) {
+                zi += *rij * *yj;
+                mi += (*rij * *yj).abs();
+            }
+            self.z[i] = zi;
+            mag[i] = mi;
+            lin += p.f[i] * zi;
+        }
+        T::HALF * half_sq + lin
+    }
+
+    /// Every working-set constraint holds at z to `primal_tol` (bounds as zₖ, rows as
+    /// mₖ(u − v), both sides of an equality), z as computed by [`Self::primal_z`].
+    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>) -> bool {
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        let n = self.active_len();
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let idx = self.act[k];
+            let (Some(lim), Some(a)) = (p.limits(idx), p.row(idx)) else {
+                return false;
+            };
+            let value = if idx < N { self.z[idx] } else { dot(a, &y) };
+            let ok_hi = lim.hi.is_none_or(|hi| value - hi <= p.set.primal_tol);
+            let ok_lo = lim.lo.is_none_or(|lo| lo - value <= p.set.primal_tol);
+            if !(ok_hi && ok_lo && value.is_finite()) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// ½‖u‖², the dual objective at a primal point.
+    fn half_norm_sq_u(&self) -> T {
+        T::HALF * dot(&self.u, &self.u)
+    }
+
+    /// The largest violation at z of any constraint, inside W or not (bounds zᵢ = rᵢ·y and
+    /// rows gᵢz = mᵢ·y, y = u − v), each less the rounding error of evaluating it:
+    /// N·ε·(Σⱼ|aᵢⱼyⱼ| + |bᵢ|), the standard bound for a length-N dot product. Beyond that
+    /// the solver's own representation cannot tell feasible from infeasible. A non-finite
+    /// value gives `T::MAX`.
+    /// `bound_mag` is the magnitude sum of each zᵢ from [`Self::primal_z_with_magnitudes`].
+    fn max_violation(&self, p: &Problem<'_, T, N, M>, bound_mag: &[T; N]) -> T {
+        let mut worst = T::ZERO;
+        let round = T::from_usize(N.saturating_add(1)) * T::EPS;
+        let mut consider = |viol: T, allowance: T| {
+            let excess = viol - allowance;
+            worst = if excess.is_finite() {
+                worst.max(excess)
+            } else {
+                T::MAX
+            };
+        };
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        let value_and_magnitude = |a: &[T; N]| {
+            let (mut val, mut mag) = (T::ZERO, T::ZERO);
+            for (aj, yj) in a.iter().zip(y.iter()) {
+                val += *aj * *yj;
+                mag += (*aj * *yj).abs();
+            }
+            (val, mag)
+        };
+        for (i, (zi, mag)) in self.z.iter().zip(bound_mag.iter()).enumerate() {
+            let Some(lim) = p.limits(i) else { continue };
+            let (zi, mag) = (*zi, *mag);
+            if let Some(hi) = lim.hi {
+                consider(zi - hi, round * (mag + hi.abs()));
+            }
+            if let Some(lo) = lim.lo {
+                consider(lo - zi, round * (mag + lo.abs()));
+            }
+        }
+        for (i, mi) in p.data.m.iter().enumerate() {
+            let Some(lim) = p.limits(N + i) else { continue };
+            let (gz, mag) = value_and_magnitude(mi);
+            if let Some(hi) = lim.hi {
+                consider(gz - hi, round * (mag + hi.abs()));
+            }
+            if let Some(lo) = lim.lo {
+                consider(lo - gz, round * (mag + lo.abs()));
+            }
+        }
+        worst
+    }
+
+    /// The most violated constraint outside W at z: (index, upper side, violation).
+    /// `Err` if some constraint value is not finite (bad data).
+    fn most_violated(&self, p: &Problem<'_, T, N, M>) -> Result<Option<(usize, bool, T)>, ()> {
+        let mut best: Option<(usize, bool, T)> = None;
+        let mut finite = true;
+        let mut consider = |idx: usize, upper: bool, viol: T| {
+            finite &= viol.is_finite();
+            if viol > p.set.primal_tol && best.is_none_or(|(_, _, b)| viol > b) {
+                best = Some((idx, upper, viol));
+            }
+        };
+        let mut y = [T::ZERO; N];
+        for i in 0..N {
+            y[i] = self.u[i] - self.v[i];
+        }
+        for i in 0..N {
+            if self.in_b[i] {
+                continue;
+            }
+            let Some(lim) = p.limits(i) else { continue };
+            let zi = self.z[i];
+            if let Some(hi) = lim.hi {
+                consider(i, true, zi - hi);
+            }
+            if let Some(lo) = lim.lo {
+                consider(i, false, lo - zi);
+            }
+        }
+        for (i, (mi, marked)) in p.data.m.iter().zip(self.in_g.iter()).enumerate() {
+            if *marked {
+                continue;
+            }
+            let idx = N + i;
+            let Some(lim) = p.limits(idx) else { continue };
+            let gz = dot(mi, &y);
+            if let Some(hi) = lim.hi {
+                consider(idx, true, gz - hi);
+            }
+            if let Some(lo) = lim.lo {
+                // Only equality rows have a lower side: −gᵢ z ≤ −wᵢ.
+                consider(idx, false, lo - gz);
+            }
+        }
+        if finite { Ok(best) } else { Err(()) }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Per-solve problem view
+// ---------------------------------------------------------------------------------------
+
+/// Finite sides of one constraint.
+#[derive(Clone, Copy)]
+struct Limits<T> {
+    lo: Option<T>,
+    hi: Option<T>,
+    eq: bool,
+}
+
+struct Problem<'p, T, const N: usize, const M: usize> {
+    data: &'p QpData<'p, T, N, M>,
+    f: &'p [T; N],
+    w: &'p [T; M],
+    lb: &'p [T; N],
+    ub: &'p [T; N],
+    set: &'p Settings<T>,
+}
+
+impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
+    fn row(&self, idx: usize) -> Option<&'p [T; N]> {
+        if idx < N {
+            self.data.r_inv.get(idx)
+        } else {
+            self.data.m.get(idx - N)
+        }
+    }
+
+    fn limits(&self, idx: usize) -> Option<Limits<T>> {
+        let inf = self.set.inf_bound;
+        if idx < N {
+            let lo = *self.lb.get(idx)?;
+            let hi = *self.ub.get(idx)?;
+            let lo = (lo > -inf).then_some(lo);
+            let hi = (hi < inf).then_some(hi);
+            let eq = matches!((lo, hi), (Some(a), Some(b)) if a == b);
+            Some(Limits { lo, hi, eq })
+        } else {
+            let i = idx - N;
+            let wi = *self.w.get(i)?;
+            if i < self.data.n_eq {
+                Some(Limits {
+                    lo: Some(wi),
+                    hi: Some(wi),
+                    eq: true,
+                })
+            } else {
+                Some(Limits {
+                    lo: None,
+                    hi: (wi < inf).then_some(wi),
+                    eq: false,
+                })
+            }
+        }
+    }
+
+    fn inputs_valid(&self) -> bool {
+        let inf = self.set.inf_bound;
+        if !self.set.is_valid() || self.data.n_eq > M {
+            return false;
+        }
+        let fin = |x: &T| x.is_finite();
+        if !(self.f.iter().all(fin) && self.w.iter().all(fin)) {
+            return false;
+        }
+        for (lo, hi) in self.lb.iter().zip(self.ub.iter()) {
+            let (lo, hi) = (*lo, *hi);
+            if !lo.is_finite() || !hi.is_finite() || lo > hi || lo >= inf || hi <= -inf {
+                return false;
+            }
+        }
+        for (i, wi) in self.w.iter().enumerate() {
+            if *wi <= -inf || (i < self.data.n_eq && *wi >= inf) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+#[inline]
+fn dot<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> T {
+    let mut s = T::ZERO;
+    for (x, y) in a.iter().zip(b.iter()) {
+        s += *x * *y;
+    }
+    s
+}
+
+#[inline]
+fn sign<T: Real>(upper: bool) -> T {
+    if upper { T::ONE } else { -T::ONE }
+}
+
+// ---------------------------------------------------------------------------------------
+// Solver
+// ---------------------------------------------------------------------------------------
+
+/// Solve the QP described in the [module docs](self).
+///
+/// * `data`: constant problem data; `f`: linear cost (N); `w`: row right-hand sides (M);
+///   `lb`, `ub`: simple bounds (N), with the sentinel convention of the module docs.
+/// * `ws`: the caller's workspace. Its working set from the previous solve is the warm
+///   start (call [`Workspace::reset`] for a cold start); a corrupted workspace (non-finite
+///   values, bad indices) is detected and cleared automatically.
+///
+/// On return the primal solution is [`Workspace::z`] and the final working set is
+/// available through [`Workspace::active`]. Never panics, never allocates; the number of
+/// working-set changes is capped by [`Settings::max_iter`].
+pub fn solve<T: Real, const N: usize, const M: usize>(
+    data: &QpData<'_, T, N, M>,
+    f: &[T; N],
+    w: &[T; M],
+    lb: &[T; N],
+    ub: &[T; N],
+    settings: &Settings<T>,
+    ws: &mut Workspace<T, N, M>,
+) -> SolveInfo<T> {
+    let p = Problem {
+        data,
+        f,
+        w,
+        lb,
+        ub,
+        set: settings,
+    };
+    let mut info = SolveInfo {
+        status: Status::InvalidInput,
+        iterations: 0,
+        objective: T::ZERO,
+    };
+    if !p.inputs_valid() {
+        return info;
+    }
+    if !ws.is_sane() {
+        ws.reset();
+    }
+    // v = R⁻ᵀ f.
+    let mut v = [T::ZERO; N];
+    for (ri, fi) in data.r_inv.iter().zip(f.iter()) {
+        for (vj, rij) in v.iter_mut().zip(ri.iter()) {
+            *vj += *rij * *fi;
+        }
+    }
+    ws.v = v;
+
+    let mut warm = ws.active_len() > 0;
+    let mut budget = settings.max_iter;
+    let mut unverified = true;
+    for _attempt in 0..2 {
+        let (status, iters, moved) = run(&p, ws, warm, budget);
+        unverified = moved;
+        info.iterations = info.iterations.saturating_add(iters);
+        budget = budget.saturating_sub(iters);
+        info.status = status;
+        if status == Status::NumericalError && warm {
+            // The warm start may be to blame: retry once from a cold start.
+            ws.reset();
+            ws.v = v;
+            warm = false;
+            continue;
+        }
+        break;
+    }
+    let mut objective = None;
+    if info.status == Status::Solved {
+        objective = checked_objective(&p, ws, unverified);
+        if objective.is_none() {
+            // The final point fails the independent check (primal feasibility of every
+            // constraint, W included): the recursively updated factors have drifted.
+            // Refactorise the final working set from scratch and continue once.
+            let (status, iters, moved) = run(&p, ws, true, budget);
+            info.iterations = info.iterations.saturating_add(iters);
+            info.status = status;
+            if status == Status::Solved {
+                objective = checked_objective(&p, ws, moved);
+            }
+        }
+    }
+    match (info.status, objective) {
+        (Status::Solved, Some(obj)) => info.objective = obj,
+        (Status::Solved, None) => {
+            info.status = Status::NumericalError;
+            ws.reset();
+        }
+        (Status::MaxIterations, _) => {
+            if !ws.z.iter().all(|x| x.is_finite()) {
+                ws.reset();
+            }
+        }
+        _ => ws.reset(),
+    }
+    info
+}
+
+/// Solve a QP whose Hessian P is only positive *semi*definite, by proximal-point
+/// iterations (as DAQP does with `eps_prox`): `data` must be built from H = P + ε·I
+/// (`eps` = ε > 0), and the sequence
+///
+/// ```text
+/// z_{k+1} = argmin ½ zᵀ(P + εI)z + (f − ε z_k)ᵀz   s.t. the constraints of `solve`
+/// ```
+///
+/// (each a warm-started [`solve`]) converges to a minimiser of ½zᵀPz + fᵀz. It stops
+/// when ‖z_{k+1} − z_k‖∞ ≤ `primal_tol`·max(1, ‖z_{k+1}‖∞), where the stationarity
+/// residual of the original problem is ε‖z_{k+1} − z_k‖. `settings.max_iter` caps the
+/// working-set changes of all inner solves together, `max_outer` the proximal steps;
+/// reaching either gives [`Status::MaxIterations`] (z = the last inner solution).
+/// `objective` is ½zᵀPz + fᵀz. Any other inner status is returned as it is.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_proximal<T: Real, const N: usize, const M: usize>(
+    data: &QpData<'_, T, N, M>,
+    f: &[T; N],
+    w: &[T; M],
+    lb: &[T; N],
+    ub: &[T; N],
+    settings: &Settings<T>,
+    eps: T,
+    max_outer: u32,
+    ws: &mut Workspace<T, N, M>,
+) -> SolveInfo<T> {
+    let mut info = SolveInfo {
+        status: Status::InvalidInput,
+        iterations: 0,
+        objective: T::ZERO,
+    };
+    if !(eps.is_finite() && eps > T::ZERO) {
+        return info;
+    }
+    let mut z_prev = [T::ZERO; N];
+    let mut inner = *settings;
+    for _ in 0..max_outer {
+        let mut fk = [T::ZERO; N];
+        for i in 0..N {
+            fk[i] = f[i] - eps * z_prev[i];
+        }
+        let step = solve(data, &fk, w, lb, ub, &inner, ws);
+        info.iterations = info.iterations.saturating_add(step.iterations);
+        inner.max_iter = inner.max_iter.saturating_sub(step.iterations);
+        info.status = step.status;
+        if step.status != Status::Solved {
+            return info;
+        }
+        let z = ws.z();
+        let (mut dz, mut zmax, mut cross, mut sq) = (T::ZERO, T::ONE, T::ZERO, T::ZERO);
+        for i in 0..N {
+            dz = dz.max((z[i] - z_prev[i]).abs());
+            zmax = zmax.max(z[i].abs());
+            cross += z_prev[i] * z[i];
+            sq += z[i] * z[i];
+        }
+        // ½zᵀPz + fᵀz = [½zᵀ(P + εI)z + f_kᵀz] + ε z_kᵀz − ½ε‖z‖².
+        let objective = step.objective + eps * cross - T::HALF * eps * sq;
+        z_prev = *z;
+        if dz <= settings.primal_tol * zmax {
+            info.objective = objective;
+            return info;
+        }
+    }
+    info.status = Status::MaxIterations;
+    info
+}
+
+/// The check behind every [`Status::Solved`]: z (recomputed from the final u) is finite
+/// and violates no constraint, in the working set or not, by more than `primal_tol`.
+/// (Dual feasibility holds by construction: the reported multipliers are clipped at 0.)
+/// Returns the objective if the check passes.
+///
+/// When the final refinement left u alone (`moved = false`, see [`refine`]) the point
+/// is the one the last scan found feasible outside W, and W's residuals were within
+/// `primal_tol`: only finiteness is checked, at no extra cost.
+fn checked_objective<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+    moved: bool,
+) -> Option<T> {
+    if !moved {
+        let objective = ws.primal_z(p);
+        let ok = objective.is_finite() && ws.z.iter().all(|x| x.is_finite());
+        return ok.then_some(objective);
+    }
+    let mut mag = [T::ZERO; N];
+    let objective = ws.primal_z_with_magnitudes(p, &mut mag);
+    let ok = objective.is_finite()
+        && ws.z.iter().all(|x| x.is_finite())
+        && ws.max_violation(p, &mag) <= p.set.primal_tol;
+    ok.then_some(objective)
+}
+
+/// Rebuild the working set (equalities, then the warm entries) and iterate.
+fn run<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+    warm: bool,
+    max_iter: u32,
+) -> (Status, u32, bool) {
+    let n_prev = if warm { ws.active_len() } else { 0 };
+    let prev_act = ws.act;
+    let prev_upper = ws.upper;
+    ws.clear_working_set();
+    // Equalities first: bounds with lb = ub, then the first n_eq rows. Dependent ones are
+    // skipped here (they re-enter through the violation check if inconsistent).
+    let n_eq = p.data.n_eq.min(M);
+    for idx in (0..N).chain(N..N.saturating_add(n_eq)) {
+        let is_eq = p.limits(idx).is_some_and(|l| l.eq);
+        if is_eq && matches!(ws.try_add(p, idx, true), AddOutcome::Numerical) {
+            return (Status::NumericalError, 0, true);
+        }
+    }
+    for (&idx, &up) in prev_act.iter().zip(prev_upper.iter()).take(n_prev) {
+        if ws.is_marked(idx) {
+            continue;
+        }
+        if matches!(ws.try_add(p, idx, up), AddOutcome::Numerical) {
+            return (Status::NumericalError, 0, true);
+        }
+    }
+    iterate(p, ws, max_iter)
+}
+
+/// The dual active-set iteration from the current working set with λ = 0.
+fn iterate<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+    max_iter: u32,
+) -> (Status, u32, bool) {
+    let mut iter: u32 = 0;
+    // A constraint waiting to enter W (after a dependent-row step), with its multiplier.
+    let mut pending: Option<(usize, bool, T)> = None;
+    let mut recent = RecentAdds::<T>::new();
+    ws.lam = [T::ZERO; N];
+    // Every pass either terminates or is followed by one that changes W, so this bound
+    // is never the binding one; it only makes termination evident.
+    let max_pass = u64::from(max_iter) * 2 + 4;
+    for _ in 0..max_pass {
+        if let Some((idx, up, lam0)) = pending {
+            match ws.try_add(p, idx, up) {
+                AddOutcome::Added => {
+                    let n = ws.active_len();
+                    if let Some(l) = ws.lam.get_mut(n.wrapping_sub(1)) {
+                        *l = lam0;
+                    }
+                    pending = None;
+                }
+                AddOutcome::Singular => {
+                    if iter >= max_iter {
+                        return (Status::MaxIterations, iter, true);
+                    }
+                    match singular_step(p, ws) {
+                        Some(t) => {
+                            pending = Some((idx, up, lam0 + t));
+                            iter += 1;
+                            continue;
+                        }
+                        None if infeasibility_certified(p, ws, idx, up) => {
+                            return (Status::Infeasible, iter, true);
+                        }
+                        None => {
+                            // The dependence is numerical only (no Farkas certificate):
+                            // add the constraint on its small but positive pivot.
+                            if !matches!(ws.try_add_tol(p, idx, up, T::ZERO), AddOutcome::Added) {
+                                return (Status::NumericalError, iter, true);
+                            }
+                            let n = ws.active_len();
+                            if let Some(l) = ws.lam.get_mut(n.wrapping_sub(1)) {
+                                *l = lam0;
+                            }
+                            pending = None;
+                            iter += 1;
+                        }
+                    }
+                }
+                AddOutcome::Unusable | AddOutcome::Numerical => {
+                    return (Status::NumericalError, iter, true);
+                }
+            }
+        }
+
+        // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
+        let n = ws.active_len();
+        let mut ls = [T::ZERO; N];
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            ls[k] = -ws.dw[k];
+        }
+        ws.ldl_solve(&mut ls);
+        ws.lam_star = ls;
+        if !ls.iter().all(|x| x.is_finite()) {
+            return (Status::NumericalError, iter, true);
+        }
+        // Most negative inequality multiplier.
+        let mut min_lam = T::ZERO;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            if !ws.eq[k] && ls[k] < min_lam {
+                min_lam = ls[k];
+            }
+        }
+
+        if min_lam >= -p.set.dual_tol {
+            // Dual feasible: λ = λ*, primal point, most violated constraint.
+            for k in 0..N {
+                if k >= n {
+                    break;
+                }
+                ws.lam[k] = if ws.eq[k] { ls[k] } else { ls[k].max(T::ZERO) };
+            }
+            if !ws.primal_from_lam_star(p) {
+                return (Status::NumericalError, iter, true);
+            }
+            let _ = ws.primal_z(p);
+            if !ws.z.iter().all(|x| x.is_finite()) {
+                return (Status::NumericalError, iter, true);
+            }
+            match ws.most_violated(p) {
+                Err(()) => return (Status::NumericalError, iter, true),
+                Ok(None) => {
+                    let moved = refine(p, ws);
+                    return (Status::Solved, iter, moved);
+                }
+                Ok(Some((idx, up, _))) => {
+                    if iter >= max_iter {
+                        return (Status::MaxIterations, iter, true);
+                    }
+                    if recent.stalled(idx, up, ws.half_norm_sq_u()) {
+                        return (Status::NumericalError, iter, true);
+                    }
+                    pending = Some((idx, up, T::ZERO));
+                    iter += 1;
+                }
+            }
+        } else {
+            // Step from λ towards λ* until the first inequality multiplier reaches zero.
+            if iter >= max_iter {
+                return (Status::MaxIterations, iter, true);
+            }
+            let mut best: Option<(usize, T, T)> = None; // (pos, alpha, λ*)
+            for k in 0..N {
+                if k >= n {
+                    break;
+                }
+                if ws.eq[k] || ls[k] >= T::ZERO {
+                    continue;
+                }
+                let lk = ws.lam[k].max(T::ZERO);
+                let alpha = lk / (lk - ls[k]);
+                let better = match best {
+                    None => true,
+                    Some((_, a, s)) => alpha < a || (alpha == a && ls[k] < s),
+                };
+                if better {
+                    best = Some((k, alpha, ls[k]));
+                }
+            }
+            let Some((j, alpha, _)) = best else {
+                return (Status::NumericalError, iter, true);
+            };
+            for k in 0..N {
+                if k >= n {
+                    break;
+                }
+                let lk = ws.lam[k] + alpha * (ls[k] - ws.lam[k]);
+                ws.lam[k] = if ws.eq[k] { lk } else { lk.max(T::ZERO) };
+            }
+            ws.remove(j);
+            iter += 1;
+        }
+    }
+    (Status::MaxIterations, iter, true)
+}
+
+/// How many recent additions [`RecentAdds`] remembers.
+const CYCLE_MEMORY: usize = 8;
+/// Additions of the same constraint without progress that count as a cycle.
+const CYCLE_REPEATS: u8 = 3;
+
+/// Anti-cycling guard. Between two additions of the same constraint the dual objective
+/// ½‖u‖² (at the primal points, where λ = λ*) must grow; in exact arithmetic it grows
+/// strictly at every addition. On ill-conditioned data rounding can make nearly dependent
+/// rows swap in and out forever (e.g. a bound and a row exchanging through dependent-row
+/// steps, each violated by 1e-9 … 1e-7 when the other is active). A constraint re-added
+/// `CYCLE_REPEATS` times with ½‖u‖² not above its value at the previous addition (to
+/// 1000·ε relative) is a cycle: the solve stops with [`Status::NumericalError`] instead of
+/// running to the cap.
+struct RecentAdds<T> {
+    entries: [(usize, bool, T, u8); CYCLE_MEMORY],
+    next: usize,
+}
+
+impl<T: Real> RecentAdds<T> {
+    fn new() -> Self {
+        Self {
+            entries: [(usize::MAX, false, T::ZERO, 0); CYCLE_MEMORY],
+            next: 0,
+        }
+    }
+
+    /// Record the addition of (`idx`, `upper`) at dual objective `j`; `true` on a cycle.
+    fn stalled(&mut self, idx: usize, upper: bool, j: T) -> bool {
+        let slack = T::from_f64(1000.0) * T::EPS;
+        for e in self.entries.iter_mut() {
+            if e.0 == idx && e.1 == upper {
+                if j <= e.2 + slack * e.2.abs() {
+                    e.3 = e.3.saturating_add(1);
+                    return e.3 >= CYCLE_REPEATS;
+                }
+                e.2 = j;
+                e.3 = 0;
+                return false;
+            }
+        }
+        if let Some(e) = self.entries.get_mut(self.next) {
+            *e = (idx, upper, j, 0);
+        }
+        self.next = (self.next + 1) % CYCLE_MEMORY;
+        false
+    }
+}
+
+/// Dependent-row step. `ws.t2[..n]` holds l for the rejected constraint a_new. Computes
+/// the dependence coefficients c (A_Wᵀ c = a_new), moves λ by −t·c where t is the largest
+/// step keeping the inequality multipliers ≥ 0, removes the blocking entry and returns t.
+/// `None` if nothing blocks (dual unbounded: infeasible).
+fn singular_step<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+) -> Option<T> {
+    let n = ws.active_len();
+    // c = L⁻ᵀ l, into t1.
+    for k in (0..N).rev() {
+        if k >= n {
+            continue;
+        }
+        let mut s = ws.t2[k];
+        for j in k + 1..N {
+            if j >= n {
+                break;
+            }
+            s -= ws.l[j][k] * ws.t1[j];
+        }
+        ws.t1[k] = s;
+    }
+    let mut best: Option<(usize, T)> = None;
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let c = ws.t1[k];
+        if ws.eq[k] || c <= p.set.zero_tol {
+            continue;
+        }
+        let t = ws.lam[k].max(T::ZERO) / c;
+        if best.is_none_or(|(_, b)| t < b) {
+            best = Some((k, t));
+        }
+    }
+    let (j, t) = best?;
+    if !t.is_finite() {
+        return None;
+    }
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let lk = ws.lam[k] - t * ws.t1[k];
+        ws.lam[k] = if ws.eq[k] { lk } else { lk.max(T::ZERO) };
+    }
+    ws.remove(j);
+    Some(t)
+}
+
+/// Is the unblocked dual ray of a dependent constraint a sound proof of infeasibility?
+///
+/// `ws.t1[..n]` holds the dependence coefficients c of the new constraint sₙ aₙ u ≤ dₙ
+/// on W (from [`singular_step`], which found no inequality with cₖ > `zero_tol`). The
+/// Farkas combination y = (1 on the new row, −c on W) gives rᵀu ≤ δ for every feasible u,
+/// with r = sₙaₙ − Σ cₖ sₖaₖ and δ = dₙ − Σ cₖ dₖ. It proves infeasibility when δ is
+/// clearly negative (by more than `primal_tol`·‖y‖₁) and the residual r is too small to
+/// matter anywhere within 100 × the current ‖u‖∞: ‖r‖₁ · 100·max(1, ‖u‖∞) < −δ.
+/// A dependence that is only numerical (ill-conditioned rows) fails the test, and so does
+/// one where an inequality would enter with a negative multiplier (cₖ > 0). The residual
+/// margin is a safeguard judged on the iterate's scale, not a proof over all of ℝⁿ: where
+/// the test fails the solver goes on (adds the row on its small pivot) rather than claim
+/// `Infeasible`.
+fn infeasibility_certified<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &Workspace<T, N, M>,
+    idx: usize,
+    upper: bool,
+) -> bool {
+    let (Some(a_new), Some(lim)) = (p.row(idx), p.limits(idx)) else {
+        return false;
+    };
+    let Some(bound) = (if upper { lim.hi } else { lim.lo }) else {
+        return false;
+    };
+    let s = sign::<T>(upper);
+    let mut r = [T::ZERO; N];
+    for i in 0..N {
+        r[i] = s * a_new[i];
+    }
+    let mut delta = s * (bound + dot(a_new, &ws.v));
+    let mut y1 = T::ONE;
+    let n = ws.active_len();
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let Some(a) = p.row(ws.act[k]) else {
+            return false;
+        };
+        let c = ws.t1[k];
+        // The certificate's multiplier of this entry is −c: an inequality needs −c ≥ 0. An
+        // inequality with c > 0 (one `singular_step` treated as non-blocking, c ≤ zero_tol)
+        // would enter with the wrong sign: no certificate then.
+        if !ws.eq[k] && c > T::ZERO {
+            return false;
+        }
+        let cs = c * sign::<T>(ws.upper[k]);
+        for (ri, ai) in r.iter_mut().zip(a.iter()) {
+            *ri -= cs * *ai;
+        }
+        delta -= c * ws.dw[k];
+        y1 += c.abs();
+    }
+    let mut r1 = T::ZERO;
+    let mut u_max = T::ONE;
+    for i in 0..N {
+        r1 += r[i].abs();
+        u_max = u_max.max(ws.u[i].abs());
+    }
+    let margin = T::from_f64(100.0);
+    delta.is_finite()
+        && r1.is_finite()
+        && -delta > p.set.primal_tol * y1
+        && r1 * margin * u_max < -delta
+}
+
+/// One step of iterative refinement of λ* on the final working set, then u = −A_Wᵀλ*,
+/// when needed.
+///
+/// If the residual A_W u − d_W is already at the rounding level of its evaluation
+/// (|rₖ| ≤ 4(N+1)ε(Σⱼ|aₖⱼuⱼ| + |dₖ|)), a refinement step cannot improve z, and u is
+/// left alone; if moreover every working-set constraint holds at z to `primal_tol`
+/// (evaluated as aₖ(u − v) against its bound, like the scan outside W, which ran at this
+/// very u), `false` is returned: z is verified at no extra cost. Otherwise the refinement
+/// is applied and `true` returned: z must be checked in full.
+fn refine<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+) -> bool {
+    let n = ws.active_len();
+    // δ solves A_W A_Wᵀ δ = A_W u − d_W.
+    let mut r = [T::ZERO; N];
+    let mut at_rounding = true;
+    let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let Some(a) = p.row(ws.act[k]) else {
+            return true;
+        };
+        let (mut au, mut mag) = (T::ZERO, T::ZERO);
+        for (aj, uj) in a.iter().zip(ws.u.iter()) {
+            au += *aj * *uj;
+            mag += (*aj * *uj).abs();
+        }
+        r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
+        at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
+    }
+    if at_rounding && ws.working_set_feasible(p) {
+        return false;
+    }
+    ws.ldl_solve(&mut r);
+    if !r.iter().all(|x| x.is_finite()) {
+        return true;
+    }
+    let saved = ws.lam_star;
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        ws.lam_star[k] += r[k];
+    }
+    if !ws.primal_from_lam_star(p) {
+        ws.lam_star = saved;
+        let _ = ws.primal_from_lam_star(p);
+        return true;
+    }
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        ws.lam[k] = if ws.eq[k] {
+            ws.lam_star[k]
+        } else {
+            ws.lam_star[k].max(T::ZERO)
+        };
+    }
+    true
+}
+
+// ---------------------------------------------------------------------------------------
+// Tests
+// ---------------------------------------------------------------------------------------
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec::Vec;
+
+    const INF: f64 = f64::MAX;
+
+    // ----- host-side precomputation (what the generator does with nalgebra) -----
+
+    /// Upper-triangular Cholesky factor R with H = RᵀR.
+    fn cholesky_upper<const N: usize>(h: &[[f64; N]; N]) -> [[f64; N]; N] {
+        let mut r = [[0.0; N]; N];
+        for j in 0..N {
+            let mut s = h[j][j];
+            for k in 0..j {
+                s -= r[k][j] * r[k][j];
+            }
+            assert!(s > 0.0, "H not positive definite");
+            r[j][j] = s.sqrt();
+            for i in j + 1..N {
+                let mut s = h[j][i];
+                for k in 0..j {
+                    s -= r[k][j] * r[k][i];
+                }
+                r[j][i] = s / r[j][j];
+            }
+        }
+        r
+    }
+
+    /// Inverse of an upper-triangular matrix.
+    fn inv_upper<const N: usize>(r: &[[f64; N]; N]) -> [[f64; N]; N] {
+        let mut x = [[0.0; N]; N];
+        for c in 0..N {
+            for i in (0..N).rev() {
+                let mut s = if i == c { 1.0 } else { 0.0 };
+                for k in i + 1..N {
+                    s -= r[i][k] * x[k][c];
+                }
+                x[i][c] = s / r[i][i];
+            }
+        }
+        x
+    }
+
+    struct Prob<const N: usize, const M: usize> {
+        h: [[f64; N]; N],
+        g: [[f64; N]; M],
+        n_eq: usize,
+        f: [f64; N],
+        w: [f64; M],
+        lb: [f64; N],
+        ub: [f64; N],
+    }
+
+    struct Pre<T, const N: usize, const M: usize> {
+        r_inv: [[T; N]; N],
+        m: [[T; N]; M],
+    }
+
+    fn precompute<T: Real, const N: usize, const M: usize>(
+        h: &[[f64; N]; N],
+        g: &[[f64; N]; M],
+    ) -> Pre<T, N, M> {
+        let ri = inv_upper(&cholesky_upper(h));
+        let mut m = [[0.0; N]; M];
+        for i in 0..M {
+            for j in 0..N {
+                m[i][j] = (0..N).map(|k| g[i][k] * ri[k][j]).sum();
+            }
+        }
+        Pre {
+            r_inv: ri.map(|r| r.map(T::from_f64)),
+            m: m.map(|r| r.map(T::from_f64)),
+        }
+    }
+
+    fn objective<const N: usize>(h: &[[f64; N]; N], f: &[f64; N], z: &[f64; N]) -> f64 {
+        let mut o = 0.0;
+        for i in 0..N {
+            o += f[i] * z[i];
+            for j in 0..N {
+                o += 0.5 * z[i] * h[i][j] * z[j];
+            }
+        }
+        o
+    }
+
+    fn solve_f64<const N: usize, const M: usize>(
+        p: &Prob<N, M>,
+        settings: &Settings<f64>,
+        ws: &mut Workspace<f64, N, M>,
+    ) -> SolveInfo<f64> {
+        let pre = precompute::<f64, N, M>(&p.h, &p.g);
+        let data = QpData {
+            r_inv: &pre.r_inv,
+            m: &pre.m,
+            n_eq: p.n_eq,
+        };
+        solve(&data, &p.f, &p.w, &p.lb, &p.ub, settings, ws)
+    }
+
+    fn cold<const N: usize, const M: usize>(p: &Prob<N, M>) -> (SolveInfo<f64>, [f64; N]) {
+        let mut ws = Workspace::new();
+        let info = solve_f64(p, &Settings::default(), &mut ws);
+        (info, *ws.z())
+    }
+
+    fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
+        a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() <= tol * (1.0 + y.abs()))
+    }
+
+    fn eye<const N: usize>() -> [[f64; N]; N] {
+        let mut h = [[0.0; N]; N];
+        for i in 0..N {
+            h[i][i] = 1.0;
+        }
+        h
+    }
+
+    // ----- independent reference: brute-force enumeration of active sets -----
+
+    /// Solve the square system a x = b by Gaussian elimination with partial pivoting;
+    /// `None` if (numerically) singular.
+    fn gauss(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+        let n = b.len();
+        let scale = a
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, x| m.max(x.abs()))
+            .max(1e-300);
+        for c in 0..n {
+            let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+            if a[p][c].abs() < 1e-10 * scale {
+                return None;
+            }
+            a.swap(c, p);
+            b.swap(c, p);
+            for r in c + 1..n {
+                let fct = a[r][c] / a[c][c];
+                for k in c..n {
+                    a[r][k] -= fct * a[c][k];
+                }
+                b[r] -= fct * b[c];
+            }
+        }
+        let mut x = std::vec![0.0; n];
+        for r in (0..n).rev() {
+            let mut s = b[r];
+            for k in r + 1..n {
+                s -= a[r][k] * x[k];
+            }
+            x[r] = s / a[r][r];
+        }
+        Some(x)
+    }
+
+    /// Optimal z by enumerating every choice of active constraints (each bound: none,
+    /// lower or upper; each inequality row: in or out; equalities always in), solving the
+    /// KKT system and keeping the feasible candidate of least objective. `None` if no
+    /// candidate is feasible.
+    fn brute_force<const N: usize, const M: usize>(p: &Prob<N, M>) -> Option<([f64; N], f64)> {
+        let n_ineq = M - p.n_eq;
+        let mut best: Option<([f64; N], f64)> = None;
+        let mut bound_choice = [0u8; N];
+        let n_bound_sets = 3usize.pow(N as u32);
+        for bs in 0..n_bound_sets {
+            let mut code = bs;
+            for c in bound_choice.iter_mut() {
+                *c = (code % 3) as u8;
+                code /= 3;
+            }
+            if bound_choice
+                .iter()
+                .enumerate()
+                .any(|(i, &c)| (c == 1 && p.lb[i] <= -1e30) || (c == 2 && p.ub[i] >= 1e30))
+            {
+                continue;
+            }
+            for rs in 0..(1usize << n_ineq) {
+                // Active rows: (coefficients, rhs).
+                let mut rows: Vec<([f64; N], f64)> = Vec::new();
+                for (i, &c) in bound_choice.iter().enumerate() {
+                    let mut e = [0.0; N];
+                    e[i] = 1.0;
+                    match c {
+                        1 => rows.push((e, p.lb[i])),
+                        2 => rows.push((e, p.ub[i])),
+                        _ => {}
+                    }
+                }
+                for i in 0..M {
+                    if i < p.n_eq || (rs >> (i - p.n_eq)) & 1 == 1 {
+                        rows.push((p.g[i], p.w[i]));
+                    }
+                }
+                let k = rows.len();
+                if k > N {
+                    continue;
+                }
+                let dim = N + k;
+                let mut a = std::vec![std::vec![0.0; dim]; dim];
+                let mut b = std::vec![0.0; dim];
+                for i in 0..N {
+                    for j in 0..N {
+                        a[i][j] = p.h[i][j];
+                    }
+                    b[i] = -p.f[i];
+                }
+                for (r, (g, wr)) in rows.iter().enumerate() {
+                    for j in 0..N {
+                        a[N + r][j] = g[j];
+                        a[j][N + r] = g[j];
+                    }
+                    b[N + r] = *wr;
+                }
+                let Some(x) = gauss(a, b) else { continue };
+                let mut z = [0.0; N];
+                z.copy_from_slice(&x[..N]);
+                let tol = 1e-9;
+                let feasible = (0..N).all(|i| z[i] >= p.lb[i] - tol && z[i] <= p.ub[i] + tol)
+                    && (0..M).all(|i| {
+                        let gz: f64 = (0..N).map(|j| p.g[i][j] * z[j]).sum();
+                        if i < p.n_eq {
+                            (gz - p.w[i]).abs() <= tol
+                        } else {
+                            gz <= p.w[i] + tol
+                        }
+                    });
+                if !feasible {
+                    continue;
+                }
+                let o = objective(&p.h, &p.f, &z);
+                if best.is_none_or(|(_, bo)| o < bo) {
+                    best = Some((z, o));
+                }
+            }
+        }
+        best
+    }
+
+    /// KKT check of the solver's own answer, using the multipliers it reports:
+    /// Hz + f + Σ λₖ aₖ = 0, λ ≥ 0 on inequalities, active constraints tight, z feasible.
+    fn check_kkt<const N: usize, const M: usize>(
+        p: &Prob<N, M>,
+        ws: &Workspace<f64, N, M>,
+        tol: f64,
+    ) {
+        let z = ws.z();
+        let mut grad = [0.0; N];
+        for i in 0..N {
+            grad[i] = p.f[i] + (0..N).map(|j| p.h[i][j] * z[j]).sum::<f64>();
+        }
+        for k in 0..ws.active_len() {
+            let a = ws.active(k).unwrap();
+            let s = if a.upper { 1.0 } else { -1.0 };
+            let (row, rhs, eq) = if a.index < N {
+                let mut e = [0.0; N];
+                e[a.index] = 1.0;
+                let rhs = if a.upper {
+                    p.ub[a.index]
+                } else {
+                    p.lb[a.index]
+                };
+                (e, rhs, p.lb[a.index] == p.ub[a.index])
+            } else {
+                let i = a.index - N;
+                (p.g[i], p.w[i], i < p.n_eq)
+            };
+            if !eq {
+                assert!(a.multiplier >= -tol, "negative multiplier {a:?}");
+            }
+            let az: f64 = (0..N).map(|j| row[j] * z[j]).sum();
+            assert!(
+                (az - rhs).abs() <= tol * (1.0 + rhs.abs()),
+                "active not tight {a:?}"
+            );
+            for j in 0..N {
+                grad[j] += a.multiplier * s * row[j];
+            }
+        }
+        let gscale = 1.0 + p.f.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(
+            grad.iter().all(|g| g.abs() <= tol * gscale),
+            "stationarity residual {grad:?}"
+        );
+        for i in 0..N {
+            assert!(z[i] >= p.lb[i] - tol && z[i] <= p.ub[i] + tol);
+        }
+        for i in 0..M {
+            let gz: f64 = (0..N).map(|j| p.g[i][j] * z[j]).sum();
+            if i < p.n_eq {
+                assert!((gz - p.w[i]).abs() <= tol);
+            } else {
+                assert!(gz <= p.w[i] + tol);
+            }
+        }
+    }
+
+    // ----- deterministic PRNG -----
+
+    struct XorShift(u64);
+    impl XorShift {
+        fn next(&mut self) -> u64 {
+            let mut x = self.0;
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            self.0 = x;
+            x
+        }
+        /// Uniform in [lo, hi).
+        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
+        }
+        fn chance(&mut self, p: f64) -> bool {
+            self.uniform(0.0, 1.0) < p
+        }
+    }
+
+    /// A random problem, feasible by construction unless `allow_infeasible`, with
+    /// occasional degeneracy: rows tight at the same point, duplicated rows, a row equal
+    /// to a bound, fixed variables, absent bounds.
+    fn random_problem<const N: usize, const M: usize>(
+        rng: &mut XorShift,
+        allow_infeasible: bool,
+    ) -> Prob<N, M> {
+        let mut b = [[0.0; N]; N];
+        for row in b.iter_mut() {
+            for x in row.iter_mut() {
+                *x = rng.uniform(-1.0, 1.0);
+            }
+        }
+        let mut h = [[0.0; N]; N];
+        for i in 0..N {
+            for j in 0..N {
+                h[i][j] = (0..N).map(|k| b[k][i] * b[k][j]).sum::<f64>();
+            }
+            h[i][i] += 0.2;
+        }
+        let z0: [f64; N] = core::array::from_fn(|_| rng.uniform(-1.0, 1.0));
+        let f: [f64; N] = core::array::from_fn(|_| rng.uniform(-3.0, 3.0));
+        let mut g = [[0.0; N]; M];
+        for row in g.iter_mut() {
+            for x in row.iter_mut() {
+                *x = rng.uniform(-1.0, 1.0);
+            }
+        }
+        let n_eq = if M > 0 && N > 1 && rng.chance(0.3) {
+            1 + (rng.next() as usize) % (M.min(N - 1))
+        } else {
+            0
+        };
+        let mut w = [0.0; M];
+        for i in 0..M {
+            let gz: f64 = (0..N).map(|j| g[i][j] * z0[j]).sum();
+            w[i] = if i < n_eq {
+                gz
+            } else if allow_infeasible {
+                gz + rng.uniform(-1.5, 0.5)
+            } else if rng.chance(0.3) {
+                gz
+            } else {
+                gz + rng.uniform(0.0, 1.0)
+            };
+        }
+        let mut lb = [0.0; N];
+        let mut ub = [0.0; N];
+        for i in 0..N {
+            lb[i] = if rng.chance(0.25) {
+                -INF
+            } else {
+                z0[i] - rng.uniform(0.0, 1.0)
+            };
+            ub[i] = if rng.chance(0.25) {
+                INF
+            } else {
+                z0[i] + rng.uniform(0.0, 1.0)
+            };
+        }
+        if N > 1 && n_eq == 0 && rng.chance(0.1) {
+            lb[0] = z0[0];
+            ub[0] = z0[0];
+        }
+        // Degeneracy: a duplicated inequality row, a row equal to a bound.
+        if M >= n_eq + 2 && rng.chance(0.2) {
+            g[M - 1] = g[M - 2];
+            w[M - 1] = w[M - 2];
+        }
+        if M > n_eq && N > 1 && rng.chance(0.2) && ub[1] < 1e30 {
+            let mut e = [0.0; N];
+            e[1] = 1.0;
+            g[n_eq] = e;
+            w[n_eq] = ub[1];
+        }
+        Prob {
+            h,
+            g,
+            n_eq,
+            f,
+            w,
+            lb,
+            ub,
+        }
+    }
+
+    // ----- hand-checkable problems -----
+
+    #[test]
+    fn one_dimensional_bounds() {
+        let p = Prob::<1, 0> {
+            h: [[1.0]],
+            g: [],
+            n_eq: 0,
+            f: [-3.0],
+            w: [],
+            lb: [-INF],
+            ub: [1.0],
+        };
+        let (info, z) = cold(&p);
+        assert_eq!(info.status, Status::Solved);
+        assert_eq!(info.iterations, 1);
+        assert!((z[0] - 1.0).abs() < 1e-14);
+        assert!((info.objective - (-2.5)).abs() < 1e-14);
+
+        let p = Prob::<1, 0> {
+            f: [3.0],
+            lb: [-1.0],
+            ub: [INF],
+            ..p
+        };
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert!(info.status.is_solved());
+        assert!((ws.z()[0] + 1.0).abs() < 1e-14);
+        let a = ws.active(0).unwrap();
+        assert_eq!((a.index, a.upper), (0, false));
+        assert!((a.multiplier - 2.0).abs() < 1e-12);
+
+        // Unconstrained optimum inside the bounds: no iteration.
+        let p = Prob::<1, 0> {
+            f: [0.5],
+            lb: [-1.0],
+            ub: [1.0],
+            ..p
+        };
+        let (info, z) = cold(&p);
+        assert_eq!((info.status, info.iterations), (Status::Solved, 0));
+        assert!((z[0] + 0.5).abs() < 1e-14);
+    }
+
+    fn two_d(g: [[f64; 2]; 1], w: [f64; 1], n_eq: usize) -> Prob<2, 1> {
+        Prob {
+            h: eye(),
+            g,
+            n_eq,
+            f: [-2.0, -2.0],
+            w,
+            lb: [-INF; 2],
+            ub: [INF; 2],
+        }
+    }
+
+    #[test]
+    fn general_row_active() {
+        let p = two_d([[1.0, 1.0]], [1.0], 0);
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert_eq!((info.status, info.iterations), (Status::Solved, 1));
+        assert!(close(ws.z(), &[0.5, 0.5], 1e-14));
+        let a = ws.active(0).unwrap();
+        assert_eq!((a.index, a.upper), (2, true));
+        assert!((a.multiplier - 1.5).abs() < 1e-13);
+        check_kkt(&p, &ws, 1e-12);
+    }
+
+    #[test]
+    fn equality() {
+        // min ½(z1² + 2 z2²) s.t. z1 + z2 = 3  →  z = (2, 1).
+        let p = Prob::<2, 1> {
+            h: [[1.0, 0.0], [0.0, 2.0]],
+            g: [[1.0, 1.0]],
+            n_eq: 1,
+            f: [0.0, 0.0],
+            w: [3.0],
+            lb: [-INF; 2],
+            ub: [INF; 2],
+        };
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert!(info.status.is_solved());
+        assert!(close(ws.z(), &[2.0, 1.0], 1e-14));
+        check_kkt(&p, &ws, 1e-12);
+        // The same with the equality entering from the other side (rhs below z = 0).
+        let p = Prob::<2, 1> { w: [-3.0], ..p };
+        let mut ws = Workspace::new();
+        assert!(
+            solve_f64(&p, &Settings::default(), &mut ws)
+                .status
+                .is_solved()
+        );
+        assert!(close(ws.z(), &[-2.0, -1.0], 1e-14));
+        check_kkt(&p, &ws, 1e-12);
+        // A fixed variable (lb = ub) is an equality too.
+        let p = Prob::<2, 0> {
+            h: eye(),
+            g: [],
+            n_eq: 0,
+            f: [-1.0, 4.0],
+            w: [],
+            lb: [0.25, -INF],
+            ub: [0.25, INF],
+        };
+        let mut ws = Workspace::new();
+        assert!(
+            solve_f64(&p, &Settings::default(), &mut ws)
+                .status
+                .is_solved()
+        );
+        assert!(close(ws.z(), &[0.25, -4.0], 1e-14));
+    }
+
+    #[test]
+    fn redundant_constraints() {
+        // Duplicated row, a row equal to a bound, and the bound itself.
+        let p = Prob::<2, 3> {
+            h: eye(),
+            g: [[1.0, 1.0], [1.0, 1.0], [1.0, 0.0]],
+            n_eq: 0,
+            f: [-2.0, -2.0],
+            w: [1.0, 1.0, 0.2],
+            lb: [-INF; 2],
+            ub: [0.2, INF],
+        };
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert!(info.status.is_solved(), "{info:?}");
+        assert!(close(ws.z(), &[0.2, 0.8], 1e-14));
+        check_kkt(&p, &ws, 1e-12);
+
+        // Three rows through one vertex in 2-D (linearly dependent active set).
+        let p = Prob::<2, 3> {
+            g: [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+            w: [0.0, 0.0, 0.0],
+            ub: [INF; 2],
+            f: [-1.0, -1.0],
+            ..p
+        };
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert!(info.status.is_solved(), "{info:?}");
+        assert!(close(ws.z(), &[0.0, 0.0], 1e-14));
+        check_kkt(&p, &ws, 1e-12);
+
+        // Duplicated (consistent) equalities.
+        let p = Prob::<2, 2> {
+            h: [[1.0, 0.0], [0.0, 2.0]],
+            g: [[1.0, 1.0], [2.0, 2.0]],
+            n_eq: 2,
+            f: [0.0, 0.0],
+            w: [3.0, 6.0],
+            lb: [-INF; 2],
+            ub: [INF; 2],
+        };
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert!(info.status.is_solved(), "{info:?}");
+        assert!(close(ws.z(), &[2.0, 1.0], 1e-13));
+        check_kkt(&p, &ws, 1e-12);
+    }
+
+    #[test]
+    fn infeasible() {
+        // z1 + z2 ≤ −1 and z1 + z2 ≥ 1.
+        let p = Prob::<2, 2> {
+            h: eye(),
+            g: [[1.0, 1.0], [-1.0, -1.0]],
+            n_eq: 0,
+            f: [0.0, 0.0],
+            w: [-1.0, -1.0],
+            lb: [-INF; 2],
+            ub: [INF; 2],
+        };
+        let mut ws = Workspace::new();
+        assert_eq!(
+            solve_f64(&p, &Settings::default(), &mut ws).status,
+            Status::Infeasible
+        );
+        assert_eq!(ws.active_len(), 0, "warm start cleared");
+        assert!(ws.z().iter().all(|&x| x == 0.0));
+
+        // A row against a bound: z1 ≤ 0 with lb1 = 1.
+        let p = Prob::<2, 1> {
+            h: eye(),
+            g: [[1.0, 0.0]],
+            n_eq: 0,
+            f: [0.0, 0.0],
+            w: [0.0],
+            lb: [1.0, -INF],
+            ub: [INF; 2],
+        };
+        assert_eq!(cold(&p).0.status, Status::Infeasible);
+
+        // Inconsistent equalities.
+        let p = Prob::<2, 2> {
+            h: eye(),
+            g: [[1.0, 1.0], [1.0, 1.0]],
+            n_eq: 2,
+            f: [0.0, 0.0],
+            w: [1.0, 2.0],
+            lb: [-INF; 2],
+            ub: [INF; 2],
+        };
+        assert_eq!(cold(&p).0.status, Status::Infeasible);
+
+        // Bounds versus a row: z1 + z2 ≥ 3 with z ≤ 1.
+        let p = Prob::<2, 1> {
+            h: eye(),
+            g: [[-1.0, -1.0]],
+            n_eq: 0,
+            f: [0.0, 0.0],
+            w: [-3.0],
+            lb: [-INF; 2],
+            ub: [1.0, 1.0],
+        };
+        assert_eq!(cold(&p).0.status, Status::Infeasible);
+    }
+
+    #[test]
+    fn max_iterations() {
+        let p = Prob::<2, 0> {
+            h: eye(),
+            g: [],
+            n_eq: 0,
+            f: [-10.0, -20.0],
+            w: [],
+            lb: [-INF; 2],
+            ub: [1.0, 1.0],
+        };
+        let (info, z) = cold(&p);
+        assert_eq!((info.status, info.iterations), (Status::Solved, 2));
+        assert!(close(&z, &[1.0, 1.0], 1e-14));
+
+        let s = Settings {
+            max_iter: 1,
+            ..Settings::default()
+        };
+        let mut ws = Workspace::new();
+        let info = solve_f64(&p, &s, &mut ws);
+        assert_eq!((info.status, info.iterations), (Status::MaxIterations, 1));
+        assert!(ws.z().iter().all(|x| x.is_finite()));
+        // The working set is kept: a second capped solve finishes the job.
+        let info = solve_f64(&p, &s, &mut ws);
+        assert_eq!(info.status, Status::Solved);
+        assert!(close(ws.z(), &[1.0, 1.0], 1e-14));
+    }
+
+    #[test]
+    fn invalid_input_leaves_workspace_alone() {
+        let p = two_d([[1.0, 1.0]], [1.0], 0);
+        let mut ws = Workspace::new();
+        assert!(
+            solve_f64(&p, &Settings::default(), &mut ws)
+                .status
+                .is_solved()
+        );
+        let (z_before, n_before) = (*ws.z(), ws.active_len());
+        let bad = [
+            Prob {
+                f: [f64::NAN, 0.0],
+                ..two_d([[1.0, 1.0]], [1.0], 0)
+            },
+            Prob {
+                w: [f64::NAN],
+                ..two_d([[1.0, 1.0]], [1.0], 0)
+            },
+            Prob {
+                lb: [f64::NAN, 0.0],
+                ..two_d([[1.0, 1.0]], [1.0], 0)
+            },
+            Prob {
+                ub: [f64::INFINITY, 0.0],
+                ..two_d([[1.0, 1.0]], [1.0], 0)
+            },
+            Prob {
+                lb: [1.0, -INF],
+                ub: [0.0, INF],
+                ..two_d([[1.0, 1.0]], [1.0], 0)
+            },
+            Prob {
+                lb: [INF, -INF],
+                ub: [INF, INF],
+                ..two_d([[1.0, 1.0]], [1.0], 0)
+            },
+            two_d([[1.0, 1.0]], [-INF], 0),
+            two_d([[1.0, 1.0]], [INF], 1),
+            two_d([[1.0, 1.0]], [1.0], 2),
+        ];
+        for p in &bad {
+            let info = solve_f64(p, &Settings::default(), &mut ws);
+            assert_eq!((info.status, info.iterations), (Status::InvalidInput, 0));
+            assert_eq!(*ws.z(), z_before);
+            assert_eq!(ws.active_len(), n_before);
+        }
+        let s = Settings {
+            primal_tol: f64::NAN,
+            ..Settings::default()
+        };
+        assert_eq!(solve_f64(&p, &s, &mut ws).status, Status::InvalidInput);
+        // A disabled row (w = T::MAX) is fine.
+        let (info, z) = cold(&two_d([[1.0, 1.0]], [INF], 0));
+        assert!(info.status.is_solved());
+        assert!(close(&z, &[2.0, 2.0], 1e-14));
+    }
+
+    #[test]
+    fn poisoned_workspace_is_cleared() {
+        let p = two_d([[1.0, 1.0]], [1.0], 0);
+        for hook in [0, 1] {
+            let mut ws = Workspace::new();
+            assert!(
+                solve_f64(&p, &Settings::default(), &mut ws)
+                    .status
+                    .is_solved()
+            );
+            if hook == 0 {
+                ws.poison_for_test();
+            } else {
+                ws.poison_values_for_test();
+            }
+            let info = solve_f64(&p, &Settings::default(), &mut ws);
+            assert!(info.status.is_solved(), "{info:?}");
+            assert!(close(ws.z(), &[0.5, 0.5], 1e-14));
+            check_kkt(&p, &ws, 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_data_is_a_numerical_error() {
+        let p = two_d([[1.0, 1.0]], [1.0], 0);
+        let pre = precompute::<f64, 2, 1>(&p.h, &p.g);
+        let m = [[f64::NAN, 1.0]];
+        let data = QpData {
+            r_inv: &pre.r_inv,
+            m: &m,
+            n_eq: 0,
+        };
+        let mut ws = Workspace::new();
+        let info = solve(
+            &data,
+            &p.f,
+            &p.w,
+            &p.lb,
+            &p.ub,
+            &Settings::default(),
+            &mut ws,
+        );
+        assert_eq!(info.status, Status::NumericalError);
+        assert!(ws.z().iter().all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn status_and_const_construction() {
+        static WS: Workspace<f32, 3, 2> = Workspace::new();
+        const S64: Settings<f64> = Settings::new();
+        assert_eq!(S64, Settings::<f64>::default());
+        assert_eq!(Settings::<f32>::default().primal_tol, 1e-5);
+        assert_eq!(WS.active_len(), 0);
+        assert_eq!(Status::Infeasible as u8, 2);
+        assert!(Status::Solved.is_solved() && !Status::MaxIterations.is_solved());
+        assert_eq!(std::format!("{}", Status::InvalidInput), "invalid input");
+    }
+
+    // ----- randomised -----
+
+    fn random_suite<const N: usize, const M: usize>(seed: u64, count: usize) -> (usize, usize) {
+        let mut rng = XorShift(seed);
+        let (mut solved, mut infeasible) = (0, 0);
+        for case in 0..count {
+            let allow_infeasible = case % 4 == 3;
+            let p = random_problem::<N, M>(&mut rng, allow_infeasible);
+            let reference = brute_force(&p);
+            let mut ws = Workspace::new();
+            let info = solve_f64(&p, &Settings::default(), &mut ws);
+            match reference {
+                Some((zr, or)) => {
+                    assert_eq!(info.status, Status::Solved, "case {case}: {info:?}");
+                    assert!(
+                        close(ws.z(), &zr, 1e-9),
+                        "case {case}: z {:?} vs {zr:?}",
+                        ws.z()
+                    );
+                    assert!(
+                        // Loose-ish: some random cases have multipliers ~1e4, which
+                        // amplifies rounding in both this solver and the reference.
+                        (info.objective - or).abs() <= 1e-8 * (1.0 + or.abs()),
+                        "case {case} N={N} M={M}: obj {} vs {or}, z {:?} vs {zr:?}",
+                        info.objective,
+                        ws.z()
+                    );
+                    let o = objective(&p.h, &p.f, ws.z());
+                    assert!((info.objective - o).abs() <= 1e-10 * (1.0 + o.abs()));
+                    check_kkt(&p, &ws, 1e-9);
+                    solved += 1;
+
+                    // f32 on the same problem, looser tolerance; skipped when the
+                    // f64 multipliers reveal an ill-conditioned active set (|λ| > 100),
+                    // where single precision cannot be expected to give 1e-3.
+                    let lam_max = (0..ws.active_len())
+                        .map(|k| ws.active(k).unwrap().multiplier.abs())
+                        .fold(0.0, f64::max);
+                    if lam_max > 100.0 {
+                        continue;
+                    }
+                    let pre = precompute::<f32, N, M>(&p.h, &p.g);
+                    let data = QpData {
+                        r_inv: &pre.r_inv,
+                        m: &pre.m,
+                        n_eq: p.n_eq,
+                    };
+                    let c = |a: &[f64; N]| a.map(|x| x.clamp(-1e35, 1e35) as f32);
+                    let mut ws32 = Workspace::<f32, N, M>::new();
+                    let info32 = solve(
+                        &data,
+                        &c(&p.f),
+                        &p.w.map(|x| x as f32),
+                        &c(&p.lb),
+                        &c(&p.ub),
+                        &Settings::default(),
+                        &mut ws32,
+                    );
+                    assert_eq!(info32.status, Status::Solved, "f32 case {case}");
+                    let z32 = ws32.z().map(f64::from);
+                    assert!(close(&z32, &zr, 2e-3), "f32 case {case}: {z32:?} vs {zr:?}");
+                }
+                None => {
+                    assert_eq!(info.status, Status::Infeasible, "case {case}");
+                    infeasible += 1;
+                }
+            }
+        }
+        (solved, infeasible)
+    }
+
+    #[test]
+    fn random_against_brute_force() {
+        let mut totals = (0, 0);
+        let mut add = |r: (usize, usize)| {
+            totals.0 += r.0;
+            totals.1 += r.1;
+        };
+        add(random_suite::<1, 1>(0x1234_5678, 60));
+        add(random_suite::<2, 2>(0x9e37_79b9, 100));
+        add(random_suite::<2, 4>(0xdead_beef, 100));
+        add(random_suite::<3, 3>(0x0bad_cafe, 100));
+        add(random_suite::<3, 5>(0x1357_9bdf, 100));
+        add(random_suite::<4, 0>(0x2468_ace0, 60));
+        add(random_suite::<4, 5>(0xfeed_f00d, 100));
+        std::eprintln!("solved {}, infeasible {}", totals.0, totals.1);
+        assert!(totals.0 > 450 && totals.1 > 10, "{totals:?}");
+    }
+
+    /// Larger sizes, where enumeration is too slow: the reported multipliers must
+    /// certify optimality (KKT) on their own, and f32 must agree with f64.
+    fn random_kkt<const N: usize, const M: usize>(seed: u64, count: usize) -> usize {
+        let mut rng = XorShift(seed);
+        let mut solved = 0;
+        for case in 0..count {
+            let p = random_problem::<N, M>(&mut rng, false);
+            let mut ws = Workspace::new();
+            let info = solve_f64(&p, &Settings::default(), &mut ws);
+            assert_eq!(info.status, Status::Solved, "case {case}: {info:?}");
+            check_kkt(&p, &ws, 1e-8);
+            let o = objective(&p.h, &p.f, ws.z());
+            assert!((info.objective - o).abs() <= 1e-9 * (1.0 + o.abs()));
+            solved += 1;
+        }
+        solved
+    }
+
+    #[test]
+    fn random_larger_kkt_certificate() {
+        assert_eq!(random_kkt::<8, 12>(0xabcd_ef01, 100), 100);
+        assert_eq!(random_kkt::<12, 20>(0x1020_3040, 50), 50);
+    }
+
+    #[test]
+    fn warm_start_matches_cold_with_fewer_iterations() {
+        let (w1, c1) = warm_sequence::<4, 5>(0x5eed);
+        let (w2, c2) = warm_sequence::<8, 12>(0x5eed_0002);
+        std::eprintln!("iterations: warm {w1} + {w2}, cold {c1} + {c2}");
+        assert!(w1 <= c1 && w2 <= c2);
+        assert!(c1 > 0 && c2 > 0);
+    }
+
+    /// Sequences of slightly perturbed problems: warm and cold answers agree; returns the
+    /// total (warm, cold) iteration counts.
+    fn warm_sequence<const N: usize, const M: usize>(seed: u64) -> (u32, u32) {
+        let mut rng = XorShift(seed);
+        let (mut warm_iters, mut cold_iters) = (0u32, 0u32);
+        for _seq in 0..20 {
+            let mut p = random_problem::<N, M>(&mut rng, false);
+            let mut warm = Workspace::new();
+            for _step in 0..15 {
+                for x in p.f.iter_mut() {
+                    *x += rng.uniform(-0.05, 0.05);
+                }
+                for x in p.w.iter_mut().skip(p.n_eq) {
+                    *x += rng.uniform(0.0, 0.02);
+                }
+                let iw = solve_f64(&p, &Settings::default(), &mut warm);
+                let (ic, zc) = cold(&p);
+                assert_eq!((iw.status, ic.status), (Status::Solved, Status::Solved));
+                assert!(close(warm.z(), &zc, 1e-9), "{:?} vs {zc:?}", warm.z());
+                let tol = 1e-10 * (1.0 + ic.objective.abs());
+                assert!((iw.objective - ic.objective).abs() <= tol);
+                warm_iters += iw.iterations;
+                cold_iters += ic.iterations;
+            }
+        }
+        (warm_iters, cold_iters)
+    }
+
+    #[test]
+    fn warm_start_survives_changed_bounds() {
+        // The warm set contains bounds that become absent or change side.
+        let mut p = Prob::<2, 1> {
+            h: eye(),
+            g: [[1.0, 1.0]],
+            n_eq: 0,
+            f: [-2.0, -2.0],
+            w: [10.0],
+            lb: [-INF; 2],
+            ub: [1.0, 1.0],
+        };
+        let mut ws = Workspace::new();
+        assert!(
+            solve_f64(&p, &Settings::default(), &mut ws)
+                .status
+                .is_solved()
+        );
+        assert_eq!(ws.active_len(), 2);
+        p.ub = [INF, 0.5];
+        p.f = [3.0, -2.0];
+        p.lb = [-1.0, -INF];
+        let info = solve_f64(&p, &Settings::default(), &mut ws);
+        assert!(info.status.is_solved());
+        assert!(close(ws.z(), &[-1.0, 0.5], 1e-14));
+        check_kkt(&p, &ws, 1e-12);
+    }
+}
