@@ -291,13 +291,16 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
             default: true,
         },
     };
+    let text = std::fs::read_to_string(&args.grid)
+        .with_context(|| format!("cannot read {}", args.grid))?;
     if let Target::Crate { default: true, .. } = target
         && !args.force
     {
+        // Bad input is reported first (parsing is cheap), then the output rule, before
+        // the design's seconds are spent.
+        Grid::from_json(&text).with_context(|| format!("{} is not a usable grid", args.grid))?;
         check_default_target(&args.grid)?;
     }
-    let text = std::fs::read_to_string(&args.grid)
-        .with_context(|| format!("cannot read {}", args.grid))?;
     let bar = Bar::new();
     let designed = pipeline::design_with_progress(&text, &|s, d, t| bar.update(s, d, t));
     bar.finish();

@@ -1,5 +1,7 @@
 //! The `generator` command line: outputs written only on success, `--check` never writes,
-//! bad input named, an existing file never overwritten on failure.
+//! bad input named, an existing file never overwritten on failure; `--help` everywhere;
+//! `--crate DIR` equal to the checked-in `generated/` and building on its own; the shipped
+//! controller never replaced by another grid's.
 
 // Test helpers outside #[test] functions may panic on broken fixtures.
 #![allow(clippy::expect_used)]
@@ -117,7 +119,7 @@ fn check_passes_on_fresh_output_and_fails_without_writing_on_stale() {
 fn usage_errors_are_reported() {
     let r = bin().output().expect("runs");
     assert!(!r.status.success());
-    assert!(String::from_utf8_lossy(&r.stderr).contains("usage"));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("Usage: generator"));
     let r = bin()
         .args(["grid.json", "--out", "x.rs"])
         .output()
@@ -186,4 +188,306 @@ fn a_byte_order_mark_is_accepted_and_no_progress_is_drawn_off_a_terminal() {
         String::from_utf8_lossy(&r.stderr)
     );
     assert!(out.exists());
+}
+
+/// The workspace root (the folder of the shipped `grid.json` and `generated/`).
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .canonicalize()
+        .expect("root")
+}
+
+/// Every file under `dir`, as sorted `/`-separated relative paths, with its bytes.
+fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(dir).expect("read_dir") {
+            let p = e.expect("entry").path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let rel = p.strip_prefix(root).expect("under root");
+                let rel = rel.to_string_lossy().replace('\\', "/");
+                out.push((rel, std::fs::read(&p).expect("read")));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, dir, &mut out);
+    out.sort();
+    out
+}
+
+/// Entries of `dir` whose name starts with `.NAME.` (the writer's temporary folders).
+fn leftovers(dir: &Path, name: &str) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .expect("read_dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!(".{name}.")))
+        .collect()
+}
+
+#[test]
+fn help_documents_every_subcommand_and_option() {
+    let text = |args: &[&str]| {
+        let r = bin().args(args).output().expect("runs");
+        assert!(
+            r.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        String::from_utf8_lossy(&r.stdout).into_owned()
+    };
+    let top = text(&["--help"]);
+    for word in ["generate", "inspect", "Usage: generator"] {
+        assert!(top.contains(word), "{word} missing from --help:\n{top}");
+    }
+    let generate = text(&["generate", "--help"]);
+    for option in [
+        "--crate <DIR>",
+        "--name <NAME>",
+        "--force",
+        "--scalar <TYPE>",
+        "--out <PATH>",
+        "--check",
+        "--export-qp <PATH>",
+        "<GRID>",
+    ] {
+        assert!(
+            generate.contains(option),
+            "{option} missing from generate --help:\n{generate}"
+        );
+    }
+    // Each option line is followed by its description.
+    let described = generate
+        .lines()
+        .filter(|l| l.trim_start().starts_with("--"))
+        .count();
+    assert!(described >= 7, "{generate}");
+    // `help generate` says the same as `generate --help`.
+    assert_eq!(text(&["help", "generate"]), generate);
+    let inspect = text(&["inspect", "--help"]);
+    assert!(
+        inspect.contains("--json") && inspect.contains("<GRID>"),
+        "{inspect}"
+    );
+    // An unknown option is an error naming it.
+    let r = bin()
+        .args(["grid.json", "--frobnicate"])
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--frobnicate"));
+}
+
+#[test]
+fn crate_output_equals_the_checked_in_crate_and_builds_on_its_own() {
+    let dir = scratch("crate");
+    let out = dir.join("ctrl");
+    let _ = std::fs::remove_dir_all(&out);
+    let r = bin()
+        .current_dir(root())
+        .args(["grid.json", "--name", "generated", "--crate"])
+        .arg(&out)
+        .output()
+        .expect("runs");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    // The summary names every file it wrote.
+    for f in [
+        "Cargo.toml",
+        "src/lib.rs",
+        "src/qp.rs",
+        "src/mpc.rs",
+        "src/controller_f64.rs",
+        "src/controller_f32.rs",
+    ] {
+        let path = format!("{}/{f}", out.display());
+        assert!(
+            stdout.contains(&path),
+            "{path} not in the summary:\n{stdout}"
+        );
+    }
+    // Equal to generated/ file for file, but for the command recorded in the preambles.
+    let emitted = tree(&out);
+    let shipped = tree(&root().join("generated"));
+    let names = |t: &[(String, Vec<u8>)]| t.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&emitted), names(&shipped));
+    let with_crate = "cargo run -p generator -- grid.json --crate ctrl --name generated";
+    let plain = "cargo run -p generator -- grid.json";
+    for ((name, a), (_, b)) in emitted.iter().zip(&shipped) {
+        let a = String::from_utf8_lossy(a);
+        let b = String::from_utf8_lossy(b).replace("\r\n", "\n");
+        if name.contains("controller_") || name.ends_with("lib.rs") || name.ends_with(".toml") {
+            assert!(a.contains(with_crate), "{name} does not record the command");
+        }
+        assert!(
+            a.replace(with_crate, plain) == b,
+            "{name} differs from generated/{name}"
+        );
+    }
+    // No workspace inheritance: it builds for the host, offline, outside this workspace.
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let r = Command::new(cargo)
+        .args(["build", "--offline", "--quiet", "--manifest-path"])
+        .arg(out.join("Cargo.toml"))
+        .arg("--target-dir")
+        .arg(dir.join("target"))
+        .env_remove("RUSTFLAGS")
+        .output()
+        .expect("cargo runs");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let lib = dir.join("target/debug/libgenerated.rlib");
+    assert!(lib.exists(), "{} was not built", lib.display());
+    assert!(
+        leftovers(&dir, "ctrl").is_empty(),
+        "{:?}",
+        leftovers(&dir, "ctrl")
+    );
+}
+
+/// A folder `generated/` that looks like a crate emitted from `source` (a preamble only),
+/// plus a sentinel file.
+fn fake_generated(cwd: &Path, source: &str) -> PathBuf {
+    let g = cwd.join("generated");
+    let _ = std::fs::remove_dir_all(&g);
+    std::fs::create_dir_all(g.join("src")).expect("mkdir");
+    write(
+        &g.join("src/controller_f64.rs"),
+        &format!(
+            "//! Generated by `cargo run -p generator -- {source}` (generator 0.1.0) from `{source}` (FNV-1a 64: 0x0). Do not edit by hand.\n"
+        ),
+    );
+    write(&g.join("sentinel.txt"), "the shipped controller\n");
+    g
+}
+
+#[test]
+fn another_grid_never_replaces_generated_without_crate_or_force() {
+    let cwd = scratch("no-overwrite");
+    let grid = quick_grid(&cwd);
+    std::fs::rename(&grid, cwd.join("other.json")).expect("rename");
+    let g = fake_generated(&cwd, "grid.json");
+    let before = tree(&g);
+    // Another grid (and the same file name elsewhere) with the default output: refused
+    // before any work, generated/ untouched.
+    std::fs::create_dir_all(cwd.join("sub")).expect("mkdir");
+    std::fs::copy(cwd.join("other.json"), cwd.join("sub/grid.json")).expect("copy");
+    for args in [
+        &["other.json"][..],
+        &["sub/grid.json"],
+        &["other.json", "--check"],
+    ] {
+        let r = bin().current_dir(&cwd).args(args).output().expect("runs");
+        assert!(!r.status.success(), "{args:?} must be refused");
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            err.contains("not overwritten")
+                && err.contains("--crate DIR")
+                && err.contains("--force"),
+            "{args:?}: {err}"
+        );
+        assert!(
+            err.contains("`grid.json`"),
+            "names the recorded grid: {err}"
+        );
+        assert_eq!(tree(&g), before, "{args:?} touched generated/");
+    }
+    // No generated/ at all: refused as well (nothing is created).
+    let empty = scratch("no-overwrite-empty");
+    std::fs::copy(cwd.join("other.json"), empty.join("other.json")).expect("copy");
+    let r = bin()
+        .current_dir(&empty)
+        .arg("other.json")
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--crate DIR"));
+    assert!(!empty.join("generated").exists());
+    // --force replaces it (whole folder: the sentinel goes), leaving no temporary folder.
+    let r = bin()
+        .current_dir(&cwd)
+        .args(["other.json", "--force"])
+        .output()
+        .expect("runs");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(!g.join("sentinel.txt").exists());
+    let lib = std::fs::read_to_string(g.join("src/lib.rs")).expect("lib.rs written");
+    assert!(lib.contains("from `other.json`"), "{lib}");
+    assert!(leftovers(&cwd, "generated").is_empty());
+    // Now generated/ records other.json: the default output is allowed, --check passes ...
+    let r = bin()
+        .current_dir(&cwd)
+        .args(["other.json", "--check"])
+        .output()
+        .expect("runs");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stdout).contains("up to date"));
+    // ... and a stray file makes it fail, naming the file, without writing.
+    write(&g.join("src/extra.rs"), "// stray\n");
+    let r = bin()
+        .current_dir(&cwd)
+        .args(["other.json", "--check"])
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("src/extra.rs") && err.contains("stray"),
+        "{err}"
+    );
+    assert!(g.join("src/extra.rs").exists());
+}
+
+#[test]
+fn a_failing_crate_run_leaves_the_folder_untouched() {
+    let dir = scratch("crate-fail");
+    // An existing emitted crate, and a grid that fails validation.
+    let target = fake_generated(&dir, "grid.json");
+    let before = tree(&target);
+    let mut v = shipped();
+    v["lines"][2]["x_pu"] = serde_json::json!(-0.11);
+    let bad = dir.join("bad.json");
+    write(&bad, &v.to_string());
+    let r = bin()
+        .arg(&bad)
+        .arg("--crate")
+        .arg(&target)
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("x_pu"));
+    assert_eq!(tree(&target), before);
+    assert!(leftovers(&dir, "generated").is_empty());
+    // A folder that is not an emitted crate is never replaced, even by a good grid.
+    let user = dir.join("firmware");
+    std::fs::create_dir_all(&user).expect("mkdir");
+    write(&user.join("main.rs"), "fn main() {}\n");
+    let before = tree(&user);
+    let grid = quick_grid(&dir);
+    let r = bin()
+        .arg(&grid)
+        .arg("--crate")
+        .arg(&user)
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("not replaced") && err.contains("firmware"),
+        "{err}"
+    );
+    assert_eq!(tree(&user), before);
+    // Nor a file.
+    let file = dir.join("a-file");
+    write(&file, "precious\n");
+    let r = bin()
+        .arg(&bad)
+        .arg("--crate")
+        .arg(&file)
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    assert_eq!(std::fs::read_to_string(&file).expect("kept"), "precious\n");
+    assert!(leftovers(&dir, "firmware").is_empty() && leftovers(&dir, "a-file").is_empty());
 }
