@@ -1,9 +1,11 @@
-//! The checked-in controllers are exactly what the generator produces from the shipped
-//! `grid.json` (the rust-analyzer "generated code is fresh" pattern), and generation is
-//! deterministic: the same bytes on every run and whatever the order of the JSON keys.
+//! The checked-in crate `generated/` is exactly what the generator produces from the
+//! shipped `grid.json` (the rust-analyzer "generated code is fresh" pattern): every file
+//! (Cargo.toml, lib.rs, the copies of mpc-core's sources, both controllers) and no other.
+//! Generation is deterministic: the same bytes on every run and whatever the order of the
+//! JSON keys.
 //!
 //! On a mismatch the test fails and names the regenerating command. With the environment
-//! variable `UPDATE_GENERATED` set (and `CI` not set) it also rewrites the stale file, so
+//! variable `UPDATE_GENERATED` set (and `CI` not set) it also rewrites the emitted files, so
 //! that a second run passes.
 
 #![cfg(test)]
@@ -12,7 +14,8 @@ mod common_gen;
 
 use std::path::PathBuf;
 
-use common_gen::{SHIPPED, options, shipped_generated};
+use common_gen::{SHIPPED, options, shipped_design, shipped_generated};
+use generator::crate_out::{self, CrateFile, CrateOptions, Difference};
 use generator::emit::fnv1a64;
 use generator::grid::Scalar;
 use generator::pipeline;
@@ -21,58 +24,114 @@ use serde_json::Value;
 /// The command the failure message names (and the preamble of the file must name).
 const REGENERATE: &str = "cargo run -p generator -- grid.json";
 
-fn normalise(s: &str) -> String {
-    s.replace("\r\n", "\n")
-}
-
-fn checked_in_path(scalar: Scalar) -> PathBuf {
-    let name = match scalar {
-        Scalar::F64 => "controller_f64.rs",
-        Scalar::F32 => "controller_f32.rs",
-    };
+fn generated_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("..")
         .join("generated")
-        .join("src")
-        .join(name)
 }
 
-fn check_fresh(scalar: Scalar) {
-    // `shipped_generated` is `pipeline::emit(&pipeline::design(grid), ..)`, which is what
-    // `pipeline::generate` does (the determinism test checks that they agree byte for byte).
-    let fresh = shipped_generated(scalar);
-    let path = checked_in_path(scalar);
-    let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
-    let (want, have) = (normalise(&fresh.text), normalise(&on_disk));
-    if want == have {
+/// What the generator emits for the shipped grid as the crate `generated/`.
+fn shipped_crate() -> Vec<CrateFile> {
+    let opts = CrateOptions {
+        name: "generated".into(),
+        source_name: "grid.json".into(),
+        command: REGENERATE.into(),
+    };
+    crate_out::crate_files(shipped_design(), SHIPPED, &opts).expect("the shipped crate emits")
+}
+
+#[test]
+fn every_file_of_generated_is_fresh_and_none_is_stray() {
+    let files = shipped_crate();
+    // The crate's modules are the pipeline's (what the determinism test below checks).
+    for scalar in [Scalar::F64, Scalar::F32] {
+        let module = files
+            .iter()
+            .find(|f| f.path == crate_out::controller_file(scalar))
+            .expect("the crate has the module");
+        assert!(module.text == shipped_generated(scalar).text, "{scalar:?}");
+    }
+    let dir = generated_dir();
+    let diffs = crate_out::compare_crate(&dir, &files).expect("generated/ is readable");
+    if diffs.is_empty() {
         return;
     }
-    let first_diff = want
-        .lines()
-        .zip(have.lines())
-        .position(|(a, b)| a != b)
-        .unwrap_or_else(|| want.lines().count().min(have.lines().count()));
     let mut note = String::new();
     if std::env::var_os("UPDATE_GENERATED").is_some() && std::env::var_os("CI").is_none() {
-        std::fs::write(&path, &fresh.text).expect("rewrite the generated file");
-        note = format!(" (UPDATE_GENERATED is set: {} rewritten)", path.display());
+        for f in &files {
+            std::fs::write(dir.join(&f.path), &f.text).expect("rewrite the generated file");
+        }
+        note = " (UPDATE_GENERATED is set: the emitted files were rewritten; stray files are left for you to delete)".into();
     }
+    let list: Vec<String> = diffs.iter().map(|d| format!("generated/{d}")).collect();
     panic!(
-        "{} is stale: it differs from the generator's output from line {}{note}. \
-         Regenerate with `{REGENERATE}` (or rerun this test with UPDATE_GENERATED=1).",
-        path.display(),
-        first_diff + 1
+        "generated/ is not the generator's output: {}{note}. Regenerate with `{REGENERATE}` \
+         (or rerun this test with UPDATE_GENERATED=1).",
+        list.join("; ")
     );
 }
 
 #[test]
-fn controller_f64_is_fresh() {
-    check_fresh(Scalar::F64);
+fn the_freshness_check_catches_stale_missing_and_stray_files() {
+    let files = shipped_crate();
+    let copy = std::env::temp_dir().join(format!("hvdc-mpc-fresh-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&copy);
+    for f in &files {
+        let path = copy.join(&f.path);
+        std::fs::create_dir_all(path.parent().expect("has a folder")).expect("mkdir");
+        std::fs::write(&path, &f.text).expect("write");
+    }
+    assert_eq!(
+        crate_out::compare_crate(&copy, &files).expect("reads"),
+        vec![]
+    );
+    // Build products of a standalone build are tolerated.
+    std::fs::create_dir_all(copy.join("target/debug")).expect("mkdir");
+    std::fs::write(copy.join("Cargo.lock"), "# lock\n").expect("write");
+    assert_eq!(
+        crate_out::compare_crate(&copy, &files).expect("reads"),
+        vec![]
+    );
+    let qp = copy.join("src/qp.rs");
+    let text = std::fs::read_to_string(&qp).expect("read");
+    std::fs::write(&qp, text.replacen("\n", "\n// edited by hand\n", 1)).expect("write");
+    std::fs::remove_file(copy.join("src/controller_f32.rs")).expect("remove");
+    std::fs::write(copy.join("src/estimator.rs"), "// not emitted\n").expect("write");
+    let diffs = crate_out::compare_crate(&copy, &files).expect("reads");
+    assert_eq!(
+        diffs,
+        vec![
+            Difference::Stale {
+                path: "src/qp.rs".into(),
+                line: 2
+            },
+            Difference::Missing("src/controller_f32.rs".into()),
+            Difference::Stray("src/estimator.rs".into()),
+        ]
+    );
+    let _ = std::fs::remove_dir_all(&copy);
 }
 
 #[test]
-fn controller_f32_is_fresh() {
-    check_fresh(Scalar::F32);
+fn the_copied_sources_are_mpc_core_with_one_preamble_line() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    for source in crate_out::CORE_SOURCES {
+        let original = std::fs::read_to_string(root.join(source.origin)).expect("mpc-core file");
+        let copy =
+            std::fs::read_to_string(generated_dir().join(format!("src/{}.rs", source.module)))
+                .expect("generated copy");
+        let (preamble, rest) = copy.split_once('\n').expect("a preamble line");
+        assert!(
+            preamble.starts_with("// Copied from ") && preamble.contains(source.origin),
+            "{preamble}"
+        );
+        assert!(
+            rest == original,
+            "generated/src/{}.rs is not a copy of {}",
+            source.module,
+            source.origin
+        );
+    }
 }
 
 /// Serialise a JSON value with every object's keys in the reverse of serde_json's
