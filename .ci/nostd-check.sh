@@ -10,7 +10,8 @@
 #       `generated`, forwarded by the probes) must make its check fail with the expected
 #       message, so the checks are known to bite;
 #   (d) thumbv7em-none-eabihf (Cortex-M4F), when `rustup target add` can get it: build
-#       `generated`, build tests/nostd/probe_lib as a staticlib and check with `nm -u` that
+#       `generated` (in the workspace, and a copy of it outside it: the emitted crate is
+#       self-contained, `cargo build --target thumbv7em-none-eabihf`), build tests/nostd/probe_lib as a staticlib and check with `nm -u` that
 #       the panic marker is not undefined, link one image per precision with rust-lld
 #       (no undefined symbols allowed) and report its size, plus the planted-panic control.
 #       If the target cannot be had, one line "SKIP: ..." and no failure.
@@ -147,6 +148,21 @@ else
         fail "cross-build: generated does not build for $THUMB (log $LOGS/thumb-generated.log)"
         show "$LOGS/thumb-generated.log"
     fi
+
+    # The crate is self-contained (no dependencies, no workspace inheritance): a copy
+    # outside this workspace builds on its own, as it would as a firmware project's path
+    # dependency (`generator GRID --crate DIR` writes the same layout for any grid).
+    standalone=$(mktemp -d)
+    cp -r generated "$standalone/generated"
+    if run "$LOGS/thumb-standalone.log" \
+        cargo build --offline --manifest-path "$standalone/generated/Cargo.toml" \
+        --target "$THUMB" --target-dir "$ROOT/$THUMB_DIR"; then
+        pass "standalone crate: a copy of generated/ outside the workspace builds for $THUMB"
+    else
+        fail "standalone crate: a copy of generated/ does not build on its own (log $LOGS/thumb-standalone.log)"
+        show "$LOGS/thumb-standalone.log"
+    fi
+    rm -rf "$standalone"
 
     probe_lib() {
         cargo build --release --manifest-path "$PROBES" -p probe_lib --target "$THUMB" \
