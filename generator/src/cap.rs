@@ -1,8 +1,8 @@
 //! Stage 8: the iteration cap, from the worst case observed with the embedded solver itself.
 //!
 //! In: the [`CondensedQp`] and the sampled operating region. Out: [`IterationCap`]. The
-//! very solver the controller runs (`generated/src/qp.rs`, compiled into the generator
-//! with `#[path]`) is run on the host, on the QP padded to a fixed size class (extra
+//! very solver the controller runs (`mpc-core/src/qp.rs`, a dependency of the generator,
+//! copied verbatim into every emitted crate) is run on the host, on the QP padded to a fixed size class (extra
 //! variables unbounded with zero cost, extra rows disabled: the active-set path is the
 //! same), over (a) cold starts at every sampled state, (b) warm starts from one sampled
 //! state to the next (a harsh warm start), and (c) closed-loop sequences of the linear

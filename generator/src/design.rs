@@ -224,7 +224,7 @@ pub const OFFLINE_TOL: f64 = 1e-10;
 
 /// The largest cond(H) of the condensed Hessian that the generator accepts.
 ///
-/// The embedded solver (`generated/src/qp.rs`) works in the space u = Rz, H = RᵀR, so
+/// The embedded solver (`mpc-core/src/qp.rs`) works in the space u = Rz, H = RᵀR, so
 /// rounding in its constraint values grows with cond(H). On the Maros–Meszaros problems
 /// with n ≤ 100 regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`),
 /// every problem the suite solves is `Solved` (verified feasible, objective correct) up to

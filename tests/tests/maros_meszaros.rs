@@ -1,6 +1,6 @@
-//! The embedded QP solver (`generated/src/qp.rs`) on the Maros–Meszaros convex QPs with
-//! n ≤ 100 (30 problems, `tests/data/maros_meszaros/`, published optima of Maros &
-//! Meszaros 1999; see that folder's README).
+//! The embedded QP solver (`mpc-core/src/qp.rs`, as copied into `generated/`) on the
+//! Maros–Meszaros convex QPs with n ≤ 100 (30 problems, `tests/data/maros_meszaros/`,
+//! published optima of Maros & Meszaros 1999; see that folder's README).
 //!
 //! Conversion to the solver's form: the last n rows of A are the simple bounds (lb, ub);
 //! a general row with l = u is a native equality row of the solver (first `n_eq` rows of
