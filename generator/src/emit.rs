@@ -330,6 +330,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #![doc = #pre3]
         #![doc = #pre4]
 
+        use crate::fast::FastLaw;
         use crate::mpc::{self, ControllerData, Output};
         use crate::qp::{QpData, Settings};
 
@@ -385,6 +386,15 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
                 r_inv: &HESSIAN_CHOL_INV,
                 m: &CONSTRAINT_MATRIX_SCALED,
                 n_eq: N_EQ,
+            },
+            fast: FastLaw {
+                gain: &FAST_GAIN,
+                offset: &FAST_OFFSET,
+                row_margin_gain: &FAST_ROW_MARGIN_GAIN,
+                row_margin_offset: &FAST_ROW_MARGIN_OFFSET,
+                pinned_first: FAST_PINNED_FIRST,
+                dual_gain: &FAST_DUAL_GAIN,
+                dual_offset: &FAST_DUAL_OFFSET,
             },
             settings: SETTINGS,
         };

@@ -16,6 +16,7 @@ pub mod discretise;
 pub mod emit;
 pub mod error;
 pub mod export;
+pub mod fast_law;
 pub mod grid;
 pub mod linalg;
 pub mod linearise;

@@ -94,7 +94,7 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 20] = [
+pub const USED_ONLINE: [&str; 26] = [
     "X_SS",
     "U_SS",
     "U_MIN",
@@ -115,6 +115,12 @@ pub const USED_ONLINE: [&str; 20] = [
     "Z_UPPER",
     "HESSIAN_CHOL_INV",
     "CONSTRAINT_MATRIX_SCALED",
+    "FAST_GAIN",
+    "FAST_OFFSET",
+    "FAST_ROW_MARGIN_GAIN",
+    "FAST_ROW_MARGIN_OFFSET",
+    "FAST_DUAL_GAIN",
+    "FAST_DUAL_OFFSET",
 ];
 
 /// The solver tolerances (primal, dual, zero pivot) emitted for a scalar type: those of
@@ -189,7 +195,9 @@ pub fn emit(
     grid_text: &str,
     options: &Options,
 ) -> Result<Generated, GenError> {
-    let emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    let law = crate::fast_law::fast_law(&designed.design.qp)?;
+    let mut emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    crate::fast_law::add_items(&mut emitted, &law);
     let text = emit::emit(&emitted)?;
     Ok(Generated { text, emitted })
 }

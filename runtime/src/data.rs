@@ -3,6 +3,7 @@
 //! design), for designs other than the shipped one (another δ_max, horizon or d_max). Used by
 //! the runtime's controllers and by the benchmarks.
 
+use generated::fast::FastLaw;
 use generated::mpc::ControllerData;
 use generated::qp::{QpData, Real, Settings};
 use generator::grid::Scalar;
@@ -138,6 +139,17 @@ pub fn build_sized<
     let limit = generator::pipeline::box_limit_pu(d);
     let tol = generator::pipeline::solver_tolerances(scalar);
     let t = T::from_f64;
+    let law = generator::fast_law::fast_law(qp).map_err(|e| e.to_string())?;
+    let dual_gain: Vec<[T; NX]> = (0..law.dual_gain.nrows())
+        .map(|i| {
+            let mut row = [T::ZERO; NX];
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = t(law.dual_gain[(i, j)]);
+            }
+            row
+        })
+        .collect();
+    let dual_offset: Vec<T> = law.dual_offset.iter().map(|v| t(*v)).collect();
     let data = SizedData::<T, NX, NU, NZ, NC, NP, NS> {
         dt_s: t(disc.dt_s),
         horizon: qp.horizon,
@@ -169,6 +181,15 @@ pub fn build_sized<
             m: matrix::<T, NC, NZ>(&qp.m, "M")?,
             n_eq: qp.n_eq,
         },
+        fast: FastLaw {
+            gain: matrix::<T, NZ, NX>(&law.gain, "K")?,
+            offset: leak(vector::<T, NZ>(&law.offset, "k")?),
+            row_margin_gain: matrix::<T, NC, NX>(&law.row_margin_gain, "Sigma")?,
+            row_margin_offset: leak(vector::<T, NC>(&law.row_margin_offset, "sigma0")?),
+            pinned_first: law.pinned_first,
+            dual_gain: Box::leak(dual_gain.into_boxed_slice()),
+            dual_offset: Box::leak(dual_offset.into_boxed_slice()),
+        },
         settings: Settings {
             primal_tol: t(tol.0),
             dual_tol: t(tol.1),
@@ -190,6 +211,8 @@ pub const fn constant_bytes(scalar_bytes: usize, nz: usize, nc: usize, np: usize
         + nz * NX + nz // F, f0
         + nc + nc * NX // w0, S
         + 2 * nz // Z_LOWER, Z_UPPER
-        + nz * nz + nc * nz; // R^-1, M
+        + nz * nz + nc * nz // R^-1, M
+        + nz * NX + nz + nc * NX + nc // FAST_GAIN, FAST_OFFSET, FAST_ROW_MARGIN_*
+        + NX + 1; // FAST_DUAL_GAIN, FAST_DUAL_OFFSET (one slack)
     entries * scalar_bytes
 }

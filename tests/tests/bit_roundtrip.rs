@@ -46,7 +46,8 @@ macro_rules! compiled {
             Q_WEIGHT, R_WEIGHT, TERMINAL_WEIGHT, LQR_GAIN, DELAY_A_POW, DELAY_A_POW_B,
             DELAY_FRAC_A, DELAY_FRAC_B, HESSIAN, LINEAR_TERM_FROM_STATE, LINEAR_TERM_CONSTANT,
             CONSTRAINT_MATRIX, CONSTRAINT_BOUND, CONSTRAINT_FROM_STATE, Z_LOWER, Z_UPPER,
-            HESSIAN_CHOL_INV, CONSTRAINT_MATRIX_SCALED, GAIN_UNCONSTRAINED)
+            HESSIAN_CHOL_INV, CONSTRAINT_MATRIX_SCALED, GAIN_UNCONSTRAINED, FAST_GAIN, FAST_OFFSET,
+            FAST_ROW_MARGIN_GAIN, FAST_ROW_MARGIN_OFFSET, FAST_DUAL_GAIN, FAST_DUAL_OFFSET)
     }};
     (@ $m:ident; $($name:ident),* $(,)?) => {
         vec![$((stringify!($name), bits(&$m::$name))),*]
@@ -90,7 +91,14 @@ fn design_values() -> Vec<(&'static str, Vec<f64>)> {
         let j = a_pow_b.len();
         a_pow_b.push(&disc.a_pow[j] * &disc.b);
     }
+    let law = generator::fast_law::fast_law(qp).expect("fast law");
     vec![
+        ("FAST_GAIN", row_major(&law.gain)),
+        ("FAST_OFFSET", vector(&law.offset)),
+        ("FAST_ROW_MARGIN_GAIN", row_major(&law.row_margin_gain)),
+        ("FAST_ROW_MARGIN_OFFSET", vector(&law.row_margin_offset)),
+        ("FAST_DUAL_GAIN", row_major(&law.dual_gain)),
+        ("FAST_DUAL_OFFSET", vector(&law.dual_offset)),
         ("X_SS", vector(&d.op.x_ss)),
         ("U_SS", vector(&d.op.u_ss)),
         ("DU_LOWER", vector(&d.problem.u_lower)),
@@ -276,6 +284,19 @@ fn scalars_dimensions_counts_and_wiring() {
                 assert!(std::ptr::eq(data.a_pow_b, &m::DELAY_A_POW_B));
                 assert!(std::ptr::eq(data.frac_a, &m::DELAY_FRAC_A));
                 assert!(std::ptr::eq(data.frac_b, &m::DELAY_FRAC_B));
+                assert!(std::ptr::eq(data.fast.gain, &m::FAST_GAIN));
+                assert!(std::ptr::eq(data.fast.offset, &m::FAST_OFFSET));
+                assert!(std::ptr::eq(
+                    data.fast.row_margin_gain,
+                    &m::FAST_ROW_MARGIN_GAIN
+                ));
+                assert!(std::ptr::eq(
+                    data.fast.row_margin_offset,
+                    &m::FAST_ROW_MARGIN_OFFSET
+                ));
+                assert_eq!(data.fast.pinned_first, m::FAST_PINNED_FIRST);
+                assert_eq!(data.fast.dual_gain.as_ptr(), m::FAST_DUAL_GAIN.as_ptr());
+                assert_eq!(data.fast.dual_offset.as_ptr(), m::FAST_DUAL_OFFSET.as_ptr());
                 assert_eq!(data.qp.n_eq, m::N_EQ);
                 assert_eq!(data.horizon, m::N_HORIZON);
                 let _: $t = m::DT_S;
