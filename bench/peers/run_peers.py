@@ -12,9 +12,16 @@ solvers every repetition:
 * the generated solver: `target/release/bench --batch BATCH.json --grid GRID --reps 1`
   (Rust, `generated::qp::solve` in f64; it redesigns from GRID and checks that its H and G
   are the batch's bit for bit; its times are taken inside Rust around each solve);
-* DAQP (`daqp.solve`): its own internal `solve_time` (excludes the Python call overhead)
-  and the wall time around the call; simple bounds passed natively; no warm start (the
-  Python `solve` builds a fresh workspace every call);
+  Its `step` column times `generated::mpc::solve_qp` from each instance's parameter `x0`,
+  as the controller's step does it: the fast path (z = K p + k and every margin affine
+  in p), else f = F p + f0, w = w0 + S p and the solver warm along the batch; the
+  cold/warm columns are `qp::solve` given f and w;
+* DAQP cold (`daqp.solve`): its own internal `solve_time` (excludes the Python call
+  overhead) and the wall time around the call; simple bounds passed natively; a fresh
+  workspace every call;
+* DAQP warm (`daqp.Model`: `setup` once, then per instance `update(f=..., bupper=...)`
+  outside the timer and `solve()`, its `solve_time`): the workspace and the working set
+  are kept between the solves, in batch order;
 * quadprog (`quadprog.solve_qp`): wall time around the call (includes the Python/Cython
   overhead), bounds as general rows (quadprog has no bound interface), no warm start.
 
@@ -127,12 +134,15 @@ def main():
         inf = float("inf")
         res = {
             "gen_cold": [inf] * K, "gen_warm": [inf] * K,
+            "gen_step": [inf] * K, "daqp_warm": [inf] * K,
             "daqp_internal": [inf] * K, "daqp_wall": [inf] * K, "quadprog_wall": [inf] * K,
         }
-        iters = {"gen_cold": [0] * K, "gen_warm": [0] * K, "daqp_internal": [0] * K, "quadprog_wall": [0] * K}
-        err = {"gen": float("nan"), "daqp": 0.0, "quadprog": 0.0}
-        fails = {"daqp": 0, "quadprog": 0}
-        solvers = ["generated", "daqp", "quadprog"]
+        iters = {"gen_cold": [0] * K, "gen_warm": [0] * K, "gen_step": [0] * K, "daqp_warm": [0] * K,
+                 "daqp_internal": [0] * K, "quadprog_wall": [0] * K}
+        err = {"gen": float("nan"), "gen_step": float("nan"), "daqp": 0.0, "daqp_warm": 0.0, "quadprog": 0.0}
+        fails = {"daqp": 0, "daqp_warm": 0, "quadprog": 0, "gen_step": 0}
+        fast_hits = 0
+        solvers = ["generated", "daqp_warm", "daqp", "quadprog"]
         for rep in range(args.reps):
             for k in range(len(solvers)):
                 s = solvers[(k + rep) % len(solvers)]
@@ -141,9 +151,26 @@ def main():
                     for j in range(K):
                         res["gen_cold"][j] = min(res["gen_cold"][j], g["cold_ns"][j] / 1e3)
                         res["gen_warm"][j] = min(res["gen_warm"][j], g["warm_ns"][j] / 1e3)
+                        res["gen_step"][j] = min(res["gen_step"][j], g["step_ns"][j] / 1e3)
                     iters["gen_cold"] = g["cold_iterations"]
                     iters["gen_warm"] = g["warm_iterations"]
+                    iters["gen_step"] = g["step_iterations"]
                     err["gen"] = g["max_abs_z_minus_z_ref"]
+                    err["gen_step"] = g["step_max_abs_z_minus_z_ref"]
+                    fails["gen_step"] = g["step_not_solved_first_rep"]
+                    fast_hits = g["step_zero_iterations_first_rep"]
+                elif s == "daqp_warm":
+                    model = daqp.Model()
+                    bl = np.concatenate([lb, np.full(nc, -1e30)])
+                    model.setup(H, fs[0], A, np.concatenate([ub, ws[0][:nc]]), bl, sense)
+                    for j in range(K):
+                        model.update(f=fs[j], bupper=np.concatenate([ub, ws[j][:nc]]))
+                        x, fval, flag, info = model.solve()
+                        res["daqp_warm"][j] = min(res["daqp_warm"][j], info["solve_time"] * 1e6)
+                        iters["daqp_warm"][j] = info["iterations"]
+                        if flag != 1:
+                            fails["daqp_warm"] += 1
+                        err["daqp_warm"] = max(err["daqp_warm"], float(np.max(np.abs(np.asarray(x) - zref[j]))))
                 elif s == "daqp":
                     for j in range(K):
                         bu = np.concatenate([ub, ws[j][:nc]])
@@ -174,25 +201,27 @@ def main():
                         iters["quadprog_wall"][j] = int(sol[3][0])
                         err["quadprog"] = max(err["quadprog"], float(np.max(np.abs(sol[0] - zref[j]))))
         print(f"\n### N = {horizon}: n = {n}, m = {m} rows ({nc} general + {nb} simple-bound rows), {K} QPs, {args.reps} repetitions (solver order rotated)\n")
-        print("| instances | solver (timer) | median µs | p99 µs | max µs | × generated (median) | iterations median / max | max abs(z − z_ref) |")
-        print("|---|---|---|---|---|---|---|---|")
-        for kind, gen_key in [("sampled", "gen_cold"), ("closed_loop", "gen_cold"), ("closed_loop", "gen_warm")]:
+        print("| instances | solver (timer) | median µs | p99 µs | max µs | median / DAQP warm median | max / DAQP warm max | iterations median / max | max abs(z − z_ref) |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        rows = [
+            ("generated step: fast path, else warm solver, from x0 (Rust clock)", "gen_step", err["gen_step"]),
+            ("generated qp::solve f64, warm, f and w given (Rust clock)", "gen_warm", err["gen"]),
+            ("generated qp::solve f64, cold (Rust clock)", "gen_cold", err["gen"]),
+            ("DAQP warm (daqp.Model, its solve_time)", "daqp_warm", err["daqp_warm"]),
+            ("DAQP cold (daqp.solve, its solve_time)", "daqp_internal", err["daqp"]),
+            ("DAQP cold (wall around daqp.solve)", "daqp_wall", err["daqp"]),
+            ("quadprog cold (wall around solve_qp)", "quadprog_wall", err["quadprog"]),
+        ]
+        for kind in ["closed_loop", "sampled"]:
             idx = [j for j in range(K) if kinds[j] == kind]
-            base = quantiles([res[gen_key][j] for j in idx])[0]
-            label = f"{kind} ({'cold' if gen_key == 'gen_cold' else 'warm, in sequence'} for generated)"
-            rows = [
-                (f"generated qp::solve f64 ({'cold' if gen_key == 'gen_cold' else 'warm'}; Rust clock)", gen_key, iters[gen_key], err["gen"]),
-                ("DAQP (its solve_time, cold)", "daqp_internal", iters["daqp_internal"], err["daqp"]),
-                ("DAQP (wall around daqp.solve, cold)", "daqp_wall", iters["daqp_internal"], err["daqp"]),
-                ("quadprog (wall around solve_qp, cold)", "quadprog_wall", iters["quadprog_wall"], err["quadprog"]),
-            ]
-            if gen_key == "gen_warm":
-                rows = rows[:1]
-            for name, key, it, e in rows:
+            base = quantiles([res["daqp_warm"][j] for j in idx])
+            for name, key, e in rows:
                 q = quantiles([res[key][j] for j in idx])
+                it = iters.get(key, iters["daqp_internal"])
                 its = sorted(it[j] for j in idx)
-                print(f"| {label} | {name} | {q[0]:.2f} | {q[1]:.2f} | {q[2]:.2f} | {q[0] / base:.2f} | {its[len(its) // 2]} / {its[-1]} | {e:.1e} |")
-        print(f"\nfailures (not optimal): daqp {fails['daqp']}, quadprog {fails['quadprog']} (over all repetitions)")
+                print(f"| {kind} ({len(idx)}) | {name} | {q[0]:.2f} | {q[1]:.2f} | {q[2]:.2f} | {q[0] / base[0]:.2f} | {q[2] / base[2]:.2f} | {its[len(its) // 2]} / {its[-1]} | {e:.1e} |")
+        print(f"\ngenerated step: {fast_hits} of {K} instances solved with no iteration (fast path or the kept working set), {fails['gen_step']} not solved (first repetition)")
+        print(f"failures (not optimal): daqp cold {fails['daqp']}, daqp warm {fails['daqp_warm']}, quadprog {fails['quadprog']} (over all repetitions)")
 
 
 if __name__ == "__main__":

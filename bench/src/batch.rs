@@ -5,10 +5,15 @@
 //! checked to be the batch's QP: H and the first NC rows of G equal bit for bit, and the
 //! remaining rows are the design's finite simple bounds. Every instance's f and the first
 //! NC entries of w are taken from the batch itself. Prints one JSON object.
+//!
+//! A third pass, `step`, times the QP part of `mpc::step` from each instance's parameter
+//! `x0` ([`generated::mpc::solve_qp`]: the fast path, else f = F p + f₀, w = w₀ + S p
+//! and the solver), warm along the batch in its order, and checks z against `z_ref`.
 
 use std::hint::black_box;
 use std::time::Instant;
 
+use generated::mpc;
 use generated::qp::{self, QpData, Settings, Workspace};
 use generator::grid::Scalar;
 use generator::mpc::NO_BOUND;
@@ -50,6 +55,13 @@ fn leak_matrix<const R: usize, const C: usize>(
         Err(_) => Box::leak(Box::new([[0.0; C]; R])),
     }
 }
+
+/// States, inputs, delay-table entries and sub-sample steps of the exported designs (the
+/// shipped grid with d_max = 5, c = 0).
+const NX: usize = 8;
+const NU: usize = 4;
+const NP: usize = 6;
+const NS: usize = 4;
 
 fn solve_batch<const NZ: usize, const NC: usize>(
     designed: &Designed,
@@ -124,7 +136,49 @@ fn solve_batch<const NZ: usize, const NC: usize>(
         ws_.push(wa);
         zrefs.push(floats(&i["z_ref"], "z_ref").unwrap_or_default());
     }
+    let mut x0s: Vec<[f64; NX]> = Vec::with_capacity(inst.len());
+    for (k, i) in inst.iter().enumerate() {
+        let x = floats(&i["x0"], "x0")?;
+        if x.len() != NX {
+            return Err(format!(
+                "instance {k}: x0 has {} entries, expected {NX}",
+                x.len()
+            ));
+        }
+        let mut xa = [0.0; NX];
+        xa.copy_from_slice(&x);
+        x0s.push(xa);
+    }
+    let ctrl_data =
+        runtime::data::build_sized::<f64, NX, NU, NZ, NC, NP, NS>(designed, Scalar::F64)?;
     let mut ws: Box<Workspace<f64, NZ, NC>> = Box::default();
+    let mut step_ns = vec![0u64; inst.len()];
+    let mut step_it = vec![0u32; inst.len()];
+    let mut step_fast = 0usize;
+    let mut step_unsolved = 0usize;
+    let mut step_err: f64 = 0.0;
+    for rep in 0..reps {
+        ws.reset();
+        for k in 0..inst.len() {
+            let t0 = Instant::now();
+            let info = mpc::solve_qp(ctrl_data, &mut ws, black_box(&x0s[k]));
+            let dt = t0.elapsed().as_nanos() as u64;
+            let info = black_box(info);
+            if rep == 0 || dt < step_ns[k] {
+                step_ns[k] = dt;
+            }
+            step_it[k] = info.iterations;
+            if rep == 0 {
+                step_unsolved += usize::from(info.status != qp::Status::Solved);
+                step_fast += usize::from(info.status == qp::Status::Solved && info.iterations == 0);
+            }
+            if let Some(zr) = zrefs.get(k) {
+                for (a, b) in ws.z().iter().zip(zr.iter()) {
+                    step_err = step_err.max((a - b).abs());
+                }
+            }
+        }
+    }
     let mut cold_ns = vec![0u64; inst.len()];
     let mut warm_ns = vec![0u64; inst.len()];
     let mut cold_it = vec![0u32; inst.len()];
@@ -185,6 +239,12 @@ fn solve_batch<const NZ: usize, const NC: usize>(
         "warm_iterations": warm_it,
         "not_solved_first_rep": unsolved,
         "max_abs_z_minus_z_ref": z_err,
+        "step_solver": "generated::mpc::solve_qp (f64): fast path, else the warm solver, from x0",
+        "step_ns": step_ns,
+        "step_iterations": step_it,
+        "step_zero_iterations_first_rep": step_fast,
+        "step_not_solved_first_rep": step_unsolved,
+        "step_max_abs_z_minus_z_ref": step_err,
     }))
 }
 

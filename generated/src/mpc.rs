@@ -301,8 +301,9 @@ fn all_finite<T: Real>(x: &[T]) -> bool {
 }
 
 /// Step 4: the QP at parameter `p`, by the fast path if W₀ is optimal there, otherwise by
-/// the warm-started solver. The solution is `ws.z()`.
-fn solve_qp<
+/// the warm-started solver. The solution is `ws.z()`; `objective` is not computed (0) on
+/// the fast path. Public so the benchmarks time exactly what [`step`] runs.
+pub fn solve_qp<
     T: Real,
     const NX: usize,
     const NU: usize,
