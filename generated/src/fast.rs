@@ -54,13 +54,8 @@ pub fn solve_on_base<T: Real, const NX: usize, const NZ: usize, const NC: usize>
     }
     let tol = settings.primal_tol;
     let neg_tol = T::ZERO - tol;
-    // Rows first: in closed loop a row is what usually becomes active.
-    for (row, off) in law.row_margin_gain.iter().zip(law.row_margin_offset.iter()) {
-        let margin = affine(row, p, *off);
-        if !at_least(margin, neg_tol) {
-            return None;
-        }
-    }
+    // z and its box first: a saturated input (the common failure in closed loop) is
+    // then found after NX multiply-adds; the rows next.
     let mut z = [T::ZERO; NZ];
     for (i, ((zi, row), off)) in z
         .iter_mut()
@@ -78,6 +73,12 @@ pub fn solve_on_base<T: Real, const NX: usize, const NZ: usize, const NC: usize>
             return None;
         }
         *zi = v;
+    }
+    for (row, off) in law.row_margin_gain.iter().zip(law.row_margin_offset.iter()) {
+        let margin = affine(row, p, *off);
+        if !at_least(margin, neg_tol) {
+            return None;
+        }
     }
     let n_pinned = NZ - law.pinned_first;
     if law.dual_gain.len() != n_pinned || law.dual_offset.len() != n_pinned {

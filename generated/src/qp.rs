@@ -445,9 +445,11 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     v: [T; N],
     u: [T; N],
     z: [T; N],
-    /// Factor updates (additions and removals) since W was last factorised from scratch;
-    /// the factor is kept across solves (it depends only on W) and rebuilt when this
-    /// exceeds N, to bound the drift of the recursive updates.
+    /// Factor updates (additions and removals) since W was last factorised from scratch.
+    /// The factor is kept across solves (it depends only on W) while this is 0: a
+    /// recursively updated factor is rebuilt once at the next warm start, since its
+    /// drift (in f32) lifts W's residual above the rounding bound of `refine`, which
+    /// would cost a refinement and the full check behind `Solved` at every solve.
     updates: usize,
 }
 
@@ -1389,8 +1391,8 @@ fn checked_objective<T: Real, const N: usize, const M: usize>(
 ///
 /// With `warm` and not `refactor`, a kept factor of the previous W is reused as it is
 /// (it depends only on W, since H and the rows are constant): only d_W is recomputed
-/// (|W| dot products), unless W's equalities changed or more than N updates have
-/// accumulated since it was last built from scratch.
+/// (|W| dot products), unless W's equalities changed or the factor was updated
+/// recursively since it was last built from scratch (then it is rebuilt once).
 fn run<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
@@ -1398,7 +1400,7 @@ fn run<T: Real, const N: usize, const M: usize>(
     refactor: bool,
     max_iter: u32,
 ) -> (Status, u32, bool) {
-    if warm && !refactor && ws.updates <= N && ws.factor_reusable(p) {
+    if warm && !refactor && ws.updates == 0 && ws.factor_reusable(p) {
         if !ws.refresh_rhs(p) {
             return (Status::NumericalError, 0, true);
         }
