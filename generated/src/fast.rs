@@ -112,8 +112,9 @@ fn at_least<T: Real>(x: T, lo: T) -> bool {
 #[inline]
 fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
     let mut acc = off;
-    for (a, b) in row.iter().zip(p.iter()) {
-        acc += *a * *b;
+    #[allow(clippy::needless_range_loop)]
+    for j in 0..NX {
+        acc += row[j] * p[j];
     }
     acc
 }

@@ -279,11 +279,14 @@ impl<T: Real, const NX: usize, const NU: usize, const NZ: usize, const NC: usize
 }
 
 fn mat_vec<T: Real, const R: usize, const C: usize>(m: &[[T; C]; R], x: &[T; C]) -> [T; R] {
+    // Plain index loops (evidently in range): they compile to tighter code on thumbv7em
+    // than the zipped iterators.
     let mut out = [T::ZERO; R];
     for (o, row) in out.iter_mut().zip(m.iter()) {
         let mut acc = T::ZERO;
-        for (a, b) in row.iter().zip(x.iter()) {
-            acc += *a * *b;
+        #[allow(clippy::needless_range_loop)]
+        for j in 0..C {
+            acc += row[j] * x[j];
         }
         *o = acc;
     }

@@ -662,8 +662,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 break;
             }
             let mut yk = self.t1[k];
-            for (lkj, yj) in self.l[k].iter().zip(self.t1.iter()).take(k) {
-                yk -= *lkj * *yj;
+            let lk = &self.l[k];
+            for j in 0..k {
+                yk -= lk[j] * self.t1[j];
             }
             self.t1[k] = yk;
             let lk = yk / self.d[k];
@@ -873,8 +874,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 break;
             }
             let mut s = x[k];
-            for (lkj, xj) in self.l[k].iter().zip(x.iter()).take(k) {
-                s -= *lkj * *xj;
+            let lk = &self.l[k];
+            for j in 0..k {
+                s -= lk[j] * x[j];
             }
             x[k] = s;
         }
@@ -911,9 +913,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 return false;
             };
             let c = sign::<T>(self.upper[k]) * self.lam_star[k];
-            let start = row_start::<N>(self.act[k]);
-            for (ui, ai) in self.u.iter_mut().zip(a.iter()).skip(start) {
-                *ui -= c * *ai;
+            for j in row_start::<N>(self.act[k])..N {
+                self.u[j] -= c * a[j];
             }
         }
         true
@@ -949,9 +950,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let mut lin = T::ZERO;
         for i in 0..N {
             let (mut zi, mut mi) = (T::ZERO, T::ZERO);
-            for (rij, yj) in p.data.r_inv[i].iter().zip(y.iter()).skip(i) {
-                zi += *rij * *yj;
-                mi += (*rij * *yj).abs();
+            let ri = &p.data.r_inv[i];
+            for j in i..N {
+                zi += ri[j] * y[j];
+                mi += (ri[j] * y[j]).abs();
             }
             self.z[i] = zi;
             mag[i] = mi;
@@ -1170,19 +1172,17 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
 
 #[inline]
 fn dot<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> T {
-    let mut s = T::ZERO;
-    for (x, y) in a.iter().zip(b.iter()) {
-        s += *x * *y;
-    }
-    s
+    dot_from(a, b, 0)
 }
 
 /// Σⱼ aⱼbⱼ over j ≥ `start` (the leading entries of a bound row of R⁻¹ are zero).
 #[inline]
 fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T {
+    // A plain index loop (j < N is evident, no bounds checks): `zip().skip()` compiles
+    // to a slower loop on thumbv7em.
     let mut s = T::ZERO;
-    for (x, y) in a.iter().zip(b.iter()).skip(start) {
-        s += *x * *y;
+    for j in start..N {
+        s += a[j] * b[j];
     }
     s
 }
@@ -1238,8 +1238,8 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     // v = R⁻ᵀ f (row i of R⁻¹ is zero before its diagonal).
     let mut v = [T::ZERO; N];
     for (i, (ri, fi)) in data.r_inv.iter().zip(f.iter()).enumerate() {
-        for (vj, rij) in v.iter_mut().zip(ri.iter()).skip(i) {
-            *vj += *rij * *fi;
+        for j in i..N {
+            v[j] += ri[j] * *fi;
         }
     }
     ws.v = v;
@@ -1779,9 +1779,9 @@ fn refine<T: Real, const N: usize, const M: usize>(
             return true;
         };
         let (mut au, mut mag) = (T::ZERO, T::ZERO);
-        for (aj, uj) in a.iter().zip(ws.u.iter()).skip(row_start::<N>(ws.act[k])) {
-            au += *aj * *uj;
-            mag += (*aj * *uj).abs();
+        for j in row_start::<N>(ws.act[k])..N {
+            au += a[j] * ws.u[j];
+            mag += (a[j] * ws.u[j]).abs();
         }
         r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
         at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
