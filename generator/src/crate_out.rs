@@ -43,6 +43,11 @@ pub const CORE_SOURCES: &[CoreSource] = &[
         origin: "mpc-core/src/mpc.rs",
         text: include_str!("../../mpc-core/src/mpc.rs"),
     },
+    CoreSource {
+        module: "fast",
+        origin: "mpc-core/src/fast.rs",
+        text: include_str!("../../mpc-core/src/fast.rs"),
+    },
 ];
 
 /// Top-level entries of a crate folder that [`compare_crate`] tolerates besides the emitted

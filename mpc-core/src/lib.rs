@@ -25,6 +25,7 @@ extern crate alloc;
 #[cfg(feature = "negative-control-std")]
 extern crate std;
 
+pub mod fast;
 pub mod mpc;
 pub mod qp;
 

@@ -28,13 +28,17 @@
 //!    estimate, for at most `max_lost_samples` samples in a row.
 //! 3. **Control delay c.** The QP parameter is `p = x̃(t_{k+c})`, predicted with the c
 //!    commands already sent; the command computed now takes effect at t_{k+c}.
-//! 4. **Solve** `min ½zᵀHz + (Fp + f₀)ᵀz s.t. z_lo ≤ z ≤ z_hi, G z ≤ w₀ + S p`, warm-started.
+//! 4. **Solve** `min ½zᵀHz + (Fp + f₀)ᵀz s.t. z_lo ≤ z ≤ z_hi, G z ≤ w₀ + S p`: first
+//!    the fast path ([`crate::fast`]: z = K p + k and every margin, affine in p; no
+//!    iteration when nothing is violated), otherwise the solver, warm-started from the
+//!    previous working set and its kept factor.
 //! 5. **Command.** Solved: ũ₀ clipped to the input box. Iteration cap reached: the solver's
 //!    last candidate, clipped to the box, if it is finite. Otherwise the previous plan,
 //!    shifted by one sample and clipped, for up to `max_lost_samples` samples; after that,
 //!    or with no state estimate at all, the steady-state input u_ss. The command is always
 //!    finite and inside the box.
 
+use crate::fast::{self, FastLaw};
 use crate::qp::{self, QpData, Real, Settings, Workspace};
 
 /// The constants of one generated controller (see the emitted module for their values).
@@ -105,6 +109,9 @@ pub struct ControllerData<
     pub z_upper: &'a [T; NZ],
     /// The solver's constant data (R⁻¹, M = G R⁻¹, n_eq).
     pub qp: QpData<'a, T, NZ, NC>,
+    /// The fast common path: the solution and margins on the base working set, affine
+    /// in p (see [`crate::fast`]).
+    pub fast: FastLaw<'a, T, NX, NZ, NC>,
     /// Solver settings (tolerances and the iteration cap).
     pub settings: Settings<T>,
 }
@@ -272,11 +279,14 @@ impl<T: Real, const NX: usize, const NU: usize, const NZ: usize, const NC: usize
 }
 
 fn mat_vec<T: Real, const R: usize, const C: usize>(m: &[[T; C]; R], x: &[T; C]) -> [T; R] {
+    // Plain index loops (evidently in range): they compile to tighter code on thumbv7em
+    // than the zipped iterators.
     let mut out = [T::ZERO; R];
     for (o, row) in out.iter_mut().zip(m.iter()) {
         let mut acc = T::ZERO;
-        for (a, b) in row.iter().zip(x.iter()) {
-            acc += *a * *b;
+        #[allow(clippy::needless_range_loop)]
+        for j in 0..C {
+            acc += row[j] * x[j];
         }
         *o = acc;
     }
@@ -291,6 +301,64 @@ fn add_assign<T: Real, const R: usize>(x: &mut [T; R], y: &[T; R]) {
 
 fn all_finite<T: Real>(x: &[T]) -> bool {
     x.iter().all(|v| v.is_finite())
+}
+
+/// Step 4: the QP at parameter `p`, by the fast path if W₀ is optimal there, otherwise by
+/// the warm-started solver. The solution is `ws.z()`; `objective` is not computed (0) on
+/// the fast path. Public so the benchmarks time exactly what [`step`] runs.
+pub fn solve_qp<
+    T: Real,
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+>(
+    data: &ControllerData<'_, T, NX, NU, NZ, NC, NP, NS>,
+    ws: &mut Workspace<T, NZ, NC>,
+    p: &[T; NX],
+) -> qp::SolveInfo<T> {
+    let mut lam = [T::ZERO; NZ];
+    if let Some(z) = fast::solve_on_base(
+        &data.fast,
+        p,
+        data.z_lower,
+        data.z_upper,
+        data.qp.n_eq,
+        &data.settings,
+        &mut lam,
+    ) {
+        let pinned = NZ.saturating_sub(data.fast.pinned_first);
+        let adopted = ws.adopt_lower_bound_solution(
+            &data.qp,
+            data.z_lower,
+            data.z_upper,
+            &z,
+            data.fast.pinned_first,
+            lam.get(..pinned).unwrap_or(&[]),
+        );
+        if adopted {
+            return qp::SolveInfo {
+                status: qp::Status::Solved,
+                iterations: 0,
+                objective: T::ZERO,
+            };
+        }
+    }
+    let mut f = mat_vec(data.f, p);
+    add_assign(&mut f, data.f0);
+    let mut w = mat_vec(data.s, p);
+    add_assign(&mut w, data.w0);
+    qp::solve(
+        &data.qp,
+        &f,
+        &w,
+        data.z_lower,
+        data.z_upper,
+        &data.settings,
+        ws,
+    )
 }
 
 /// Clip ũ into the box, replacing anything non-finite by 0 (u_ss).
@@ -535,20 +603,8 @@ pub fn step<
                 }
             }
         }
-        // 4. The QP data of this parameter.
-        let mut f = mat_vec(data.f, &p);
-        add_assign(&mut f, data.f0);
-        let mut w = mat_vec(data.s, &p);
-        add_assign(&mut w, data.w0);
-        let info = qp::solve(
-            &data.qp,
-            &f,
-            &w,
-            data.z_lower,
-            data.z_upper,
-            &data.settings,
-            &mut ctrl.workspace,
-        );
+        // 4. The fast path (no iteration), else the QP data of this parameter and the solver.
+        let info = solve_qp(data, &mut ctrl.workspace, &p);
         out.qp_status = info.status;
         out.iterations = info.iterations;
         let z = ctrl.workspace.z();

@@ -263,12 +263,31 @@ impl Real for f32 {
 pub struct QpData<'a, T, const N: usize, const M: usize> {
     /// R⁻¹, N × N: inverse of the upper-triangular Cholesky factor R of the Hessian,
     /// H = RᵀR (so R⁻¹ is upper triangular). Row i is the bound zᵢ in the transformed
-    /// space u = R z + R⁻ᵀ f. (Triangularity is not exploited; any R with H = RᵀR works.)
+    /// space u = R z + R⁻ᵀ f. It must be upper triangular: the entries below the diagonal
+    /// are never read (z = R⁻¹y, v = R⁻ᵀf and the bound rows skip them).
     pub r_inv: &'a [[T; N]; N],
     /// M = G R⁻¹, M × N: the general constraint rows in the transformed space.
     pub m: &'a [[T; N]; M],
     /// n_eq ≤ M: the first `n_eq` rows of G are equalities gᵢ z = wᵢ, the rest gᵢ z ≤ wᵢ.
     pub n_eq: usize,
+}
+
+impl<'a, T: Real, const N: usize, const M: usize> QpData<'a, T, N, M> {
+    /// Row `idx` in the transformed space: row idx of R⁻¹ (a bound, idx < N) or of M.
+    fn row(&self, idx: usize) -> Option<&'a [T; N]> {
+        if idx < N {
+            self.r_inv.get(idx)
+        } else {
+            self.m.get(idx - N)
+        }
+    }
+}
+
+/// The first possibly nonzero entry of constraint row `idx`: a bound row of the upper
+/// triangular R⁻¹ starts at its diagonal, a row of M at 0.
+#[inline]
+fn row_start<const N: usize>(idx: usize) -> usize {
+    if idx < N { idx } else { 0 }
 }
 
 /// Solver tolerances and limits. `Settings::<f64>::default()` (or the `const`
@@ -426,6 +445,12 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     v: [T; N],
     u: [T; N],
     z: [T; N],
+    /// Factor updates (additions and removals) since W was last factorised from scratch.
+    /// The factor is kept across solves (it depends only on W) while this is 0: a
+    /// recursively updated factor is rebuilt once at the next warm start, since its
+    /// drift (in f32) lifts W's residual above the rounding bound of `refine`, which
+    /// would cost a refinement and the full check behind `Solved` at every solve.
+    updates: usize,
 }
 
 impl<T: Real, const N: usize, const M: usize> Default for Workspace<T, N, M> {
@@ -464,6 +489,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             v: [T::ZERO; N],
             u: [T::ZERO; N],
             z: [T::ZERO; N],
+            updates: 0,
         }
     }
 
@@ -590,18 +616,44 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let Some(bound) = bound else {
             return AddOutcome::Unusable;
         };
+        let piv = match self.factor_row(p.data, idx, upper, zero_tol) {
+            Ok(piv) => piv,
+            Err(outcome) => return outcome,
+        };
+        let dk = sign::<T>(upper) * (bound + dot_from(a, &self.v, row_start::<N>(idx)));
+        if !dk.is_finite() {
+            return AddOutcome::Numerical;
+        }
+        self.push_entry(idx, upper, lim.eq, piv, dk);
+        AddOutcome::Added
+    }
+
+    /// The factor's new row for constraint `idx` on side `upper`: l = D⁻¹L⁻¹A_W a into
+    /// `t2[..n]` and the pivot, `Err(Singular)` if it is ≤ `zero_tol`·‖a‖² (or W is full).
+    fn factor_row(
+        &mut self,
+        data: &QpData<'_, T, N, M>,
+        idx: usize,
+        upper: bool,
+        zero_tol: T,
+    ) -> Result<T, AddOutcome> {
+        let Some(a) = data.row(idx) else {
+            return Err(AddOutcome::Unusable);
+        };
         let s = sign::<T>(upper);
         let n = self.active_len();
-        let nrm = dot(a, a);
+        let start = row_start::<N>(idx);
+        let nrm = dot_from(a, a, start);
         // g = A_W a (signed), into t1.
         for k in 0..N {
             if k >= n {
                 break;
             }
-            let Some(ak) = p.row(self.act[k]) else {
-                return AddOutcome::Numerical;
+            let Some(ak) = data.row(self.act[k]) else {
+                return Err(AddOutcome::Numerical);
             };
-            self.t1[k] = sign::<T>(self.upper[k]) * s * dot(ak, a);
+            let from = start.max(row_start::<N>(self.act[k]));
+            self.t1[k] = sign::<T>(self.upper[k]) * s * dot_from(ak, a, from);
         }
         // Forward substitution L y = g (y in t1), l = D⁻¹ y (in t2), pivot.
         let mut piv = nrm;
@@ -610,8 +662,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 break;
             }
             let mut yk = self.t1[k];
-            for (lkj, yj) in self.l[k].iter().zip(self.t1.iter()).take(k) {
-                yk -= *lkj * *yj;
+            let lk = &self.l[k];
+            for j in 0..k {
+                yk -= lk[j] * self.t1[j];
             }
             self.t1[k] = yk;
             let lk = yk / self.d[k];
@@ -619,17 +672,19 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             piv -= yk * lk;
         }
         if !piv.is_finite() || !nrm.is_finite() {
-            return AddOutcome::Numerical;
+            return Err(AddOutcome::Numerical);
         }
         if n >= N || piv <= zero_tol * nrm {
-            return AddOutcome::Singular;
+            return Err(AddOutcome::Singular);
         }
-        let dk = s * (bound + dot(a, &self.v));
-        if !dk.is_finite() {
-            return AddOutcome::Numerical;
-        }
+        Ok(piv)
+    }
+
+    /// Append the entry whose factor row [`Self::factor_row`] left in `t2`.
+    fn push_entry(&mut self, idx: usize, upper: bool, eq: bool, piv: T, dk: T) {
+        let n = self.active_len();
         let Some(row) = self.l.get_mut(n) else {
-            return AddOutcome::Singular;
+            return;
         };
         for (dst, src) in row.iter_mut().zip(self.t2.iter()).take(n) {
             *dst = *src;
@@ -637,13 +692,114 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         self.d[n] = piv;
         self.act[n] = idx;
         self.upper[n] = upper;
-        self.eq[n] = lim.eq;
+        self.eq[n] = eq;
         self.dw[n] = dk;
         self.lam[n] = T::ZERO;
         self.lam_star[n] = T::ZERO;
         self.n = n + 1;
+        self.updates = self.updates.saturating_add(1);
         self.mark(idx, true);
-        AddOutcome::Added
+    }
+
+    /// Can the kept factor of W serve this solve? Every entry's side must still exist with
+    /// the same equality status, and W must hold every current equality (the rebuild
+    /// would put them first).
+    fn factor_reusable(&self, p: &Problem<'_, T, N, M>) -> bool {
+        let n = self.active_len();
+        let mut eq_in_w = 0usize;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let Some(lim) = p.limits(self.act[k]) else {
+                return false;
+            };
+            let side = if self.upper[k] { lim.hi } else { lim.lo };
+            if side.is_none() || lim.eq != self.eq[k] {
+                return false;
+            }
+            eq_in_w += usize::from(lim.eq);
+        }
+        let mut eq_now = p.data.n_eq.min(M);
+        for i in 0..N {
+            eq_now += usize::from(p.limits(i).is_some_and(|l| l.eq));
+        }
+        eq_in_w == eq_now
+    }
+
+    /// d_W of the kept working set for this solve's f and w (v must be set); `false` if
+    /// one is not finite.
+    fn refresh_rhs(&mut self, p: &Problem<'_, T, N, M>) -> bool {
+        let n = self.active_len();
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            let idx = self.act[k];
+            let (Some(a), Some(lim)) = (p.row(idx), p.limits(idx)) else {
+                return false;
+            };
+            let Some(bound) = (if self.upper[k] { lim.hi } else { lim.lo }) else {
+                return false;
+            };
+            let dk = sign::<T>(self.upper[k]) * (bound + dot_from(a, &self.v, row_start::<N>(idx)));
+            if !dk.is_finite() {
+                return false;
+            }
+            self.dw[k] = dk;
+        }
+        true
+    }
+
+    /// Record a solution found without iterating (the fast path of `fast.rs`): z, with
+    /// the working set W = {zᵢ ≥ lbᵢ : i ≥ `first`} and its multipliers, factorised from
+    /// scratch (|W|·N multiply-adds per entry at most), so the next solve warm-starts from
+    /// it. `lb`, `ub` are the bounds of the solves to come. Returns `false` (and leaves a
+    /// cold workspace) if z or a multiplier is not finite or a pinned row is dependent.
+    pub fn adopt_lower_bound_solution(
+        &mut self,
+        data: &QpData<'_, T, N, M>,
+        lb: &[T; N],
+        ub: &[T; N],
+        z: &[T; N],
+        first: usize,
+        multipliers: &[T],
+    ) -> bool {
+        let ok = z.iter().all(|x| x.is_finite()) && multipliers.iter().all(|x| x.is_finite());
+        let same_w = self.n == N.saturating_sub(first)
+            && (0..self.active_len())
+                .all(|k| self.act[k] == first + k && !self.upper[k] && self.updates == 0);
+        if ok && same_w {
+            // The kept factor is this W's, built from scratch: only z and λ change.
+            self.z = *z;
+            for (k, m) in multipliers.iter().enumerate().take(self.active_len()) {
+                self.lam[k] = *m;
+                self.lam_star[k] = *m;
+            }
+            return true;
+        }
+        self.clear_working_set();
+        if !ok {
+            self.reset();
+            return false;
+        }
+        for (k, i) in (first..N).enumerate() {
+            let piv = match self.factor_row(data, i, false, T::ZERO) {
+                Ok(piv) => piv,
+                Err(_) => {
+                    self.reset();
+                    return false;
+                }
+            };
+            let eq = matches!((lb.get(i), ub.get(i)), (Some(l), Some(u)) if l == u);
+            self.push_entry(i, false, eq, piv, T::ZERO);
+            let m = multipliers.get(k).copied().unwrap_or(T::ZERO);
+            self.lam[k] = m;
+            self.lam_star[k] = m;
+        }
+        self.z = *z;
+        self.updates = 0;
+        true
     }
 
     /// Remove working-set entry `pos`, downdating the LDLᵀ factors.
@@ -706,6 +862,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
         }
         self.n = n1;
+        self.updates = self.updates.saturating_add(1);
         self.mark(idx, false);
     }
 
@@ -717,8 +874,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 break;
             }
             let mut s = x[k];
-            for (lkj, xj) in self.l[k].iter().zip(x.iter()).take(k) {
-                s -= *lkj * *xj;
+            let lk = &self.l[k];
+            for j in 0..k {
+                s -= lk[j] * x[j];
             }
             x[k] = s;
         }
@@ -755,8 +913,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 return false;
             };
             let c = sign::<T>(self.upper[k]) * self.lam_star[k];
-            for (ui, ai) in self.u.iter_mut().zip(a.iter()) {
-                *ui -= c * *ai;
+            for j in row_start::<N>(self.act[k])..N {
+                self.u[j] -= c * a[j];
             }
         }
         true
@@ -779,7 +937,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let (y, half_sq) = self.u_minus_v();
         let mut lin = T::ZERO;
         for i in 0..N {
-            self.z[i] = dot(&p.data.r_inv[i], &y);
+            self.z[i] = dot_from(&p.data.r_inv[i], &y, i);
             lin += p.f[i] * self.z[i];
         }
         T::HALF * half_sq + lin
@@ -792,9 +950,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let mut lin = T::ZERO;
         for i in 0..N {
             let (mut zi, mut mi) = (T::ZERO, T::ZERO);
-            for (rij, yj) in p.data.r_inv[i].iter().zip(y.iter()) {
-                zi += *rij * *yj;
-                mi += (*rij * *yj).abs();
+            let ri = &p.data.r_inv[i];
+            for j in i..N {
+                zi += ri[j] * y[j];
+                mi += (ri[j] * y[j]).abs();
             }
             self.z[i] = zi;
             mag[i] = mi;
@@ -956,11 +1115,7 @@ struct Problem<'p, T, const N: usize, const M: usize> {
 
 impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
     fn row(&self, idx: usize) -> Option<&'p [T; N]> {
-        if idx < N {
-            self.data.r_inv.get(idx)
-        } else {
-            self.data.m.get(idx - N)
-        }
+        self.data.row(idx)
     }
 
     fn limits(&self, idx: usize) -> Option<Limits<T>> {
@@ -1017,9 +1172,17 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
 
 #[inline]
 fn dot<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> T {
+    dot_from(a, b, 0)
+}
+
+/// Σⱼ aⱼbⱼ over j ≥ `start` (the leading entries of a bound row of R⁻¹ are zero).
+#[inline]
+fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T {
+    // A plain index loop (j < N is evident, no bounds checks): `zip().skip()` compiles
+    // to a slower loop on thumbv7em.
     let mut s = T::ZERO;
-    for (x, y) in a.iter().zip(b.iter()) {
-        s += *x * *y;
+    for j in start..N {
+        s += a[j] * b[j];
     }
     s
 }
@@ -1072,11 +1235,11 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     if !ws.is_sane() {
         ws.reset();
     }
-    // v = R⁻ᵀ f.
+    // v = R⁻ᵀ f (row i of R⁻¹ is zero before its diagonal).
     let mut v = [T::ZERO; N];
-    for (ri, fi) in data.r_inv.iter().zip(f.iter()) {
-        for (vj, rij) in v.iter_mut().zip(ri.iter()) {
-            *vj += *rij * *fi;
+    for (i, (ri, fi)) in data.r_inv.iter().zip(f.iter()).enumerate() {
+        for j in i..N {
+            v[j] += ri[j] * *fi;
         }
     }
     ws.v = v;
@@ -1085,7 +1248,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     let mut budget = settings.max_iter;
     let mut unverified = true;
     for _attempt in 0..2 {
-        let (status, iters, moved) = run(&p, ws, warm, budget);
+        let (status, iters, moved) = run(&p, ws, warm, false, budget);
         unverified = moved;
         info.iterations = info.iterations.saturating_add(iters);
         budget = budget.saturating_sub(iters);
@@ -1106,7 +1269,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
             // The final point fails the independent check (primal feasibility of every
             // constraint, W included): the recursively updated factors have drifted.
             // Refactorise the final working set from scratch and continue once.
-            let (status, iters, moved) = run(&p, ws, true, budget);
+            let (status, iters, moved) = run(&p, ws, true, true, budget);
             info.iterations = info.iterations.saturating_add(iters);
             info.status = status;
             if status == Status::Solved {
@@ -1225,12 +1388,24 @@ fn checked_objective<T: Real, const N: usize, const M: usize>(
 }
 
 /// Rebuild the working set (equalities, then the warm entries) and iterate.
+///
+/// With `warm` and not `refactor`, a kept factor of the previous W is reused as it is
+/// (it depends only on W, since H and the rows are constant): only d_W is recomputed
+/// (|W| dot products), unless W's equalities changed or the factor was updated
+/// recursively since it was last built from scratch (then it is rebuilt once).
 fn run<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
     warm: bool,
+    refactor: bool,
     max_iter: u32,
 ) -> (Status, u32, bool) {
+    if warm && !refactor && ws.updates == 0 && ws.factor_reusable(p) {
+        if !ws.refresh_rhs(p) {
+            return (Status::NumericalError, 0, true);
+        }
+        return iterate(p, ws, max_iter);
+    }
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
     let prev_upper = ws.upper;
@@ -1252,6 +1427,7 @@ fn run<T: Real, const N: usize, const M: usize>(
             return (Status::NumericalError, 0, true);
         }
     }
+    ws.updates = 0;
     iterate(p, ws, max_iter)
 }
 
@@ -1603,9 +1779,9 @@ fn refine<T: Real, const N: usize, const M: usize>(
             return true;
         };
         let (mut au, mut mag) = (T::ZERO, T::ZERO);
-        for (aj, uj) in a.iter().zip(ws.u.iter()) {
-            au += *aj * *uj;
-            mag += (*aj * *uj).abs();
+        for j in row_start::<N>(ws.act[k])..N {
+            au += a[j] * ws.u[j];
+            mag += (a[j] * ws.u[j]).abs();
         }
         r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
         at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());

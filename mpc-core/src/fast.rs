@@ -1,0 +1,173 @@
+//! The fast common path of [`crate::mpc::step`]: the QP's solution on its base working set,
+//! affine in the parameter p, with every margin, precomputed by the generator
+//! (`generator/src/fast_law.rs`; the emitted `FAST_*` items).
+//!
+//! The base working set W₀ is the trailing block of bounds `pinned_first … NZ−1` (the
+//! slacks) at their lower side. On W₀ the solution, the multipliers of W₀ and the margins
+//! of the rows are
+//!
+//! ```text
+//! z = K p + k,     λ_P = Λ p + λ₀,     w − G z = Σ p + σ₀.
+//! ```
+//!
+//! If every margin (the rows, and z_lo ≤ z ≤ z_hi on the free entries) is ≥ −primal_tol
+//! and λ_P ≥ −dual_tol, z satisfies the KKT conditions of the QP and is its solution: the
+//! step then costs (NZ − |P| + NC + |P|)·NX multiply-adds and the comparisons, and no
+//! solver iteration. The first failed comparison ends the check (the solver takes over).
+
+use crate::qp::{Real, Settings};
+
+/// The precomputed fast law of one controller (see the module docs).
+#[derive(Clone, Copy, Debug)]
+pub struct FastLaw<'a, T, const NX: usize, const NZ: usize, const NC: usize> {
+    /// K, NZ × NX: z = K p + k on W₀ (pu per rad and per rad/s; zero rows for W₀).
+    pub gain: &'a [[T; NX]; NZ],
+    /// k, NZ, pu (the pinned entries at their lower bound).
+    pub offset: &'a [T; NZ],
+    /// Σ = S − G K, NC × NX: the margins w − G z of the rows per unit parameter.
+    pub row_margin_gain: &'a [[T; NX]; NC],
+    /// σ₀ = w₀ − G k, NC: their constant part.
+    pub row_margin_offset: &'a [T; NC],
+    /// The first pinned variable: W₀ = {zᵢ ≥ z_lo,ᵢ : i ≥ `pinned_first`}.
+    pub pinned_first: usize,
+    /// Λ, (NZ − `pinned_first`) × NX: multipliers of W₀ per unit parameter.
+    pub dual_gain: &'a [[T; NX]],
+    /// λ₀, NZ − `pinned_first`: their constant part.
+    pub dual_offset: &'a [T],
+}
+
+/// The solution of the QP at parameter `p` if W₀ is its optimal working set (see the
+/// module docs), `None` as soon as one margin or multiplier fails (or is not finite), or
+/// when the QP has equality rows (`n_eq > 0`, not covered by the law). On `Some`,
+/// `multipliers[..NZ − pinned_first]` holds λ_P.
+pub fn solve_on_base<T: Real, const NX: usize, const NZ: usize, const NC: usize>(
+    law: &FastLaw<'_, T, NX, NZ, NC>,
+    p: &[T; NX],
+    z_lower: &[T; NZ],
+    z_upper: &[T; NZ],
+    n_eq: usize,
+    settings: &Settings<T>,
+    multipliers: &mut [T; NZ],
+) -> Option<[T; NZ]> {
+    if n_eq > 0 || law.pinned_first > NZ {
+        return None;
+    }
+    let tol = settings.primal_tol;
+    let neg_tol = T::ZERO - tol;
+    // z and its box first: a saturated input (the common failure in closed loop) is
+    // then found after NX multiply-adds; the rows next.
+    let mut z = [T::ZERO; NZ];
+    for (i, ((zi, row), off)) in z
+        .iter_mut()
+        .zip(law.gain.iter())
+        .zip(law.offset.iter())
+        .enumerate()
+    {
+        if i >= law.pinned_first {
+            *zi = *off;
+            continue;
+        }
+        let v = affine(row, p, *off);
+        let (lo, hi) = (z_lower[i], z_upper[i]);
+        if !(at_least(tol, v - hi) && at_least(tol, lo - v)) {
+            return None;
+        }
+        *zi = v;
+    }
+    for (row, off) in law.row_margin_gain.iter().zip(law.row_margin_offset.iter()) {
+        let margin = affine(row, p, *off);
+        if !at_least(margin, neg_tol) {
+            return None;
+        }
+    }
+    let n_pinned = NZ - law.pinned_first;
+    if law.dual_gain.len() != n_pinned || law.dual_offset.len() != n_pinned {
+        return None;
+    }
+    let neg_dual_tol = T::ZERO - settings.dual_tol;
+    for ((m, row), off) in multipliers
+        .iter_mut()
+        .zip(law.dual_gain.iter())
+        .zip(law.dual_offset.iter())
+    {
+        let lam = affine(row, p, *off);
+        if !at_least(lam, neg_dual_tol) {
+            return None;
+        }
+        *m = lam.max(T::ZERO);
+    }
+    Some(z)
+}
+
+/// x ≥ lo, and `false` if either is NaN.
+#[inline]
+fn at_least<T: Real>(x: T, lo: T) -> bool {
+    matches!(
+        x.partial_cmp(&lo),
+        Some(core::cmp::Ordering::Greater | core::cmp::Ordering::Equal)
+    )
+}
+
+/// row·p + off.
+#[inline]
+fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
+    let mut acc = off;
+    #[allow(clippy::needless_range_loop)]
+    for j in 0..NX {
+        acc += row[j] * p[j];
+    }
+    acc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One variable z ∈ [−1, 1] and one slack s ≥ 0 with p ∈ ℝ¹: z = −2p, the row
+    /// z ≤ 0.5 has margin 0.5 + 2p, the slack's multiplier is 3 − p.
+    fn law() -> FastLaw<'static, f64, 1, 2, 1> {
+        static GAIN: [[f64; 1]; 2] = [[-2.0], [0.0]];
+        static OFFSET: [f64; 2] = [0.0, 0.0];
+        static RG: [[f64; 1]; 1] = [[2.0]];
+        static RO: [f64; 1] = [0.5];
+        static DG: [[f64; 1]; 1] = [[-1.0]];
+        static DO: [f64; 1] = [3.0];
+        FastLaw {
+            gain: &GAIN,
+            offset: &OFFSET,
+            row_margin_gain: &RG,
+            row_margin_offset: &RO,
+            pinned_first: 1,
+            dual_gain: &DG,
+            dual_offset: &DO,
+        }
+    }
+
+    #[test]
+    fn accepts_inside_and_rejects_each_violation() {
+        let s = Settings::<f64>::default();
+        let (lo, hi) = ([-1.0, 0.0], [1.0, 1e20]);
+        let mut m = [0.0; 2];
+        let z = solve_on_base(&law(), &[0.1], &lo, &hi, 0, &s, &mut m);
+        assert_eq!(z, Some([-0.2, 0.0]));
+        assert_eq!(m[0], 2.9);
+        // Row violated (p < −0.25), box violated (p > 0.5), multiplier negative (p > 3
+        // is also a box violation, so shrink the box test with a wide box).
+        assert_eq!(
+            solve_on_base(&law(), &[-0.3], &lo, &hi, 0, &s, &mut m),
+            None
+        );
+        assert_eq!(solve_on_base(&law(), &[0.6], &lo, &hi, 0, &s, &mut m), None);
+        let wide = [-1e20, 0.0];
+        assert_eq!(
+            solve_on_base(&law(), &[3.5], &wide, &hi, 0, &s, &mut m),
+            None
+        );
+        assert!(solve_on_base(&law(), &[2.5], &wide, &hi, 0, &s, &mut m).is_some());
+        assert_eq!(
+            solve_on_base(&law(), &[f64::NAN], &lo, &hi, 0, &s, &mut m),
+            None
+        );
+        assert_eq!(solve_on_base(&law(), &[0.1], &lo, &hi, 1, &s, &mut m), None);
+    }
+}
