@@ -201,7 +201,7 @@ for p in f32 f64; do
 done
 
 # ---------------------------------------------------------------------------------------
-# What dominates (INFO): the profile-qp build brackets a shadow qp::solve on the same f, w
+# What dominates (INFO): the profile-qp build brackets a shadow mpc::solve_qp (fast path, else qp::solve) on the same p
 # and warm start as inside each f32 step; per QP-iteration count, mean instructions of
 # the whole step, of qp::solve, and the mean warm working-set size.
 if [ -n "${WORST[f32]:-}" ] && build prof profile-qp; then
@@ -216,7 +216,7 @@ if [ -n "${WORST[f32]:-}" ] && build prof profile-qp; then
             <(sed -nE 's/^fw: qp [0-9]+ iterations=([0-9]+) warm_set=([0-9]+).*/\1 \2/p' "$OUT/prof.out") |
             awk '{ n[$3]++; st[$3] += $1; q[$3] += $2; ws[$3] += $4 }
                  END { for (i = 0; (i in n); i++)
-                     printf "INFO: f32 profile: %d QP iterations: %3d steps, mean step %6d, of which qp::solve %6d (%2d %%), rest (estimate, F p, S p, clipping) %5d; mean warm set %.1f\n",
+                     printf "INFO: f32 profile: %d QP iterations: %3d steps, mean step %6d, of which the QP %6d (%2d %%), rest (estimate, clipping) %5d; mean warm set %.1f\n",
                          i, n[i], st[i] / n[i], q[i] / n[i], 100 * q[i] / st[i], (st[i] - q[i]) / n[i], ws[i] / n[i] }'
     else
         echo "INFO: f32 profile: the profile-qp run did not reproduce the step (exit $rc); no breakdown"

@@ -69,7 +69,8 @@ static mut SHADOW: generated::qp::Workspace<ctrl::Real, { ctrl::NZ }, { ctrl::NC
 
 /// `profile-qp`: the QP of this sample solved again, bracketed by the markers, on a shadow
 /// workspace that follows the controller's warm start; prints the working-set sizes.
-/// `f = F p + f₀`, `w = S p + w₀` are formed exactly as `mpc::step` forms them (p = x̃, c = 0).
+/// It runs `mpc::solve_qp` at p = x̃ (c = 0), exactly the QP part of `mpc::step`: the
+/// fast path, else f = F p + f₀, w = S p + w₀ and `qp::solve`.
 #[cfg(feature = "profile-qp")]
 fn profile_qp(
     k: usize,
@@ -77,22 +78,6 @@ fn profile_qp(
     out: &generated::mpc::Output<ctrl::Real, { ctrl::NU }>,
     line: &mut Line,
 ) {
-    use ctrl::Real;
-    fn mat_vec<const R: usize, const C: usize>(
-        m: &[[Real; C]; R],
-        x: &[Real; C],
-        add: &[Real; R],
-    ) -> [Real; R] {
-        let mut o = [0.0 as Real; R];
-        for ((o, row), a) in o.iter_mut().zip(m.iter()).zip(add.iter()) {
-            let mut acc: Real = 0.0;
-            for (u, v) in row.iter().zip(x.iter()) {
-                acc += *u * *v;
-            }
-            *o = acc + *a;
-        }
-        o
-    }
     // SAFETY: the only reference to SHADOW, used from main only.
     let ws = unsafe { &mut *addr_of_mut!(SHADOW) };
     let d = &ctrl::DATA;
@@ -101,13 +86,11 @@ fn profile_qp(
         ws.reset();
         return;
     };
-    let f = mat_vec(d.f, p, d.f0);
-    let w = mat_vec(d.s, p, d.w0);
     let warm = (0..ctrl::NZ)
         .take_while(|j| ws.active(*j).is_some())
         .count();
     let k = fw_step_begin(k as u32) as usize;
-    let info = generated::qp::solve(&d.qp, &f, &w, d.z_lower, d.z_upper, &d.settings, ws);
+    let info = generated::mpc::solve_qp(d, ws, p);
     fw_step_end(info.iterations);
     let after = (0..ctrl::NZ)
         .take_while(|j| ws.active(*j).is_some())
