@@ -447,9 +447,9 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     z: [T; N],
     /// Factor updates (additions and removals) since W was last factorised from scratch.
     /// The factor is kept across solves (it depends only on W) while this is 0: a
-    /// recursively updated factor is rebuilt once at the next warm start, since its
-    /// drift (in f32) lifts W's residual above the rounding bound of `refine`, which
-    /// would cost a refinement and the full check behind `Solved` at every solve.
+    /// recursively updated factor is rebuilt once at the next warm start (conservative:
+    /// its drift must not reach the rounding bound of `refine`, past which every solve
+    /// would pay a refinement and the full check behind `Solved`).
     updates: usize,
 }
 
