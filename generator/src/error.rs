@@ -44,7 +44,7 @@ pub enum GenError {
 
     /// Newton–Raphson did not converge.
     #[error(
-        "power flow did not converge in {iterations} iterations: largest mismatch {mismatch_pu:e} pu at bus {bus}; the scheduled injections (`p_mw`, `q_mvar` of loads and shunts, `p_mw` of generators, `p_mw`, `q_from_mvar`, `q_to_mvar` of links) or the set-points (`v_set_pu`, `angle_deg`) have no power-flow solution from a flat start"
+        "power flow did not converge in {iterations} iterations: largest mismatch {mismatch_pu:e} pu at bus {bus}; the scheduled injections (`p_mw`, `q_mvar` of loads and shunts, `p_mw` of generators, `p_mw`, `q_from_mvar`, `q_to_mvar` of links) or the set-points (`v_set_pu`, `angle_deg`) or the branch reactances (`x_pu`, negative for series capacitors) have no power-flow solution from a flat start"
     )]
     PowerFlowDiverged {
         /// Iterations done.

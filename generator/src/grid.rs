@@ -8,12 +8,15 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+
+mod ext;
+pub use ext::StaticGenerator;
 
 use crate::error::GenError;
 
 /// The whole grid description.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Grid {
     /// Free-form name of the case.
@@ -35,8 +38,12 @@ pub struct Grid {
     /// Fixed shunts (MVAr at 1 pu, capacitive positive).
     #[serde(default)]
     pub shunts: Vec<Shunt>,
-    /// Synchronous machines (classical model: EMF behind X'd).
+    /// Synchronous machines (classical model: EMF behind X'd); several may share a bus.
     pub generators: Vec<Generator>,
+    /// Generating units without machine data: PV or PQ injections in the power flow,
+    /// negative constant-impedance loads at their power-flow P, Q in the dynamic model.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub static_generators: Vec<StaticGenerator>,
     /// Point-to-point VSC-HVDC links.
     #[serde(default)]
     pub hvdc: Vec<HvdcLink>,
@@ -46,10 +53,13 @@ pub struct Grid {
     /// The MPC design (sample time, horizon, weights, delays, constraints).
     #[serde(default)]
     pub controller: ControllerSpec,
+    /// What an importer dropped, approximated or defaulted (accepted and ignored by the design).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub import: Option<crate::import::ImportReport>,
 }
 
 /// System base and frequency.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct System {
     /// S_base, MVA: the one per-unit base of the whole model.
@@ -59,7 +69,7 @@ pub struct System {
 }
 
 /// A bus.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Bus {
     /// Unique bus id.
@@ -70,6 +80,12 @@ pub struct Bus {
     /// Nominal voltage, kV (informative only).
     #[serde(default)]
     pub base_kv: Option<f64>,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 fn one() -> f64 {
@@ -80,7 +96,7 @@ fn one_circuit() -> u32 {
 }
 
 /// A π-section line (per circuit; `circuits` identical circuits in parallel).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Line {
     /// From bus id.
@@ -89,7 +105,7 @@ pub struct Line {
     pub to: u32,
     /// Series resistance per circuit, pu on the system base.
     pub r_pu: f64,
-    /// Series reactance per circuit, pu on the system base (> 0).
+    /// Series reactance per circuit, pu on the system base (negative: a series capacitor).
     pub x_pu: f64,
     /// Total line charging susceptance per circuit, pu on the system base.
     #[serde(default)]
@@ -97,10 +113,16 @@ pub struct Line {
     /// Number of identical parallel circuits (default 1).
     #[serde(default = "one_circuit")]
     pub circuits: u32,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 /// A two-winding transformer: series impedance on its own base, off-nominal tap on the from side.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Transformer {
     /// From (tapped) bus id.
@@ -110,18 +132,32 @@ pub struct Transformer {
     /// Series resistance, pu on `s_mva`.
     #[serde(default)]
     pub r_pu: f64,
-    /// Series reactance, pu on `s_mva` (> 0).
+    /// Series reactance, pu on `s_mva` (negative allowed, e.g. a three-winding star branch).
     pub x_pu: f64,
     /// Rating and impedance base, MVA.
     pub s_mva: f64,
-    /// Off-nominal tap ratio t on the from side (default 1): Yff = y/t², Yft = Ytf = −y/t, Ytt = y.
+    /// Off-nominal tap ratio |t| on the from side (default 1). With the phase shift,
+    /// t = `tap_pu`·e^{j·shift}: Yff = (y + jb/2)/|t|², Yft = −y/conj(t), Ytf = −y/t,
+    /// Ytt = y + jb/2 (MATPOWER's branch model).
     #[serde(default = "one")]
     pub tap_pu: f64,
+    /// Phase shift of t, degrees (default 0; positive: the from side leads).
+    #[serde(default, skip_serializing_if = "ext::is_zero")]
+    pub shift_deg: f64,
+    /// Total charging / magnetising susceptance b, pu on `s_mva` (default 0), split b/2 at each end.
+    #[serde(default, skip_serializing_if = "ext::is_zero")]
+    pub b_pu: f64,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 /// A load: constant P, Q in the base-case power flow; a constant admittance at the
 /// power-flow voltage in the dynamic model.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Load {
     /// Bus id.
@@ -131,23 +167,35 @@ pub struct Load {
     /// Reactive power consumed, MVAr.
     #[serde(default)]
     pub q_mvar: f64,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 /// A fixed shunt: `q_mvar` at 1 pu voltage (capacitive positive), `p_mw` conductance losses at 1 pu.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Shunt {
     /// Bus id.
     pub bus: u32,
     /// Reactive power generated at 1 pu, MVAr (capacitor > 0, reactor < 0).
     pub q_mvar: f64,
-    /// Active power consumed at 1 pu, MW (default 0).
+    /// Active power consumed at 1 pu, MW (default 0; negative: a source, e.g. an equivalent).
     #[serde(default)]
     pub p_mw: f64,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 /// A synchronous machine, classical model: constant EMF E' behind Ra + jX'd.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Generator {
     /// Unique id, e.g. `"G1"`.
@@ -177,6 +225,19 @@ pub struct Generator {
     /// Terminal voltage angle of the slack, degrees (default 0; only for the slack).
     #[serde(default)]
     pub angle_deg: f64,
+    /// Smallest reactive output, MVAr (default none: unlimited); with `q_max_mvar`, the
+    /// power flow switches the bus from PV to PQ when the limit binds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_min_mvar: Option<f64>,
+    /// Largest reactive output, MVAr (default none: unlimited).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_max_mvar: Option<f64>,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 impl Generator {
@@ -187,7 +248,7 @@ impl Generator {
 }
 
 /// A point-to-point VSC-HVDC link, each converter an ideal controlled current source.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HvdcLink {
     /// Unique id, e.g. `"HVDC1"`.
@@ -248,10 +309,16 @@ pub struct HvdcLink {
     /// Over-voltage protection threshold, pu (default [`DEFAULT_TRIP_HIGH_RATIO`]·`u_dc_pu`).
     #[serde(default)]
     pub u_dc_trip_high_pu: Option<f64>,
+    /// In service (default true); out-of-service elements are dropped before any stage.
+    #[serde(
+        default = "ext::in_service",
+        skip_serializing_if = "ext::is_in_service"
+    )]
+    pub status: bool,
 }
 
 /// One end of a link.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkEnd {
     /// The converter at `from_bus`.
@@ -399,8 +466,12 @@ impl HvdcLink {
 /// Read through `RawOperatingPoint`: an internally tagged unit variant would silently
 /// ignore extra keys (`{"kind": "power_flow", "theta_rad": [...]}`), so the keys of each
 /// kind are checked explicitly.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(try_from = "RawOperatingPoint")]
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(
+    try_from = "RawOperatingPoint",
+    tag = "kind",
+    rename_all = "snake_case"
+)]
 pub enum OperatingPointSpec {
     /// From the base-case AC power flow (converters at their scheduled P/Q).
     #[default]
@@ -478,7 +549,7 @@ impl TryFrom<RawOperatingPoint> for OperatingPointSpec {
 }
 
 /// Discretisation method.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Discretisation {
     /// Exact zero-order hold (matrix exponential). Default.
@@ -489,7 +560,7 @@ pub enum Discretisation {
 }
 
 /// Scalar type of the generated controller.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Scalar {
     /// 64-bit floats.
@@ -500,7 +571,7 @@ pub enum Scalar {
 }
 
 /// The controller design section.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerSpec {
     /// T, s: sample time (default 0.02).
@@ -540,7 +611,7 @@ impl Default for ControllerSpec {
 }
 
 /// Measurement and control-signal delays.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct DelaySpec {
     /// d_max, samples: the oldest measurement the controller accepts (default 5 = 100 ms at 20 ms).
@@ -566,7 +637,7 @@ impl Default for DelaySpec {
 }
 
 /// The constraint set; each constraint selectable.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ConstraintSpec {
     /// (35): |Re I_h| ≤ limit and |Im I_h| ≤ limit, pu (default 2.9; `null` disables).
@@ -602,7 +673,7 @@ impl Default for ConstraintSpec {
 
 /// Options of the generated solver, and of the sampled operating region the generator
 /// uses to choose the exact-penalty weights and the iteration cap.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSpec {
     /// Hard iteration cap (default `null`: the worst case seen over a dense sample, with margin).
@@ -715,6 +786,7 @@ impl Grid {
         let mut de = serde_json::Deserializer::from_str(text);
         let grid: Grid = serde_path_to_error::deserialize(&mut de)?;
         de.end()?;
+        let grid = grid.in_service()?;
         grid.validate()?;
         Ok(grid)
     }
@@ -754,11 +826,20 @@ impl Grid {
     /// constants in [`limits`]) before any stage runs, so that every later stage works on
     /// well-scaled data and its work is bounded by the input's size.
     pub fn validate(&self) -> Result<(), GenError> {
+        self.check_size()?;
+        self.validate_except_size()
+    }
+
+    /// [`Grid::validate`] without the bus-count limit [`limits::MAX_BUSES`] (for importers,
+    /// which write grids larger than today's dense stages take).
+    pub fn validate_except_size(&self) -> Result<(), GenError> {
         self.validate_system()?;
         let buses = self.validate_buses()?;
         self.validate_branches(&buses)?;
         self.validate_injections(&buses)?;
         self.validate_generators(&buses)?;
+        self.validate_static_generators(&buses)?;
+        self.validate_shared_buses()?;
         self.validate_hvdc(&buses)?;
         self.validate_operating_point()?;
         self.validate_controller()?;
@@ -769,6 +850,21 @@ impl Grid {
     /// Largest |P| or |Q| of an injection, MW or MVAr ([`limits::MAX_POWER_PU`] × base).
     fn max_power(&self) -> f64 {
         limits::MAX_POWER_PU * self.system.base_mva
+    }
+
+    fn check_size(&self) -> Result<(), GenError> {
+        if self.buses.len() > limits::MAX_BUSES {
+            return Err(GenError::invalid(
+                "grid",
+                "buses",
+                format!("{} buses", self.buses.len()),
+                format!(
+                    "at most {} buses (the power flow and the Kron reduction are dense, O(n³))",
+                    limits::MAX_BUSES
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_system(&self) -> Result<(), GenError> {
@@ -790,17 +886,6 @@ impl Grid {
                 "buses",
                 "[]",
                 "at least one bus is needed",
-            ));
-        }
-        if self.buses.len() > limits::MAX_BUSES {
-            return Err(GenError::invalid(
-                "grid",
-                "buses",
-                format!("{} buses", self.buses.len()),
-                format!(
-                    "at most {} buses (the power flow and the Kron reduction are dense, O(n³))",
-                    limits::MAX_BUSES
-                ),
             ));
         }
         let mut seen = BTreeSet::new();
@@ -835,7 +920,7 @@ impl Grid {
                 ));
             }
             in_range(&el, "r_pu", l.r_pu, limits::IMPEDANCE_PU, "pu")?;
-            reactance(&el, "x_pu", l.x_pu)?;
+            series_reactance(&el, "x_pu", l.x_pu)?;
             let b_max = limits::MAX_LINE_CHARGING_PU;
             in_range(&el, "b_pu", l.b_pu, (-b_max, b_max), "pu")?;
             if l.circuits == 0 || l.circuits > limits::MAX_CIRCUITS {
@@ -860,9 +945,12 @@ impl Grid {
                 ));
             }
             in_range(&el, "r_pu", t.r_pu, limits::IMPEDANCE_PU, "pu")?;
-            reactance(&el, "x_pu", t.x_pu)?;
+            series_reactance(&el, "x_pu", t.x_pu)?;
             in_range(&el, "s_mva", t.s_mva, limits::RATING_MVA, "MVA")?;
             in_range(&el, "tap_pu", t.tap_pu, limits::TAP_PU, "pu")?;
+            in_range(&el, "shift_deg", t.shift_deg, limits::ANGLE_DEG, "degrees")?;
+            let b_max = limits::MAX_LINE_CHARGING_PU;
+            in_range(&el, "b_pu", t.b_pu, (-b_max, b_max), "pu")?;
         }
         Ok(())
     }
@@ -879,7 +967,7 @@ impl Grid {
             let el = format!("shunts[{k}] (bus {})", s.bus);
             bus_ref(buses, &el, "bus", s.bus)?;
             power(&el, "q_mvar", s.q_mvar, p_max, "MVAr")?;
-            in_range(&el, "p_mw", s.p_mw, (0.0, p_max), "MW")?;
+            power(&el, "p_mw", s.p_mw, p_max, "MW")?;
         }
         Ok(())
     }
@@ -895,7 +983,6 @@ impl Grid {
         }
         let p_max = self.max_power();
         let mut gen_ids = BTreeSet::new();
-        let mut gen_buses = BTreeMap::new();
         for (k, g) in self.generators.iter().enumerate() {
             let el = format!("generators[{k}] ({})", g.id);
             if !gen_ids.insert(g.id.clone()) {
@@ -907,14 +994,6 @@ impl Grid {
                 ));
             }
             bus_ref(buses, &el, "bus", g.bus)?;
-            if let Some(other) = gen_buses.insert(g.bus, g.id.clone()) {
-                return Err(GenError::invalid(
-                    &el,
-                    "bus",
-                    g.bus,
-                    format!("generator {other} is already at this bus (one machine per bus)"),
-                ));
-            }
             in_range(&el, "s_mva", g.s_mva, limits::RATING_MVA, "MVA")?;
             in_range(&el, "h_s", g.h_s, limits::INERTIA_S, "s")?;
             in_range(&el, "d_pu", g.d_pu, limits::DAMPING_PU, "pu")?;
@@ -925,6 +1004,7 @@ impl Grid {
             power(&el, "p_mw", g.p_mw, p_max, "MW")?;
             in_range(&el, "v_set_pu", g.v_set_pu, limits::V_SET_PU, "pu")?;
             in_range(&el, "angle_deg", g.angle_deg, limits::ANGLE_DEG, "degrees")?;
+            ext::q_limits(&el, g.q_min_mvar, g.q_max_mvar, p_max)?;
         }
         let slacks: Vec<&Generator> = self.generators.iter().filter(|g| g.slack).collect();
         if slacks.len() != 1 {
@@ -1209,6 +1289,24 @@ fn bus_ref(buses: &BTreeSet<u32>, el: &str, field: &'static str, id: u32) -> Res
         Ok(())
     } else {
         Err(GenError::invalid(el, field, id, "no bus with this id"))
+    }
+}
+
+/// A branch's series reactance: either sign (negative: a series capacitor), but
+/// |x| ≥ [`MIN_REACTANCE_PU`] (a zero-impedance branch is singular: merge its buses).
+fn series_reactance(el: &str, field: &'static str, v: f64) -> Result<(), GenError> {
+    let hi = limits::IMPEDANCE_PU.1;
+    if v.is_finite() && (MIN_REACTANCE_PU..=hi).contains(&v.abs()) {
+        Ok(())
+    } else {
+        Err(GenError::invalid(
+            el,
+            field,
+            show_value(v),
+            format!(
+                "reactance must be between {MIN_REACTANCE_PU:e} and {hi} pu in magnitude (negative for a series capacitor; a zero-impedance branch is singular: merge its two buses)"
+            ),
+        ))
     }
 }
 

@@ -17,6 +17,7 @@ pub mod emit;
 pub mod error;
 pub mod export;
 pub mod grid;
+pub mod import;
 pub mod linalg;
 pub mod linearise;
 pub mod lqr;
@@ -26,6 +27,7 @@ pub mod network;
 pub mod operating_point;
 pub mod pipeline;
 pub mod powerflow;
+pub mod powerflow_limits;
 /// The embedded QP solver, compiled from `generated/src/qp.rs` so the generator measures
 /// the very code the controller runs.
 #[path = "../../generated/src/qp.rs"]

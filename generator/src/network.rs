@@ -60,10 +60,11 @@ pub fn bus_admittance(grid: &Grid, topology: &Topology) -> DMatrix<C64> {
         };
         let scale = base / t.s_mva;
         let ys = 1.0 / (C64::new(t.r_pu, t.x_pu) * scale);
-        let tap = t.tap_pu;
-        add(i, i, ys / (tap * tap));
-        add(j, j, ys);
-        add(i, j, -ys / tap);
+        let ysh = C64::new(0.0, t.b_pu / scale / 2.0);
+        let tap = C64::from_polar(t.tap_pu, t.shift_deg.to_radians());
+        add(i, i, (ys + ysh) / tap.norm_sqr());
+        add(j, j, ys + ysh);
+        add(i, j, -ys / tap.conj());
         add(j, i, -ys / tap);
     }
     for s in &grid.shunts {

@@ -19,7 +19,8 @@ use crate::error::GenError;
 use crate::grid::{Grid, OperatingPointSpec};
 use crate::model::PlantModel;
 use crate::network::{self, C64, Topology};
-use crate::powerflow::{self, PowerFlow};
+use crate::powerflow::PowerFlow;
+use crate::powerflow_limits;
 
 /// ‖f(x_ss, u_ss)‖∞ above this (rad/s or rad/s²) is an error.
 pub const EQUILIBRIUM_TOLERANCE: f64 = 1e-8;
@@ -58,7 +59,8 @@ impl OperatingPoint {
     }
 }
 
-/// Load admittances y = (P − jQ)/|V|² per bus at the power-flow voltages.
+/// Load admittances y = (P − jQ)/|V|² per bus at the power-flow voltages; each static
+/// generator adds a negative one at its power-flow output, −(P_g − jQ_g)/|V|².
 pub fn load_admittances(grid: &Grid, pf: &PowerFlow) -> Vec<C64> {
     let index = grid.bus_index();
     let base = grid.system.base_mva;
@@ -67,6 +69,11 @@ pub fn load_admittances(grid: &Grid, pf: &PowerFlow) -> Vec<C64> {
         if let Some(&i) = index.get(&l.bus) {
             let vm2 = pf.v[i].norm_sqr();
             y[i] += C64::new(l.p_mw / base, -l.q_mvar / base) / vm2;
+        }
+    }
+    for (u, s) in grid.static_generators.iter().zip(&pf.static_s_pu) {
+        if let Some(&i) = index.get(&u.bus) {
+            y[i] -= s.conj() / pf.v[i].norm_sqr();
         }
     }
     y
@@ -113,7 +120,7 @@ pub fn network_with_loads(grid: &Grid, load_y: &[C64], topology: &Topology) -> D
 /// Compute the operating point from the grid's `operating_point` section.
 pub fn compute(grid: &Grid) -> Result<OperatingPoint, GenError> {
     let ybus = network::bus_admittance(grid, &Topology::default());
-    let pf = powerflow::solve(grid, &ybus)?;
+    let pf = powerflow_limits::solve(grid, &ybus)?;
     let load_y = load_admittances(grid, &pf);
     let y_net = network_with_loads(grid, &load_y, &Topology::default());
     let index = grid.bus_index();

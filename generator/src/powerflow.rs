@@ -26,12 +26,27 @@ pub struct PowerFlow {
     pub gen_p_pu: Vec<f64>,
     /// Generated reactive power per machine, pu on the system base.
     pub gen_q_pu: Vec<f64>,
+    /// Generated complex power per static generator, pu (`grid.static_generators` order).
+    pub static_s_pu: Vec<C64>,
+    /// Buses switched from PV to PQ at a reactive limit ([`crate::powerflow_limits`]).
+    pub switched_to_pq: Vec<crate::powerflow_limits::SwitchedBus>,
     /// Complex power injected by each converter end, pu (order of [`Grid::converter_bus`]).
     pub converter_s_pu: Vec<C64>,
     /// Iterations used.
     pub iterations: usize,
     /// Largest mismatch left, pu.
     pub mismatch_pu: f64,
+}
+
+impl PowerFlow {
+    /// Generated complex power per machine, pu (`gen_p_pu` + j `gen_q_pu`).
+    pub fn gen_s_pu(&self) -> Vec<C64> {
+        self.gen_p_pu
+            .iter()
+            .zip(&self.gen_q_pu)
+            .map(|(&p, &q)| C64::new(p, q))
+            .collect()
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -69,12 +84,31 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
         let Some(&i) = index.get(&g.bus) else {
             continue;
         };
-        kind[i] = if g.slack { BusKind::Slack } else { BusKind::Pv };
+        if g.slack {
+            kind[i] = BusKind::Slack;
+        } else if kind[i] != BusKind::Slack {
+            kind[i] = BusKind::Pv;
+        }
         v_mag[i] = g.v_set_pu;
         if g.slack {
             v_ang[i] = g.angle_deg.to_radians();
         } else {
             s_spec[i] += C64::new(g.p_mw / base, 0.0);
+        }
+    }
+    for u in &grid.static_generators {
+        let Some(&i) = index.get(&u.bus) else {
+            continue;
+        };
+        match u.v_set_pu {
+            Some(v_set) => {
+                if kind[i] != BusKind::Slack {
+                    kind[i] = BusKind::Pv;
+                }
+                v_mag[i] = v_set;
+                s_spec[i] += C64::new(u.p_mw / base, 0.0);
+            }
+            None => s_spec[i] += C64::new(u.p_mw / base, u.q_mvar / base),
         }
     }
     for l in &grid.loads {
@@ -201,24 +235,26 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
     }
     let v = voltages(&v_mag, &v_ang);
     let i_bus = ybus * &v;
-    let mut gen_p_pu = Vec::with_capacity(grid.generators.len());
-    let mut gen_q_pu = Vec::with_capacity(grid.generators.len());
-    for g in &grid.generators {
-        let i = index.get(&g.bus).copied().unwrap_or(0);
-        // Generation = network injection + load − converter injection at the bus.
-        let mut s = v[i] * i_bus[i].conj() + s_load[i];
-        for (m, sc) in s_conv.iter().enumerate() {
-            if grid.converter_bus(m) == Some(g.bus) {
-                s -= *sc;
-            }
+    // Generation at each bus = network injection + load − converter injection.
+    let mut s_gen_bus: Vec<C64> = (0..nb)
+        .map(|i| v[i] * i_bus[i].conj() + s_load[i])
+        .collect();
+    for (m, sc) in s_conv.iter().enumerate() {
+        if let Some(s) = grid
+            .converter_bus(m)
+            .and_then(|b| index.get(&b))
+            .and_then(|&i| s_gen_bus.get_mut(i))
+        {
+            *s -= *sc;
         }
-        gen_p_pu.push(s.re);
-        gen_q_pu.push(s.im);
     }
+    let (gen_s, static_s_pu) = crate::powerflow_limits::unit_outputs(grid, &s_gen_bus);
     Ok(PowerFlow {
         v: v.iter().copied().collect(),
-        gen_p_pu,
-        gen_q_pu,
+        gen_p_pu: gen_s.iter().map(|s| s.re).collect(),
+        gen_q_pu: gen_s.iter().map(|s| s.im).collect(),
+        static_s_pu,
+        switched_to_pq: Vec::new(),
         converter_s_pu: s_conv,
         iterations,
         mismatch_pu: worst.0,

@@ -98,6 +98,11 @@ pub struct ModelReport {
     pub a_continuous: Vec<Vec<f64>>,
     /// B̂, rows.
     pub b_continuous: Vec<Vec<f64>>,
+    /// Static generators (no machine data), each a negative constant-impedance load at its
+    /// power-flow P, Q in the model.
+    pub static_generators: usize,
+    /// Buses switched from PV to PQ at a reactive limit in the power flow.
+    pub pv_to_pq: Vec<crate::powerflow_limits::SwitchedBus>,
 }
 
 /// Re λ above this times (1 + max |λ|) counts as unstable in the report.
@@ -194,6 +199,8 @@ pub fn model_report(
         unstable_eigenvalues: unstable,
         a_continuous: rows(&model.a),
         b_continuous: rows(&model.b),
+        static_generators: grid.static_generators.len(),
+        pv_to_pq: pf.switched_to_pq.clone(),
     })
 }
 
@@ -214,6 +221,13 @@ impl ModelReport {
             "Base-case power flow: {} Newton-Raphson iterations\n",
             self.power_flow_iterations
         ));
+        s.push_str(&pv_to_pq_text(&self.pv_to_pq));
+        if self.static_generators > 0 {
+            s.push_str(&format!(
+                "{} static generators (no machine data): negative constant-impedance loads at their power-flow P, Q in the model\n",
+                self.static_generators
+            ));
+        }
         s.push_str("  bus   |V| pu   angle deg\n");
         for b in &self.buses {
             s.push_str(&format!(
@@ -297,6 +311,8 @@ pub struct DesignReport {
     pub dc_power_balance: bool,
     /// Each link's DC circuit and the imbalance the linearised (9) allows.
     pub dc_links: Vec<DcLinkReport>,
+    /// Buses switched from PV to PQ at a reactive limit in the base-case power flow.
+    pub pv_to_pq: Vec<crate::powerflow_limits::SwitchedBus>,
 }
 
 /// One link's DC circuit (see `generator::dc`).
@@ -430,7 +446,35 @@ pub fn design_report(d: &crate::design::Design) -> Result<DesignReport, GenError
                 })
                 .collect()
         },
+        pv_to_pq: d.op.power_flow.switched_to_pq.clone(),
     })
+}
+
+/// The PV→PQ switches as text (empty when none).
+fn pv_to_pq_text(switched: &[crate::powerflow_limits::SwitchedBus]) -> String {
+    let mut s = String::new();
+    if switched.is_empty() {
+        return s;
+    }
+    s.push_str(&format!(
+        "PV->PQ: {} buses at a reactive limit\n  bus  limit  Q MVAr  wanted MVAr  |V| pu  v_set pu\n",
+        switched.len()
+    ));
+    for b in switched {
+        s.push_str(&format!(
+            "  {:>4}  {:<5} {:>7.2} {:>12.2} {:>7.4} {:>9.4}\n",
+            b.bus,
+            match b.limit {
+                crate::powerflow_limits::QLimit::Max => "q_max",
+                crate::powerflow_limits::QLimit::Min => "q_min",
+            },
+            b.q_mvar,
+            b.q_wanted_mvar,
+            b.v_pu,
+            b.v_set_pu
+        ));
+    }
+    s
 }
 
 impl DesignReport {
@@ -441,6 +485,7 @@ impl DesignReport {
             "MPC design: T = {} s, N = {}, discretisation {}\n",
             self.dt_s, self.horizon, self.discretisation
         ));
+        s.push_str(&pv_to_pq_text(&self.pv_to_pq));
         let fmt = |v: &[f64]| {
             v.iter()
                 .map(|x| format!("{x:.6}"))

@@ -172,10 +172,11 @@ fn wrong_type_is_an_error() {
 }
 
 #[test]
-fn negative_line_reactance_is_rejected() {
+fn line_reactance_of_too_small_magnitude_is_rejected() {
+    // Negative reactances (series capacitors) are accepted; |x| below 1e-6 pu is not.
     let mut v = shipped();
-    v["lines"][2]["x_pu"] = json!(-0.11);
-    expect_invalid(&v, "lines[2] (7-8)", "x_pu", "-0.11");
+    v["lines"][2]["x_pu"] = json!(-1e-7);
+    expect_invalid(&v, "lines[2] (7-8)", "x_pu", "-1e-7");
 }
 
 #[test]
@@ -311,10 +312,11 @@ fn duplicate_generator_id_is_rejected() {
 }
 
 #[test]
-fn two_generators_on_one_bus_are_rejected() {
+fn two_generators_on_one_bus_with_different_set_points_are_rejected() {
+    // Several machines may share a bus, but they regulate it to one voltage.
     let mut v = shipped();
     v["generators"][1]["bus"] = json!(1);
-    let msg = expect_invalid(&v, "generators[1] (G2)", "bus", "1");
+    let msg = expect_invalid(&v, "generators[1] (G2)", "v_set_pu", "1.01");
     assert!(msg.contains("G1"), "{msg}");
 }
 
