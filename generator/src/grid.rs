@@ -75,7 +75,7 @@ pub struct Bus {
     /// Unique bus id.
     pub id: u32,
     /// Optional name.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     pub name: String,
     /// Nominal voltage, kV (informative only).
     #[serde(default)]

@@ -3,6 +3,7 @@
 //! - `generator GRID [--export-qp PATH]`: run the pipeline on GRID and print a summary;
 //!   with `--export-qp`, also write the QP batch.
 //! - `generator inspect GRID [--json]`: the model and design report.
+//! - `generator import FILE …`: convert a MATPOWER case to grid.json ([`import_cmd`]).
 //!
 //! Files are written only after everything succeeded, through a temporary file renamed
 //! into place, so a failure never leaves a half-written or overwritten output.
@@ -12,12 +13,13 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::process::ExitCode;
 
+mod import_cmd;
+
 use anyhow::{Context, Result, bail};
 use generator::grid::{Grid, Scalar};
 use generator::{design, export, linearise, operating_point, pipeline, report};
 
-const USAGE: &str =
-    "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]";
+const USAGE: &str = "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]\n       generator import FILE.m [--machines FILE.json] [--out grid.json] [--link FROM:TO:RATING_MW]... (--help)";
 
 /// A progress bar on stderr for the long, sampled stages, drawn only when stderr is a
 /// terminal (so tests, pipes and CI logs stay clean).
@@ -275,6 +277,7 @@ fn run(args: &[String]) -> Result<ExitCode> {
             inspect(path, json)?;
             Ok(ExitCode::SUCCESS)
         }
+        [cmd, rest @ ..] if cmd == "import" => import_cmd::main_with(rest),
         [] => bail!("{USAGE}"),
         _ => generate(&parse_generate(args)?),
     }

@@ -42,7 +42,7 @@ fn quick_grid(dir: &Path) -> PathBuf {
 fn bad_input_is_named_and_an_existing_output_is_left_untouched() {
     let dir = scratch("bad");
     let mut v = shipped();
-    v["lines"][2]["x_pu"] = serde_json::json!(-0.11);
+    v["lines"][2]["x_pu"] = serde_json::json!(-1e-7);
     let grid = dir.join("bad.json");
     write(&grid, &v.to_string());
     let out = dir.join("controller.rs");
@@ -57,7 +57,7 @@ fn bad_input_is_named_and_an_existing_output_is_left_untouched() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("lines[2] (7-8)"), "{err}");
     assert!(err.contains("x_pu"), "{err}");
-    assert!(err.contains("-0.11"), "{err}");
+    assert!(err.contains("-1e-7"), "{err}");
     assert_eq!(
         std::fs::read_to_string(&out).expect("still there"),
         "// precious user file\n"

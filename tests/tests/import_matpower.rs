@@ -182,7 +182,8 @@ fn machines_supplement_overrides_the_defaults() {
         .iter()
         .find(|g| g.bus == 1)
         .expect("gen at bus 1");
-    assert_eq!((g1.h_s, g1.xd_prime_pu, g1.s_mva), (4.0, 0.3, 100.0));
+    // Stated defaults on max(MBASE, PMAX, |S|): case9 writes MBASE 100 for a 250 MW unit.
+    assert_eq!((g1.h_s, g1.xd_prime_pu, g1.s_mva), (4.0, 0.3, 250.0));
     assert!(g1.slack);
     let _ = std::fs::remove_dir_all(&dir);
 }

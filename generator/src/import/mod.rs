@@ -440,21 +440,27 @@ pub fn to_grid(
         let (q_min, q_max) = (u.q_min_mvar, u.q_max_mvar);
         match data {
             Some(d) if u.regulating => {
-                let s_mva = d
-                    .s_mva
-                    .or(u.mbase_mva.filter(|m| *m > 0.0))
-                    .unwrap_or_else(|| {
-                        let s = u
-                            .p_max_mw
-                            .unwrap_or(0.0)
-                            .max(u.p_mw.hypot(u.q_mvar))
-                            .max(1.0);
+                // The machine base: the record's, else MBASE; for stated-default data never
+                // below the unit's PMAX or |S| (case files often write MBASE = baseMVA for
+                // units far larger, which would give E' of several pu).
+                let floor = u
+                    .p_max_mw
+                    .unwrap_or(0.0)
+                    .max(u.p_mw.hypot(u.q_mvar))
+                    .max(1.0);
+                let s_mva = match (d.s_mva, u.mbase_mva.filter(|m| *m > 0.0)) {
+                    (Some(s), _) => s,
+                    (None, Some(m)) if record.is_some() || m >= floor => m,
+                    (None, m) => {
                         report.defaults_used.push(format!(
-                            "{gid} ({}): machine base {s} MVA = max(PMAX, |S|, 1) (no MBASE)",
-                            u.record
+                            "{gid} ({}): machine base {floor} MVA = max(PMAX, |S|, 1) ({})",
+                            u.record,
+                            m.map(|m| format!("MBASE {m} MVA is smaller"))
+                                .unwrap_or_else(|| "no MBASE".into())
                         ));
-                        s
-                    });
+                        floor
+                    }
+                };
                 if is_slack {
                     slack_done = true;
                 }

@@ -1,0 +1,157 @@
+//! `generator import FILE [--dyr FILE.dyr] [--machines FILE.json] [--out grid.json]
+//! [--link FROM:TO:RATING_MW]… [--controller FILE.json] [--f-hz HZ]`: convert a grid in
+//! another format to grid.json.
+//!
+//! Formats: MATPOWER case files (`.m`, version 2). The written file is validated as
+//! grid.json is, then written atomically (an existing `--out` is never touched on failure).
+//! Every dropped, approximated or defaulted element is printed and kept in the file's
+//! `import` key.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use generator::grid::limits;
+use generator::import::{self, ImportReport, LinkSpec, MachineTable, Settings, matpower};
+
+/// Arguments of `generator import`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ImportArgs {
+    /// The grid to import: a MATPOWER case file (`.m`, version 2).
+    pub file: PathBuf,
+    /// PSS/E DYR dynamic data for the units (GENCLS, GENROU, GENSAL → classical machines).
+    #[arg(long, value_name = "FILE.dyr")]
+    pub dyr: Option<PathBuf>,
+    /// Machine data supplement: `{"default": {h_s, xd_prime_pu, ra_pu, d_pu, s_mva},
+    /// "machines": [{"bus", "id", h_s, …}]}` (docs/import.md); units it does not list get its
+    /// default, else the stated defaults.
+    #[arg(long, value_name = "FILE.json")]
+    pub machines: Option<PathBuf>,
+    /// Where to write grid.json (default: the source's name with `.json`, in the current folder).
+    #[arg(long, value_name = "grid.json")]
+    pub out: Option<PathBuf>,
+    /// Add a VSC-HVDC link between two buses with the stated link defaults (repeatable).
+    #[arg(long = "link", value_name = "FROM:TO:RATING_MW")]
+    pub links: Vec<LinkSpec>,
+    /// A JSON file with the `controller` section to write (default: all defaults).
+    #[arg(long, value_name = "FILE.json")]
+    pub controller: Option<PathBuf>,
+    /// Nominal frequency, Hz, when the source has none (default 60).
+    #[arg(long, value_name = "HZ")]
+    pub f_hz: Option<f64>,
+}
+
+/// `generator import` as a stand-alone parser (until the subcommand enum takes [`ImportArgs`]).
+#[derive(Parser, Debug)]
+#[command(
+    name = "generator import",
+    about = "Convert a grid in another format to grid.json"
+)]
+struct ImportCli {
+    #[command(flatten)]
+    args: ImportArgs,
+}
+
+/// Parse the arguments after `import` and run; `--help` prints the usage.
+pub fn main_with(args: &[String]) -> Result<ExitCode> {
+    let argv = std::iter::once("generator import".to_string()).chain(args.iter().cloned());
+    match ImportCli::try_parse_from(argv) {
+        Ok(cli) => {
+            run(&cli.args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e)
+            if matches!(
+                e.kind(),
+                clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion
+            ) =>
+        {
+            print!("{e}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => bail!("{e}"),
+    }
+}
+
+fn default_out(file: &Path) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "grid".into());
+    PathBuf::from(format!("{stem}.json"))
+}
+
+/// Import `args.file` and write grid.json.
+pub fn run(args: &ImportArgs) -> Result<()> {
+    let ext = args
+        .file
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    if args.dyr.is_some() {
+        // Hook for the DYR reader (import/dyr.rs): it fills a MachineTable whose default is
+        // None, so units without a record become static generators.
+        bail!(
+            "--dyr: the DYR reader is not in this build (it comes with the PSS/E importer, generator/src/import/dyr.rs)"
+        );
+    }
+    let machines = match &args.machines {
+        Some(p) => MachineTable::from_machines_file(p)?,
+        None => MachineTable::stated_defaults(),
+    };
+    let settings = Settings {
+        links: args.links.clone(),
+        controller: args
+            .controller
+            .as_deref()
+            .map(Settings::controller_from_file)
+            .transpose()?,
+        f_hz: args.f_hz,
+    };
+    let grid = match ext.as_str() {
+        "m" => matpower::import(&args.file, Some(&machines), &settings)?,
+        "raw" => bail!(
+            "{}: PSS/E RAW files are not read by this build (generator/src/import/psse_raw.rs)",
+            args.file.display()
+        ),
+        _ => bail!(
+            "{}: unknown format (expected a MATPOWER case file, .m)",
+            args.file.display()
+        ),
+    };
+    let out = args.out.clone().unwrap_or_else(|| default_out(&args.file));
+    let text = import::grid_to_json(&grid)?;
+    import::write_atomic(&out, &text).with_context(|| format!("cannot write {}", out.display()))?;
+    if let Some(report) = &grid.import {
+        print!("{}", report_text(report));
+    }
+    println!("wrote {}", out.display());
+    if grid.buses.len() > limits::MAX_BUSES {
+        println!(
+            "note: {} buses; today's dense power flow and Kron reduction take at most {} (grid::limits::MAX_BUSES)",
+            grid.buses.len(),
+            limits::MAX_BUSES
+        );
+    }
+    Ok(())
+}
+
+/// The import report as text: counts, then every listed element.
+pub fn report_text(r: &ImportReport) -> String {
+    let mut s = format!("import of {} ({})\n", r.source, r.format);
+    let counts: Vec<String> = r.counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+    s.push_str(&format!("  {}\n", counts.join(", ")));
+    for (title, list) in [
+        ("dropped", &r.dropped),
+        ("approximated", &r.approximated),
+        ("defaults used", &r.defaults_used),
+        ("ignored", &r.ignored),
+    ] {
+        s.push_str(&format!("{title} ({}):\n", list.len()));
+        for item in list {
+            s.push_str(&format!("  - {item}\n"));
+        }
+    }
+    s
+}
