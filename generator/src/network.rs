@@ -61,11 +61,19 @@ pub fn bus_admittance(grid: &Grid, topology: &Topology) -> DMatrix<C64> {
         let scale = base / t.s_mva;
         let ys = 1.0 / (C64::new(t.r_pu, t.x_pu) * scale);
         let ysh = C64::new(0.0, t.b_pu / scale / 2.0);
-        let tap = C64::from_polar(t.tap_pu, t.shift_deg.to_radians());
-        add(i, i, (ys + ysh) / tap.norm_sqr());
+        let tap = t.tap_pu;
+        if t.shift_deg == 0.0 {
+            // Real tap: the same arithmetic as before phase shifters existed.
+            add(i, i, (ys + ysh) / (tap * tap));
+            add(i, j, -ys / tap);
+            add(j, i, -ys / tap);
+        } else {
+            let t_c = C64::from_polar(tap, t.shift_deg.to_radians());
+            add(i, i, (ys + ysh) / t_c.norm_sqr());
+            add(i, j, -ys / t_c.conj());
+            add(j, i, -ys / t_c);
+        }
         add(j, j, ys + ysh);
-        add(i, j, -ys / tap.conj());
-        add(j, i, -ys / tap);
     }
     for s in &grid.shunts {
         if let Some(&i) = index.get(&s.bus) {

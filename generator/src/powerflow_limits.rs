@@ -233,8 +233,9 @@ fn map_back(
 /// injection + load − converter injection, in `grid.buses` order): (machines in
 /// `grid.generators` order, static generators in `grid.static_generators` order).
 ///
-/// PQ static generators give their scheduled P + jQ. The regulating units (machines and
-/// PV static generators) give their scheduled P, except the slack, which takes the rest
+/// PQ static generators give their scheduled P + jQ. A regulating unit (machine or PV
+/// static generator) alone at its bus gives the rest of the bus's generation as computed.
+/// Several regulating units give their scheduled P, except the slack, which takes the rest
 /// of its bus's P; they share the rest of the bus's Q in proportion to their reactive
 /// ranges when every one has both limits (MATPOWER's rule), else to their ratings.
 pub fn unit_outputs(grid: &Grid, s_gen_bus: &[C64]) -> (Vec<C64>, Vec<C64>) {
@@ -311,7 +312,24 @@ pub fn unit_outputs(grid: &Grid, s_gen_bus: &[C64]) -> (Vec<C64>, Vec<C64>) {
             .map(|r| r.iter().map(|(lo, _)| lo).sum::<f64>())
             .unwrap_or(0.0);
         let rating_sum: f64 = group.iter().map(|u| u.rating).sum();
+        let alone = group.len() == 1;
         for (j, u) in group.iter().enumerate() {
+            if alone {
+                // One unit: all of the bus's generation, as computed.
+                match u.slot {
+                    Slot::Machine(k) => {
+                        if let Some(m) = machines.get_mut(k) {
+                            *m = total;
+                        }
+                    }
+                    Slot::Static(k) => {
+                        if let Some(m) = statics.get_mut(k) {
+                            *m = total;
+                        }
+                    }
+                }
+                continue;
+            }
             let p = if u.slack { total.re - p_others } else { u.p_pu };
             let q = match ranges.as_ref().and_then(|r| r.get(j)) {
                 Some(&(lo, hi)) if span > 1e-12 => lo + (total.im - q_min_sum) / span * (hi - lo),

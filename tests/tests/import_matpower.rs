@@ -120,10 +120,19 @@ fn case39_matches_its_stored_solution() {
     check_stored_solution("case39.m");
 }
 
+/// case_ACTIVSg2000's stored VM/VA are not a limit-free Newton solution: PYPOWER's runpf
+/// (ENFORCE_Q_LIMS = 0) on the same bus/gen/branch data is 3.52e-2 pu off them at bus 4195,
+/// as this project's power flow is (measured: the same maximum at the same bus). They were
+/// presumably made with reactive limits or another program; not verified (PYPOWER's
+/// Q-limit path fails on current numpy). The case is checked against PYPOWER's solution.
 #[test]
-#[ignore = "2000-bus dense power flow is slow today; run: cargo test --release -p e2e --test import_matpower -- --ignored"]
-fn case_activsg2000_matches_its_stored_solution() {
-    check_stored_solution("case_ACTIVSg2000.m");
+#[ignore = "2000-bus dense power flow: 763 s on a loaded 2-core machine; run: cargo test -p e2e --test import_matpower -- --ignored"]
+fn case_activsg2000_matches_pypower() {
+    check_against_pypower(
+        "case_ACTIVSg2000.m",
+        "pypower_case_ACTIVSg2000.csv",
+        3.523e-2,
+    );
 }
 
 #[test]

@@ -6,11 +6,31 @@ case118, the same as this project's power flow).
 Made with PYPOWER 5.1.21 (pip install pypower numpy scipy), runpf with ENFORCE_Q_LIMS=0
 (MATPOWER's default). PYPOWER's case14/case118 carry the same bus, gen and branch data as
 the .m files here except RATE_A (9900 there, 0 here; ratings do not enter the power flow).
-Run: python3 pypower_reference.py   (writes pypower_case14.csv, pypower_case118.csv)
+case_ACTIVSg2000 is read from the .m file here (bus, gen, branch matrices; PYPOWER has no
+such case); its stored VM/VA are 3.52e-2 pu off PYPOWER's limit-free solution at bus 4195.
+Run: python3 pypower_reference.py
+(writes pypower_case14.csv, pypower_case118.csv, pypower_case_ACTIVSg2000.csv)
 """
+import re
+
+import numpy as np
 from pypower.api import case14, case118, runpf, ppoption
 
-for name, case in [("case14", case14()), ("case118", case118())]:
+
+def read_m(path):
+    text = re.sub(r"%[^\n]*", "", open(path).read())
+    ppc = {"version": "2",
+           "baseMVA": float(re.search(r"mpc\.baseMVA\s*=\s*([\d.]+)", text).group(1))}
+    for key in ["bus", "gen", "branch"]:
+        body = re.search(r"mpc\." + key + r"\s*=\s*\[(.*?)\]", text, re.S).group(1)
+        ppc[key] = np.array([list(map(float, r.split()))
+                             for r in re.split(r"[;\n]", body) if r.strip()])
+    return ppc
+
+
+cases = [("case14", case14()), ("case118", case118()),
+         ("case_ACTIVSg2000", read_m("case_ACTIVSg2000.m"))]
+for name, case in cases:
     result, ok = runpf(case, ppoption(VERBOSE=0, OUT_ALL=0, ENFORCE_Q_LIMS=0))
     assert ok
     with open(f"pypower_{name}.csv", "w") as f:
