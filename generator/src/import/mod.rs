@@ -521,7 +521,7 @@ pub fn to_grid(
         ));
     }
     let mut hvdc = case.hvdc.clone();
-    for (k, l) in settings.links.iter().enumerate() {
+    for l in &settings.links {
         let id = format!("HVDC{}", hvdc.len() + 1);
         report.defaults_used.push(format!(
             "--link {}:{}:{} ({id}): U_DC = {LINK_U_DC_PU} pu, I_AC,max = {} pu, I_DC,max = {} pu, X = {LINK_Z_X_PU_ON_RATING} pu on the rating, no scheduled transfer",
@@ -531,7 +531,6 @@ pub fn to_grid(
             l.rating_mw / base,
             l.rating_mw / base / LINK_U_DC_PU
         ));
-        let _ = k;
         hvdc.push(l.to_link(id, base));
     }
     let mut grid = Grid {
