@@ -19,6 +19,7 @@ pub mod error;
 pub mod export;
 pub mod fast_law;
 pub mod grid;
+pub mod import;
 pub mod linalg;
 pub mod linearise;
 pub mod lqr;
@@ -28,6 +29,7 @@ pub mod network;
 pub mod operating_point;
 pub mod pipeline;
 pub mod powerflow;
+pub mod powerflow_limits;
 /// The embedded QP solver (`mpc-core/src/qp.rs`, the source every emitted crate copies),
 /// so the generator measures the very code the controller runs.
 pub use mpc_core::qp;

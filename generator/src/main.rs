@@ -5,7 +5,8 @@
 //!   summary, and write the controller crate (default `generated/`, only for the grid
 //!   recorded there) or one module; `generate` is the default subcommand.
 //! - `generator inspect GRID [--json]`: the model and design report.
-//! - `generator import …`: the slot for the importers (see `Command`).
+//! - `generator import FILE …`: convert a MATPOWER case or a PSS/E RAW (+ DYR) file to
+//!   grid.json (`import_cmd`).
 //!
 //! Files are written only after everything succeeded, through a temporary file or folder
 //! renamed into place, so a failure never leaves a half-written or overwritten output.
@@ -15,6 +16,8 @@ use std::ffi::OsString;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+mod import_cmd;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
@@ -150,10 +153,8 @@ enum Command {
     Generate(GenerateArgs),
     /// Print the model (power flow, Kron reduction, modes) and the design report of GRID.
     Inspect(InspectArgs),
-    // The importers' subcommand (branch import-format): add
-    //     /// Convert a PSS/E RAW (+ DYR) or MATPOWER case into a grid.json.
-    //     Import(import_cmd::ImportArgs),
-    // with `mod import_cmd;` above and `Command::Import(a) => import_cmd::run(&a)` in `run`.
+    /// Convert a PSS/E RAW (+ DYR) or MATPOWER case into a grid.json.
+    Import(import_cmd::ImportArgs),
 }
 
 /// The scalar type of one emitted module.
@@ -469,6 +470,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Generate(args) => generate(&args),
         Command::Inspect(args) => {
             inspect(&args.grid, args.json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Import(args) => {
+            import_cmd::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
     }
