@@ -17,6 +17,7 @@ pub mod emit;
 pub mod error;
 pub mod export;
 pub mod grid;
+pub mod import;
 pub mod linalg;
 pub mod linearise;
 pub mod lqr;

@@ -1,0 +1,3 @@
+//! Importers of other grid formats.
+
+pub mod psse_raw;
