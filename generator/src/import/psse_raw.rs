@@ -523,7 +523,7 @@ enum Section {
     Vsc,
     ImpedanceCorrection,
     MultiTerminalDc,
-    MultiSection,
+    MultiSectionLine,
     Zone,
     InterArea,
     Owner,
@@ -550,7 +550,7 @@ impl Section {
             Section::Vsc => "VOLTAGE SOURCE CONVERTER DATA",
             Section::ImpedanceCorrection => "IMPEDANCE CORRECTION DATA",
             Section::MultiTerminalDc => "MULTI-TERMINAL DC DATA",
-            Section::MultiSection => "MULTI-SECTION LINE DATA",
+            Section::MultiSectionLine => "MULTI-SECTION LINE DATA",
             Section::Zone => "ZONE DATA",
             Section::InterArea => "INTER-AREA TRANSFER DATA",
             Section::Owner => "OWNER DATA",
@@ -580,7 +580,7 @@ impl Section {
             Vsc,
             ImpedanceCorrection,
             MultiTerminalDc,
-            MultiSection,
+            MultiSectionLine,
             Zone,
             InterArea,
             Owner,
@@ -655,7 +655,7 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
     };
     let ic = rec.int_or(0, "IC", 0)?;
     let sbase_mva = rec.real(1, "SBASE")?;
-    if !(sbase_mva > 0.0) {
+    if sbase_mva <= 0.0 {
         return Err(rec.err("SBASE", &sbase_mva.to_string(), "must be > 0 MVA"));
     }
     let rev = rec.int_or(2, "REV", 33)?;
@@ -671,7 +671,7 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
     };
     let f_hz = rec.real_or(5, "BASFRQ", 60.0)?;
     let f_hz = if f_hz == 0.0 { 60.0 } else { f_hz };
-    if !(f_hz > 0.0) {
+    if f_hz <= 0.0 {
         return Err(rec.err("BASFRQ", &f_hz.to_string(), "must be > 0 Hz"));
     }
     let mut title = [String::new(), String::new()];
@@ -825,7 +825,7 @@ fn bus(r: &Record) -> Result<RawBus, RawError> {
         return Err(r.err("BASKV", &base_kv.to_string(), "must be >= 0 kV"));
     }
     let vm_pu = r.real_or(7, "VM", 1.0)?;
-    if !(vm_pu > 0.0) {
+    if vm_pu <= 0.0 {
         return Err(r.err("VM", &vm_pu.to_string(), "must be > 0 pu"));
     }
     Ok(RawBus {
@@ -869,11 +869,11 @@ fn generator(r: &Record, version: u32) -> Result<RawGenerator, RawError> {
     // v34+ insert NREG after IREG.
     let o = usize::from(version >= 34);
     let mbase_mva = r.real_or(8 + o, "MBASE", 100.0)?;
-    if !(mbase_mva > 0.0) {
+    if mbase_mva <= 0.0 {
         return Err(r.err("MBASE", &mbase_mva.to_string(), "must be > 0 MVA"));
     }
     let vs_pu = r.real_or(6, "VS", 1.0)?;
-    if !(vs_pu > 0.0) {
+    if vs_pu <= 0.0 {
         return Err(r.err("VS", &vs_pu.to_string(), "must be > 0 pu"));
     }
     Ok(RawGenerator {
@@ -958,7 +958,7 @@ fn transformer(recs: &[Record]) -> Result<RawTransformer, RawError> {
         let rr = z.real_or(3 * k, names[0], 0.0)?;
         let xx = z.real(3 * k + 1, names[1])?;
         let sb = z.real_or(3 * k + 2, names[2], sbase_default)?;
-        if cz != 1 && !(sb > 0.0) {
+        if cz != 1 && sb <= 0.0 {
             return Err(z.err(names[2], &sb.to_string(), "must be > 0 MVA"));
         }
         Ok((rr, xx, sb))
@@ -979,7 +979,7 @@ fn transformer(recs: &[Record]) -> Result<RawTransformer, RawError> {
     let mut windings = Vec::with_capacity(w.len());
     for (k, (rec, names)) in w.iter().zip(NAMES.iter()).enumerate() {
         let windv = rec.real_or(0, names[0], 1.0)?;
-        if !(windv > 0.0) {
+        if windv <= 0.0 {
             return Err(rec.err(names[0], &windv.to_string(), "must be > 0"));
         }
         let nomv_kv = rec.real_or(1, names[1], 0.0)?;
