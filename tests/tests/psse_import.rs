@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use generator::import::psse_raw;
+use generator::import::{dyr, psse_raw};
 
 fn data(name: &str) -> (String, String) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -42,4 +42,54 @@ fn every_raw_file_parses() {
             case.skipped
         );
     }
+}
+
+/// Kundur's machines, read by hand from `11BUS_KUNDUR_B.dyr`: GENROU with
+/// H = 6.5 s (G1, G2) and 6.175 s (G3, G4), D = 0, X'd = 0.30 pu (the 9th constant),
+/// and one SEXS exciter and one HYGOV governor per machine, ignored.
+#[test]
+fn kundur_dyr_machines_are_the_files_values() {
+    let (text, name) = data("11BUS_KUNDUR_B.dyr");
+    let dyr = dyr::parse(&text, &name).unwrap();
+    let got: Vec<(u32, &str, f64, f64, Option<f64>, Option<f64>)> = dyr
+        .machines
+        .iter()
+        .map(|m| (m.bus, m.id.as_str(), m.h_s, m.d_pu, m.xd_prime_pu, m.ra_pu))
+        .collect();
+    let expected = vec![
+        (1, "1", 6.5, 0.0, Some(0.30), Some(0.0)),
+        (2, "1", 6.5, 0.0, Some(0.30), Some(0.0)),
+        (3, "1", 6.175, 0.0, Some(0.30), Some(0.0)),
+        (4, "1", 6.175, 0.0, Some(0.30), Some(0.0)),
+    ];
+    assert_eq!(got, expected);
+    assert!(
+        dyr.machines
+            .iter()
+            .all(|m| m.model == dyr::MachineModel::Genrou)
+    );
+    assert_eq!(dyr.ignored.get("SEXS"), Some(&4));
+    assert_eq!(dyr.ignored.get("HYGOV"), Some(&4));
+    assert_eq!(dyr.ignored.len(), 2);
+}
+
+/// ACTIVSg2000's DYR: 410 GENROU + 25 GENSAL = 435 machines (counted with
+/// `grep -c` on the file); the first record is bus 1048 GENROU with H = 5.0 s, D = 0,
+/// X'd = 0.1702 pu (the 9th constant, on the second line: the record spans two lines).
+#[test]
+fn activsg2000_dyr_has_435_machines() {
+    let (text, name) = data("ACTIVSg2000_dynamics.dyr");
+    let dyr = dyr::parse(&text, &name).unwrap();
+    assert_eq!(dyr.machines.len(), 435);
+    let n_genrou = dyr
+        .machines
+        .iter()
+        .filter(|m| m.model == dyr::MachineModel::Genrou)
+        .count();
+    assert_eq!(n_genrou, 410);
+    let m = &dyr.machines[0];
+    assert_eq!((m.bus, m.id.as_str()), (1048, "1"));
+    assert_eq!((m.h_s, m.d_pu, m.xd_prime_pu), (5.0, 0.0, Some(0.1702)));
+    assert_eq!(dyr.ignored.get("GGOV1"), Some(&367));
+    assert_eq!(dyr.ignored.get("IEEEST"), Some(&434));
 }
