@@ -1,4 +1,5 @@
 //! Importers of other grid formats.
 
 pub mod dyr;
+pub mod psse;
 pub mod psse_raw;
