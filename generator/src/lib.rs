@@ -27,6 +27,7 @@ pub mod network;
 pub mod operating_point;
 pub mod pipeline;
 pub mod powerflow;
+pub mod powerflow_limits;
 /// The embedded QP solver, compiled from `generated/src/qp.rs` so the generator measures
 /// the very code the controller runs.
 #[path = "../../generated/src/qp.rs"]

@@ -412,9 +412,10 @@ pub fn convert(
                 "{what}: both ends merged into bus {i} by jumpers; only its shunts kept"
             ));
         } else {
-            let x_pu = if br.x_pu.abs() < ZERO_IMPEDANCE_PU && br.r_pu.abs() < ZERO_IMPEDANCE_PU {
+            let x_pu = if br.x_pu.abs() < ZERO_IMPEDANCE_PU {
                 net.approximated.push(format!(
-                    "{what}: |Z| below {ZERO_IMPEDANCE_PU} pu, X raised to it"
+                    "{what}: |X| = {} pu below {ZERO_IMPEDANCE_PU} pu, raised to it",
+                    br.x_pu.abs()
                 ));
                 ZERO_IMPEDANCE_PU
             } else {
@@ -841,9 +842,10 @@ fn transformer(
         _ => (t.mag1, t.mag2),
     };
     let raise = |z: (f64, f64), net: &mut PsseNetwork, label: &str| -> (f64, f64) {
-        if z.0.abs() < ZERO_IMPEDANCE_PU && z.1.abs() < ZERO_IMPEDANCE_PU {
+        if z.1.abs() < ZERO_IMPEDANCE_PU {
             net.approximated.push(format!(
-                "{what}{label}: |Z| below {ZERO_IMPEDANCE_PU} pu, X raised to it"
+                "{what}{label}: |X| = {} pu below {ZERO_IMPEDANCE_PU} pu, raised to it",
+                z.1.abs()
             ));
             (z.0, ZERO_IMPEDANCE_PU)
         } else {
@@ -925,4 +927,199 @@ fn transformer(
         });
     }
     Ok(())
+}
+
+/// Anything that stops a PSS/E import.
+#[derive(Debug, Error)]
+pub enum PsseImportError {
+    /// The RAW file.
+    #[error(transparent)]
+    Raw(#[from] super::psse_raw::RawError),
+    /// The DYR file.
+    #[error(transparent)]
+    Dyr(#[from] super::dyr::DyrError),
+    /// RAW and DYR together.
+    #[error(transparent)]
+    Case(#[from] PsseError),
+    /// The grid built does not validate (names the grid.json element and field).
+    #[error("{file}: the imported grid is not valid: {source}")]
+    Grid {
+        /// RAW file.
+        file: String,
+        /// The validation error.
+        source: crate::error::GenError,
+    },
+}
+
+/// Read a RAW file (and a DYR file) into a validated [`crate::grid::Grid`] with its
+/// [`super::ImportReport`] in the `import` key. The grid has no links (VSC DC lines
+/// become links only when `with_vsc_links`), default operating point and controller.
+pub fn import(
+    raw_text: &str,
+    raw_file: &str,
+    dyr: Option<(&str, &str)>,
+    with_vsc_links: bool,
+) -> Result<crate::grid::Grid, PsseImportError> {
+    let raw = super::psse_raw::parse(raw_text, raw_file)?;
+    let dyr_data = match dyr {
+        Some((text, file)) => Some((super::dyr::parse(text, file)?, file)),
+        None => None,
+    };
+    let net = convert(&raw, raw_file, dyr_data.as_ref().map(|(d, f)| (d, *f)))?;
+    let mut report = super::ImportReport {
+        source: raw_file.to_string(),
+        format: format!("PSS/E RAW version {}", raw.case.version),
+        dropped: net.dropped.clone(),
+        approximated: net.approximated.clone(),
+        defaults_used: net.defaults_used.clone(),
+        ignored: net.ignored.clone(),
+        counts: BTreeMap::new(),
+    };
+    if let Some((_, f)) = &dyr {
+        report.format.push_str(&format!(" with DYR {f}"));
+    }
+    if !with_vsc_links && !net.links.is_empty() {
+        report.dropped.push(format!(
+            "{} VSC DC lines not added as links (their converters are ideal current sources in the model; add them with the links option)",
+            net.links.len()
+        ));
+    }
+    let grid = to_grid(&net, report, with_vsc_links).map_err(|source| PsseImportError::Grid {
+        file: raw_file.to_string(),
+        source,
+    })?;
+    Ok(grid)
+}
+
+/// Link defaults for VSC DC lines: U_DC (pu), Im Z (pu on the system base).
+pub const VSC_LINK_DEFAULTS: (f64, f64) = (1.0, 0.1);
+
+/// The network as a validated grid (see [`import`]).
+pub fn to_grid(
+    net: &PsseNetwork,
+    mut report: super::ImportReport,
+    with_vsc_links: bool,
+) -> Result<crate::grid::Grid, crate::error::GenError> {
+    use serde_json::{Value, json};
+    let base = net.base_mva;
+    // One voltage set-point per bus: the first unit's.
+    let mut v_set: BTreeMap<u32, f64> = BTreeMap::new();
+    for u in &net.units {
+        v_set.entry(u.bus).or_insert(u.v_set_pu);
+    }
+    let mut generators = Vec::new();
+    let mut statics = Vec::new();
+    let mut slack_done = false;
+    let mut slack_defaulted = None;
+    for u in &net.units {
+        let pq = u.q_limits_mvar.0 == u.q_limits_mvar.1 && !u.slack;
+        let slack = u.slack && !slack_done;
+        let machine = match (u.machine, slack) {
+            (Some(m), _) => Some(m),
+            (None, true) => {
+                slack_defaulted = Some(u.id.clone());
+                Some(DEFAULT_MACHINE)
+            }
+            (None, false) => None,
+        };
+        let v = v_set.get(&u.bus).copied().unwrap_or(u.v_set_pu);
+        match machine {
+            Some((h, d, xd, ra)) if !pq => {
+                slack_done |= slack;
+                let mut g = json!({
+                    "id": u.id, "bus": u.bus, "s_mva": u.mbase_mva, "h_s": h, "d_pu": d,
+                    "xd_prime_pu": xd, "ra_pu": ra, "p_mw": u.p_mw, "v_set_pu": v,
+                    "slack": slack,
+                    "q_min_mvar": u.q_limits_mvar.0, "q_max_mvar": u.q_limits_mvar.1,
+                });
+                if slack {
+                    g["angle_deg"] = json!(u.angle_deg);
+                }
+                generators.push(g);
+            }
+            _ => {
+                let mut s = json!({
+                    "id": u.id, "bus": u.bus, "p_mw": u.p_mw, "q_mvar": u.q_mvar,
+                    "s_mva": u.mbase_mva,
+                });
+                if !pq {
+                    s["v_set_pu"] = json!(v);
+                    s["q_min_mvar"] = json!(u.q_limits_mvar.0);
+                    s["q_max_mvar"] = json!(u.q_limits_mvar.1);
+                }
+                statics.push(s);
+            }
+        }
+    }
+    if let Some(id) = slack_defaulted {
+        report.defaults_used.push(format!(
+            "swing unit {id} has no DYR machine record: H = {} s, D = {} pu, X'd = {} pu, Ra = {} pu on its MBASE",
+            DEFAULT_MACHINE.0, DEFAULT_MACHINE.1, DEFAULT_MACHINE.2, DEFAULT_MACHINE.3
+        ));
+    }
+    let mut hvdc = Vec::new();
+    if with_vsc_links {
+        for l in &net.links {
+            hvdc.push(json!({
+                "id": l.id, "from_bus": l.from_bus, "to_bus": l.to_bus,
+                "i_ac_max_pu": l.i_ac_max_pu, "u_dc_pu": VSC_LINK_DEFAULTS.0,
+                "i_dc_max_pu": l.i_ac_max_pu, "z_x_pu": VSC_LINK_DEFAULTS.1,
+                "p_mw": l.p_mw, "r_dc_pu": l.r_dc_pu,
+            }));
+        }
+        if !net.links.is_empty() {
+            report.defaults_used.push(format!(
+                "VSC links: u_dc_pu = {}, z_x_pu = {} pu, i_dc_max_pu = i_ac_max_pu",
+                VSC_LINK_DEFAULTS.0, VSC_LINK_DEFAULTS.1
+            ));
+        }
+    }
+    let counts = [
+        ("buses", net.buses.len()),
+        ("lines", net.lines.len()),
+        ("transformers", net.transformers.len()),
+        ("loads", net.loads.len()),
+        ("shunts", net.shunts.len()),
+        ("machines", generators.len()),
+        ("static_generators", statics.len()),
+        ("links", hvdc.len()),
+    ];
+    report.counts = counts.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+    let buses: Vec<Value> = net
+        .buses
+        .iter()
+        .map(|b| {
+            let mut v = json!({ "id": b.id, "name": b.name });
+            if let Some(kv) = b.base_kv {
+                v["base_kv"] = json!(kv);
+            }
+            v
+        })
+        .collect();
+    let grid = json!({
+        "name": net.name,
+        "system": { "base_mva": base, "f_hz": net.f_hz },
+        "buses": buses,
+        "lines": net.lines.iter().map(|l| json!({
+            "from": l.from, "to": l.to, "r_pu": l.r_pu, "x_pu": l.x_pu, "b_pu": l.b_pu,
+        })).collect::<Vec<_>>(),
+        "transformers": net.transformers.iter().map(|t| json!({
+            "from": t.from, "to": t.to, "r_pu": t.r_pu, "x_pu": t.x_pu, "s_mva": base,
+            "tap_pu": t.tap_pu, "shift_deg": t.shift_deg,
+        })).collect::<Vec<_>>(),
+        "loads": net.loads.iter().map(|l| json!({
+            "bus": l.bus, "p_mw": l.p_mw, "q_mvar": l.q_mvar,
+        })).collect::<Vec<_>>(),
+        "shunts": net.shunts.iter().map(|s| json!({
+            "bus": s.bus, "q_mvar": s.q_mvar, "p_mw": s.p_mw,
+        })).collect::<Vec<_>>(),
+        "generators": generators,
+        "static_generators": statics,
+        "hvdc": hvdc,
+        "import": report,
+    });
+    let grid: crate::grid::Grid = serde_json::from_value(grid)
+        .map_err(|e| crate::error::GenError::invalid("grid", "import", "", e.to_string()))?;
+    grid.validate_except_size()?;
+    Ok(grid)
 }
