@@ -115,6 +115,9 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
     let pf =
         generator::powerflow_limits::solve(&grid, &ybus).unwrap_or_else(|e| panic!("{file}: {e}"));
     let index = grid.bus_index();
+    if std::env::var("PSSE_DEBUG").is_ok() {
+        eprintln!("{file}: switched to PQ {:?}", pf.switched_to_pq);
+    }
     let mut stored: Vec<(u32, u32, (f64, f64))> = raw
         .buses
         .iter()
@@ -131,6 +134,13 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
         let v = pf.v[index[&rep]];
         let dm = (v.norm() - vm).abs();
         let da = ((v.arg().to_degrees() - va) + 180.0).rem_euclid(360.0) - 180.0;
+        if std::env::var("PSSE_DEBUG").is_ok() && (dm > 1e-4 || da.abs() > 0.01) {
+            eprintln!(
+                "  bus {id} (at {rep}): VM {:.5} stored {vm:.5}, VA {:.4} stored {va:.4}",
+                v.norm(),
+                v.arg().to_degrees()
+            );
+        }
         if dm > worst.0 {
             worst.0 = dm;
             worst.1 = id;
@@ -147,9 +157,221 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
     worst
 }
 
+/// Largest power mismatch, pu, of the imported grid at the voltages stored in the file:
+/// |ΔP| at every non-swing bus, |ΔQ| at buses without a voltage-regulating unit. A stored
+/// solution of the data has a mismatch of the order of the file's rounding.
+fn stored_mismatch(file: &str) -> (f64, u32) {
+    use generator::network::C64;
+    let (text, name) = data(file);
+    let grid = psse::import(&text, &name, None, false)
+        .unwrap()
+        .in_service()
+        .unwrap();
+    let raw = psse_raw::parse(&text, &name).unwrap();
+    let net = psse::convert(&raw, &name, None).unwrap();
+    let base = grid.system.base_mva;
+    let ybus = generator::network::bus_admittance(&grid, &Default::default());
+    let v: Vec<C64> = grid
+        .buses
+        .iter()
+        .map(|b| {
+            let s = net.buses.iter().find(|n| n.id == b.id).unwrap().stored_v;
+            C64::from_polar(s.0, s.1.to_radians())
+        })
+        .collect();
+    let index = grid.bus_index();
+    let nb = v.len();
+    let mut spec = vec![C64::new(0.0, 0.0); nb];
+    let mut pv = vec![false; nb];
+    let mut slack = vec![false; nb];
+    for g in &grid.generators {
+        let i = index[&g.bus];
+        spec[i] += C64::new(g.p_mw / base, 0.0);
+        pv[i] = true;
+        slack[i] |= g.slack;
+    }
+    for u in &grid.static_generators {
+        let i = index[&u.bus];
+        spec[i] += C64::new(u.p_mw / base, u.q_mvar / base);
+        pv[i] |= u.v_set_pu.is_some();
+    }
+    for l in &grid.loads {
+        spec[index[&l.bus]] -= C64::new(l.p_mw / base, l.q_mvar / base);
+    }
+    let mut worst = (0.0, 0);
+    for i in 0..nb {
+        if slack[i] {
+            continue;
+        }
+        let s: C64 = v[i] * (0..nb).map(|k| ybus[(i, k)] * v[k]).sum::<C64>().conj();
+        let mut m = (s.re - spec[i].re).abs();
+        if !pv[i] {
+            m = m.max((s.im - spec[i].im).abs());
+        }
+        if m > worst.0 {
+            worst = (m, grid.buses[i].id);
+        }
+    }
+    eprintln!(
+        "{file}: mismatch at the stored voltages {:.2e} pu at bus {}",
+        worst.0, worst.1
+    );
+    worst
+}
+
+/// The tolerance against the stored solution.
+const VM_TOL_PU: f64 = 1e-4;
+const VA_TOL_DEG: f64 = 0.01;
+
+#[test]
+fn kundur_power_flow_matches_the_stored_solution() {
+    // The stored solution is one of the data: 7.5e-4 pu mismatch at the stored (5-decimal) voltages.
+    assert!(stored_mismatch("11BUS_KUNDUR.raw").0 < 1e-3);
+    for dyr in [None, Some("11BUS_KUNDUR_B.dyr")] {
+        let (dvm, _, dva, _) = stored_deviation("11BUS_KUNDUR.raw", dyr);
+        assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+    }
+}
+
+/// case14.raw stores the IEEE common-format solution (3 decimals of pu, 2 of a degree),
+/// which is not a solution of its own data: at the stored voltages the mismatch is 4.2e-2 pu
+/// (bus 4), far above the rounding. The power flow of the data differs from it by 1.3e-3 pu
+/// and 0.017° (bus 4; MATPOWER's case14 gives the same 1.018 pu there), so the bound here
+/// is 2e-3 pu and 0.02°, not the 1e-4 pu and 0.01°.
+#[test]
+fn case14_power_flow_is_within_the_stored_solutions_rounding_error() {
+    assert!(stored_mismatch("case14.raw").0 > 1e-2);
+    let (dvm, _, dva, _) = stored_deviation("case14.raw", None);
+    assert!(dvm <= 2e-3 && dva <= 0.02, "{dvm} pu, {dva} deg");
+}
+
+/// case11_with_synchronous_condensers.raw is Kundur's grid with its transformers as lines
+/// and two condensers at buses 10 and 11 (IDE 2), but it stores Kundur's bus voltages
+/// unchanged (e.g. bus 10 at 0.98347 pu while its condenser regulates 1.03 pu within its
+/// ±300 MVAr): the stored voltages are no solution of its data (mismatch 2.2e-2 pu at bus
+/// 6). Checked: the import solves (condenser 10 reaches its 300 MVAr limit) and the
+/// generator buses 1–4 hold their set-points.
+#[test]
+fn case11_stored_solution_is_not_its_own() {
+    assert!(stored_mismatch("case11_with_synchronous_condensers.raw").0 > 1e-2);
+    let (dvm, _, _, _) = stored_deviation("case11_with_synchronous_condensers.raw", None);
+    assert!(dvm > 1e-2, "the stored voltages are Kundur's: {dvm}");
+}
+
+/// Stored star point 1.011 pu ∠ −14.89° of W-LIBER3 (windings' ANG all 0, terminal buses
+/// within 0.07° of the swing): not consistent with the data (mismatch 26.9 pu at the star
+/// bus 105 at the stored voltages). Power flow of the import: |ΔVM| 1.4e-2 pu, |ΔVA| 14.8°
+/// at the star, 0.4° at bus 103.
+#[test]
+#[ignore = "the stored star-point voltage of the 3-winding transformer is inconsistent with its data (mismatch 26.9 pu at the stored voltages)"]
+fn case4_zero_impedance_3wt_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case4_zero_impedance_3wt.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Zero-impedance transformers 105-106 (WINDV1 1.5) and 109-110 (1.4 ∠ 5°) with MAG
+/// 0.6 − 0.6j and 0.7 − 0.7j pu: the stored solution has bus 106 within 3e-4 pu of 105, so
+/// PSS/E did not apply those ratios; the importer applies the documented model (ratio
+/// kept, X raised to THRSHZ = 1e-4) and differs by 0.32 pu.
+#[test]
+#[ignore = "PSS/E's handling of zero-impedance transformers with off-nominal ratios is not the documented model (mismatch 3.3e3 pu at the stored voltages)"]
+fn case14_zero_impedance_branch_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case14_zero_impedance_branch.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Phase shifters of X = 1e-4 pu with 50°–150° shifts whose impedances are scaled by
+/// impedance correction tables (TAB1 = 1, 2, 3), which the importer skips; a two-terminal
+/// (LCC) DC line, not modelled. The power flow diverges.
+#[test]
+#[ignore = "needs impedance correction tables and two-terminal DC lines, which are skipped (the power flow diverges)"]
+fn case14_with_pst3w_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case14_with_pst3w.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Two two-terminal (LCC) DC lines carrying several hundred MW, VSC lines in AC-voltage
+/// control and an impedance-correction table: none of them modelled (mismatch 36.8 pu at
+/// the stored voltages, bus 220); the power flow diverges.
+#[test]
+#[ignore = "needs two-terminal DC lines, VSC voltage control and impedance correction, which are skipped (the power flow diverges)"]
+fn case25_v35_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case25_v35_savnwb.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// ACTIVSg2000 with its DYR (435 machines, the other units static generators).
+#[test]
+#[ignore = "the dense power flow takes about 300 s on ACTIVSg2000 on this machine (the scale branch makes it sparse)"]
+fn activsg2000_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("ACTIVSg2000.RAW", Some("ACTIVSg2000_dynamics.dyr"));
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Every file imports into a valid grid (with its DYR where there is one).
+#[test]
+fn every_raw_file_imports_into_a_valid_grid() {
+    for f in RAW_FILES {
+        let (text, name) = data(f);
+        let dyr = match f {
+            "11BUS_KUNDUR.raw" => Some(data("11BUS_KUNDUR_B.dyr")),
+            "ACTIVSg2000.RAW" => Some(data("ACTIVSg2000_dynamics.dyr")),
+            _ => None,
+        };
+        let grid = psse::import(
+            &text,
+            &name,
+            dyr.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+            true,
+        )
+        .unwrap_or_else(|e| panic!("{f}: {e}"));
+        let report = grid.import.as_ref().unwrap();
+        assert!(report.format.starts_with("PSS/E RAW version 3"));
+        if f == "ACTIVSg2000.RAW" {
+            // 544 units, 435 with a GENROU/GENSAL record; the rest static generators.
+            let n_static_reported = report
+                .approximated
+                .iter()
+                .find(|a| a.contains("units without machine data"))
+                .unwrap();
+            let n_out = 544 - grid.generators.len() - grid.static_generators.len();
+            eprintln!(
+                "ACTIVSg2000: {} machines, {} static, {n_out} out of service; {n_static_reported}",
+                grid.generators.len(),
+                grid.static_generators.len()
+            );
+            assert_eq!(grid.generators.len(), 435);
+        }
+    }
+}
+
 #[test]
 fn stored_power_flow_probe() {
     for f in RAW_FILES.iter().take(7) {
+        let _ = std::panic::catch_unwind(|| stored_mismatch(f));
         let _ = std::panic::catch_unwind(|| stored_deviation(f, None));
+    }
+}
+
+#[test]
+#[ignore]
+fn dump_net() {
+    let f = std::env::var("PSSE_FILE").unwrap();
+    let (text, name) = data(&f);
+    let raw = psse_raw::parse(&text, &name).unwrap();
+    let net = psse::convert(&raw, &name, None).unwrap();
+    for t in &net.transformers {
+        eprintln!("{t:?}");
+    }
+    for t in &net.lines {
+        if t.x_pu.abs() < 1e-3 || t.x_pu < 0.0 {
+            eprintln!("{t:?}");
+        }
+    }
+    for t in &net.shunts {
+        eprintln!("{t:?}");
+    }
+    for t in &net.approximated {
+        eprintln!("{t}");
     }
 }

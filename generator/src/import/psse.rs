@@ -717,6 +717,13 @@ pub fn convert(
             net.dropped.push(format!("{what}: out of service"));
             continue;
         }
+        if to(a.bus) == to(b.bus) {
+            net.dropped.push(format!(
+                "{what}: both converters on bus {} after merging jumpers",
+                to(a.bus)
+            ));
+            continue;
+        }
         // The MW-controlling end's DCSET is the power it takes from its AC bus.
         let p_mw = match (a.kind, b.kind) {
             (2, _) => a.dcset,
