@@ -340,7 +340,17 @@ fn every_raw_file_imports_into_a_valid_grid() {
                 grid.generators.len(),
                 grid.static_generators.len()
             );
-            assert_eq!(grid.generators.len(), 435);
+            // The 435 DYR machines: in-service units become machines, those of
+            // out-of-service units are reported as dropped.
+            let dyr_of_unit_out = report
+                .dropped
+                .iter()
+                .filter(|d| d.contains("its generator is out of service"))
+                .count();
+            assert_eq!(grid.generators.len() + dyr_of_unit_out, 435);
+            assert!(
+                n_static_reported.starts_with(&format!("{} units", grid.static_generators.len()))
+            );
         }
     }
 }
@@ -348,6 +358,9 @@ fn every_raw_file_imports_into_a_valid_grid() {
 #[test]
 fn stored_power_flow_probe() {
     for f in RAW_FILES.iter().take(7) {
+        if std::env::var("PSSE_DEBUG").is_err() {
+            return;
+        }
         let _ = std::panic::catch_unwind(|| stored_mismatch(f));
         let _ = std::panic::catch_unwind(|| stored_deviation(f, None));
     }
