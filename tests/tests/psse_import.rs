@@ -1,5 +1,12 @@
 //! PSS/E RAW and DYR import: the parsed records against the files' own values, the power
 //! flow of each imported case against the solution stored in it, and bad input.
+#![cfg(test)]
+#![allow(
+    clippy::expect_used,
+    clippy::unwrap_used,
+    clippy::panic,
+    clippy::type_complexity
+)] // test helpers outside #[test] fns
 
 use std::path::PathBuf;
 
@@ -363,28 +370,5 @@ fn stored_power_flow_probe() {
         }
         let _ = std::panic::catch_unwind(|| stored_mismatch(f));
         let _ = std::panic::catch_unwind(|| stored_deviation(f, None));
-    }
-}
-
-#[test]
-#[ignore]
-fn dump_net() {
-    let f = std::env::var("PSSE_FILE").unwrap();
-    let (text, name) = data(&f);
-    let raw = psse_raw::parse(&text, &name).unwrap();
-    let net = psse::convert(&raw, &name, None).unwrap();
-    for t in &net.transformers {
-        eprintln!("{t:?}");
-    }
-    for t in &net.lines {
-        if t.x_pu.abs() < 1e-3 || t.x_pu < 0.0 {
-            eprintln!("{t:?}");
-        }
-    }
-    for t in &net.shunts {
-        eprintln!("{t:?}");
-    }
-    for t in &net.approximated {
-        eprintln!("{t}");
     }
 }

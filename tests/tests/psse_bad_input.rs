@@ -1,0 +1,205 @@
+//! Bad PSS/E input (issue 11 item 6): every error names the file, the line, the record
+//! (section and index), the field and the value; truncated files never panic.
+#![cfg(test)]
+#![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // test helpers outside #[test] fns
+
+use std::path::PathBuf;
+
+use generator::import::psse;
+
+fn data(name: &str) -> (String, String) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data/psse")
+        .join(name);
+    (
+        std::fs::read_to_string(&path).expect("test data"),
+        name.to_string(),
+    )
+}
+
+fn import_err(raw: &str, dyr: Option<&str>) -> String {
+    match psse::import(raw, "bad.raw", dyr.map(|d| (d, "bad.dyr")), true) {
+        Ok(_) => panic!("accepted"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// Truncate every test file at many points (each line end and inside lines): every
+/// result is a grid or an error, never a panic.
+#[test]
+fn truncated_files_never_panic() {
+    let files = [
+        "11BUS_KUNDUR.raw",
+        "case14.raw",
+        "case14_with_pst3w.raw",
+        "case4_zero_impedance_3wt.raw",
+        "case14_zero_impedance_branch.raw",
+        "case11_with_synchronous_condensers.raw",
+        "case25_v35_savnwb.raw",
+    ];
+    let (dyr, _) = data("11BUS_KUNDUR_B.dyr");
+    let mut n_ok = 0;
+    let mut n_err = 0;
+    for f in files {
+        let (text, _) = data(f);
+        let bytes = text.len();
+        let step = (bytes / 150).max(1);
+        let cuts = (0..bytes).step_by(step).chain(
+            text.char_indices()
+                .filter(|(_, c)| *c == '\n')
+                .map(|(k, _)| k),
+        );
+        for cut in cuts {
+            let Some(part) = text.get(..cut) else {
+                continue;
+            };
+            let with_dyr = f == "11BUS_KUNDUR.raw";
+            let r = std::panic::catch_unwind(|| {
+                psse::import(part, f, with_dyr.then_some((dyr.as_str(), "k.dyr")), true).map(|_| ())
+            });
+            match r {
+                Ok(Ok(())) => n_ok += 1,
+                Ok(Err(e)) => {
+                    assert!(!e.to_string().is_empty());
+                    n_err += 1;
+                }
+                Err(_) => panic!("{f} truncated at byte {cut}: panic"),
+            }
+        }
+    }
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    for cut in (0..dyr.len()).step_by(7) {
+        let part = dyr.get(..cut).unwrap_or("");
+        let r = std::panic::catch_unwind(|| {
+            psse::import(&text, "k.raw", Some((part, "k.dyr")), false).map(|_| ())
+        });
+        assert!(r.is_ok(), "DYR truncated at byte {cut}: panic");
+    }
+    // Most cuts must be rejected (a file cut inside a section is not a case).
+    assert!(n_err > n_ok, "{n_err} errors, {n_ok} accepted");
+}
+
+#[test]
+fn a_file_cut_inside_a_section_names_the_section() {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    let cut = text.find("     2,'1 ',   700.000").unwrap();
+    let e = import_err(&text[..cut], None);
+    assert!(
+        e.contains("bad.raw") && e.contains("GENERATOR DATA") && e.contains("ends inside"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unknown_raw_versions_are_rejected() {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    for v in ["32", "36", "29"] {
+        let bad = text.replacen("100.00, 33,", &format!("100.00, {v},"), 1);
+        let e = import_err(&bad, None);
+        assert!(
+            e.contains("bad.raw:1:") && e.contains("REV") && e.contains(v),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn a_branch_to_a_missing_bus_names_record_field_and_value() {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    let bad = text.replacen("     6,     7,'1 '", "     6,    77,'1 '", 1);
+    let e = import_err(&bad, None);
+    assert!(
+        e.contains("bad.raw:28:")
+            && e.contains("BRANCH DATA record 2")
+            && e.contains("field J = 77")
+            && e.contains("no such bus"),
+        "{e}"
+    );
+    let bad = text.replacen("     4,    10,     0,'1 '", "     4,    12,     0,'1 '", 1);
+    let e = import_err(&bad, None);
+    assert!(
+        e.contains("TRANSFORMER DATA record 4") && e.contains("field J = 12"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_bad_number_names_line_section_field_and_value() {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    let bad = text.replacen("  1767.000,", "  17x67.000,", 1);
+    let e = import_err(&bad, None);
+    assert!(
+        e.contains("bad.raw:17:")
+            && e.contains("LOAD DATA record 2")
+            && e.contains("field PL")
+            && e.contains("17x67.000"),
+        "{e}"
+    );
+    let bad = text.replacen("     3,'BUS 3',  20,3,", "     3,'BUS 3',  20,7,", 1);
+    let e = import_err(&bad, None);
+    assert!(
+        e.contains("BUS DATA record 3") && e.contains("field IDE") && e.contains('7'),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_dyr_record_for_a_missing_generator_names_bus_id_and_line() {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    let (dyr, _) = data("11BUS_KUNDUR_B.dyr");
+    let bad = format!("{dyr}\n  7 'GENCLS' 1  3.0  0.0 /\n");
+    let e = import_err(&text, Some(&bad));
+    let line = bad.lines().count();
+    assert!(
+        e.contains(&format!("bad.dyr:{line}:"))
+            && e.contains("GENCLS")
+            && e.contains("bus 7")
+            && e.contains("\"1\"")
+            && e.contains("no such generator"),
+        "{e}"
+    );
+    // A second machine model for one unit, and a record without its closing slash.
+    let bad = format!("{dyr}\n  1 'GENCLS' 1  3.0  0.0 /\n");
+    let e = import_err(&text, Some(&bad));
+    assert!(
+        e.contains("second machine model") && e.contains("bus 1"),
+        "{e}"
+    );
+    let bad = format!("{dyr}\n  1 'GENCLS' 2  3.0  0.0\n");
+    let e = import_err(&text, Some(&bad));
+    assert!(e.contains("no closing `/`"), "{e}");
+    let bad = dyr.replacen("0.30  0.55", "-0.30  0.55", 1);
+    let e = import_err(&text, Some(&bad));
+    assert!(
+        e.contains("bad.dyr:1:") && e.contains("Xdp") && e.contains("-0.3"),
+        "{e}"
+    );
+}
+
+/// A VSC DC line record (hand-made, PSS/E v33 layout) becomes a link.
+#[test]
+fn a_vsc_record_becomes_a_link() {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    let vsc = "\"VSC1\",1, 0.7100,   1,1.0000\n     7,   1,   1, 300.00,1.00000,100.000,  0.100, 50.000, 400.00,1200.00,0.10000, 100.00,-110.00,     0, 100.0\n     9,   2,   2, -150.00,0.95000,100.000,  0.150, 40.000, 350.00,1200.00,0.15000, 150.00,-140.00,     0, 100.0\n";
+    let bad = text.replacen(
+        "0 / END OF VSC DC LINE DATA",
+        &format!("{vsc}0 / END OF VSC DC LINE DATA"),
+        1,
+    );
+    let grid = psse::import(&bad, "k.raw", None, true).unwrap();
+    assert_eq!(grid.hvdc.len(), 1);
+    let h = &grid.hvdc[0];
+    assert_eq!((h.id.as_str(), h.from_bus, h.to_bus), ("VSC1", 7, 9));
+    // Converter 2 (TYPE 2, MW control) takes DCSET = −150 MW from bus 9: 150 MW flow 7 → 9.
+    assert_eq!(h.p_mw, 150.0);
+    // SMAX 400 MVA on the 100 MVA base.
+    assert_eq!(h.i_ac_max_pu, 4.0);
+    // RDC 0.71 Ω on the DC base of converter 1's DCSET = 300 kV: 0.71·100/300².
+    assert!((h.r_dc_pu - 0.71 * 100.0 / 300.0_f64.powi(2)).abs() < 1e-15);
+    let bad2 = bad.replacen("     9,   2,   2, -150.00", "     9,   5,   2, -150.00", 1);
+    let e = import_err(&bad2, None);
+    assert!(
+        e.contains("VOLTAGE SOURCE CONVERTER DATA record 1") && e.contains("field TYPE = \"5\""),
+        "{e}"
+    );
+}
