@@ -18,7 +18,12 @@ fn data(name: &str) -> (String, String) {
 }
 
 fn import_err(raw: &str, dyr: Option<&str>) -> String {
-    match psse::import(raw, "bad.raw", dyr.map(|d| (d, "bad.dyr")), true) {
+    match psse::import(
+        raw,
+        "bad.raw",
+        dyr.map(|d| (d, "bad.dyr")),
+        &Default::default(),
+    ) {
         Ok(_) => panic!("accepted"),
         Err(e) => e.to_string(),
     }
@@ -55,7 +60,13 @@ fn truncated_files_never_panic() {
             };
             let with_dyr = f == "11BUS_KUNDUR.raw";
             let r = std::panic::catch_unwind(|| {
-                psse::import(part, f, with_dyr.then_some((dyr.as_str(), "k.dyr")), true).map(|_| ())
+                psse::import(
+                    part,
+                    f,
+                    with_dyr.then_some((dyr.as_str(), "k.dyr")),
+                    &Default::default(),
+                )
+                .map(|_| ())
             });
             match r {
                 Ok(Ok(())) => n_ok += 1,
@@ -71,7 +82,7 @@ fn truncated_files_never_panic() {
     for cut in (0..dyr.len()).step_by(7) {
         let part = dyr.get(..cut).unwrap_or("");
         let r = std::panic::catch_unwind(|| {
-            psse::import(&text, "k.raw", Some((part, "k.dyr")), false).map(|_| ())
+            psse::import(&text, "k.raw", Some((part, "k.dyr")), &Default::default()).map(|_| ())
         });
         assert!(r.is_ok(), "DYR truncated at byte {cut}: panic");
     }
@@ -186,7 +197,7 @@ fn a_vsc_record_becomes_a_link() {
         &format!("{vsc}0 / END OF VSC DC LINE DATA"),
         1,
     );
-    let grid = psse::import(&bad, "k.raw", None, true).unwrap();
+    let grid = psse::import(&bad, "k.raw", None, &Default::default()).unwrap();
     assert_eq!(grid.hvdc.len(), 1);
     let h = &grid.hvdc[0];
     assert_eq!((h.id.as_str(), h.from_bus, h.to_bus), ("VSC1", 7, 9));

@@ -112,7 +112,7 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
         &text,
         &name,
         dyr_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
-        false,
+        &Default::default(),
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let raw = psse_raw::parse(&text, &name).unwrap();
@@ -141,7 +141,7 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
         let v = pf.v[index[&rep]];
         let dm = (v.norm() - vm).abs();
         let da = ((v.arg().to_degrees() - va) + 180.0).rem_euclid(360.0) - 180.0;
-        if std::env::var("PSSE_DEBUG").is_ok() && (dm > 1e-4 || da.abs() > 0.01) {
+        if std::env::var("PSSE_DEBUG").is_ok() && (dm > VM_TOL_PU || da.abs() > VA_TOL_DEG) {
             eprintln!(
                 "  bus {id} (at {rep}): VM {:.5} stored {vm:.5}, VA {:.4} stored {va:.4}",
                 v.norm(),
@@ -170,7 +170,7 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
 fn stored_mismatch(file: &str) -> (f64, u32) {
     use generator::network::C64;
     let (text, name) = data(file);
-    let grid = psse::import(&text, &name, None, false)
+    let grid = psse::import(&text, &name, None, &Default::default())
         .unwrap()
         .in_service()
         .unwrap();
@@ -329,7 +329,7 @@ fn every_raw_file_imports_into_a_valid_grid() {
             &text,
             &name,
             dyr.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
-            true,
+            &Default::default(),
         )
         .unwrap_or_else(|e| panic!("{f}: {e}"));
         let report = grid.import.as_ref().unwrap();
@@ -359,16 +359,5 @@ fn every_raw_file_imports_into_a_valid_grid() {
                 n_static_reported.starts_with(&format!("{} units", grid.static_generators.len()))
             );
         }
-    }
-}
-
-#[test]
-fn stored_power_flow_probe() {
-    for f in RAW_FILES.iter().take(7) {
-        if std::env::var("PSSE_DEBUG").is_err() {
-            return;
-        }
-        let _ = std::panic::catch_unwind(|| stored_mismatch(f));
-        let _ = std::panic::catch_unwind(|| stored_deviation(f, None));
     }
 }

@@ -147,6 +147,12 @@ pub struct NetShunt {
 pub struct NetUnit {
     /// Unique id `"<bus>_<ID>"`.
     pub id: String,
+    /// ID as in the file (trimmed).
+    pub raw_id: String,
+    /// The record, for messages: `GENERATOR DATA record k (line n)`.
+    pub record: String,
+    /// Whether the unit regulates its bus (false at a load bus, IDE = 1).
+    pub regulating: bool,
     /// Terminal bus (after merging).
     pub bus: u32,
     /// MBASE, MVA.
@@ -250,13 +256,10 @@ impl Jumpers {
     }
 }
 
-/// Default classical data for units when no DYR file is given (H s, D pu, X'd pu, Ra pu on MBASE).
-pub const DEFAULT_MACHINE: (f64, f64, f64, f64) = (5.0, 0.0, 0.3, 0.0);
-
 /// Convert a parsed RAW case (and DYR data) into the network's elements.
 ///
 /// With `dyr`, units with a GENCLS/GENROU/GENSAL record get its data and the others none
-/// (they become static generators); without it every unit gets [`DEFAULT_MACHINE`] (noted).
+/// (they become static generators); without it no unit has data here.
 pub fn convert(
     raw: &RawCase,
     raw_file: &str,
@@ -602,14 +605,9 @@ pub fn convert(
                 g.ireg, g.vs_pu
             ));
         }
-        if bus_type == 1 {
-            net.approximated.push(format!(
-                "{what}: at a load bus (IDE = 1): a PQ injection at PG, QG"
-            ));
-        }
         let key = (g.bus, g.id.clone());
         let machine = match dyr {
-            None => Some(DEFAULT_MACHINE),
+            None => None,
             Some(_) => match machines.get(&key) {
                 Some(m) => {
                     let (model, h, d, xd, ra) = (m.model, m.h_s, m.d_pu, m.xd_prime_pu, m.ra_pu);
@@ -636,6 +634,9 @@ pub fn convert(
         let pv_capable = bus_type != 1;
         net.units.push(NetUnit {
             id: format!("{}_{}", g.bus, g.id),
+            raw_id: g.id.trim().to_string(),
+            record: format!("GENERATOR DATA record {} (line {})", k + 1, g.line),
+            regulating: pv_capable,
             bus,
             mbase_mva: g.mbase_mva,
             p_mw: g.pg_mw,
@@ -651,12 +652,7 @@ pub fn convert(
             machine,
         });
     }
-    if dyr.is_none() {
-        net.defaults_used.push(format!(
-            "no DYR file: every unit gets H = {} s, D = {} pu, X'd = {} pu, Ra = {} pu on its MBASE",
-            DEFAULT_MACHINE.0, DEFAULT_MACHINE.1, DEFAULT_MACHINE.2, DEFAULT_MACHINE.3
-        ));
-    } else {
+    if dyr.is_some() {
         net.approximated.push(
             "GENROU/GENSAL machines: the classical model keeps H, D, X'd (Ra = 0); ZSORCE ignored"
                 .into(),
@@ -948,25 +944,20 @@ pub enum PsseImportError {
     /// RAW and DYR together.
     #[error(transparent)]
     Case(#[from] PsseError),
-    /// The grid built does not validate (names the grid.json element and field).
-    #[error("{file}: the imported grid is not valid: {source}")]
-    Grid {
-        /// RAW file.
-        file: String,
-        /// The validation error.
-        source: crate::error::GenError,
-    },
+    /// The grid built does not validate, or a setting is unusable.
+    #[error(transparent)]
+    Import(#[from] super::ImportError),
 }
 
-/// Read a RAW file (and a DYR file) into a validated [`crate::grid::Grid`] with its
-/// [`super::ImportReport`] in the `import` key. The grid has no links (VSC DC lines
-/// become links only when `with_vsc_links`), default operating point and controller.
-pub fn import(
+/// Read a RAW file (and a DYR file) into the common [`super::ImportedCase`] and the
+/// [`super::MachineTable`] of its DYR machines (without DYR: the stated defaults
+/// [`super::DEFAULT_MACHINE`] for every unit; with DYR: units without a record become
+/// static generators).
+pub fn read(
     raw_text: &str,
     raw_file: &str,
     dyr: Option<(&str, &str)>,
-    with_vsc_links: bool,
-) -> Result<crate::grid::Grid, PsseImportError> {
+) -> Result<(super::ImportedCase, super::MachineTable), PsseImportError> {
     let raw = super::psse_raw::parse(raw_text, raw_file)?;
     let dyr_data = match dyr {
         Some((text, file)) => Some((super::dyr::parse(text, file)?, file)),
@@ -985,148 +976,171 @@ pub fn import(
     if let Some((_, f)) = &dyr {
         report.format.push_str(&format!(" with DYR {f}"));
     }
-    if !with_vsc_links && !net.links.is_empty() {
-        report.dropped.push(format!(
-            "{} VSC DC lines not added as links (their converters are ideal current sources in the model; add them with the links option)",
-            net.links.len()
-        ));
-    }
-    let grid = to_grid(&net, report, with_vsc_links).map_err(|source| PsseImportError::Grid {
-        file: raw_file.to_string(),
-        source,
-    })?;
-    Ok(grid)
+    let machines = match dyr {
+        None => super::MachineTable::stated_defaults(),
+        Some((_, f)) => super::MachineTable {
+            records: net
+                .units
+                .iter()
+                .filter_map(|u| {
+                    u.machine.map(|(h_s, d_pu, xd_prime_pu, ra_pu)| {
+                        (
+                            (u.bus, u.raw_id.clone()),
+                            super::MachineData {
+                                h_s,
+                                xd_prime_pu,
+                                ra_pu,
+                                d_pu,
+                                s_mva: Some(u.mbase_mva),
+                            },
+                        )
+                    })
+                })
+                .collect(),
+            default: None,
+            source: f.to_string(),
+        },
+    };
+    Ok((imported_case(&net, report), machines))
 }
 
-/// Link defaults for VSC DC lines: U_DC (pu), Im Z (pu on the system base).
-pub const VSC_LINK_DEFAULTS: (f64, f64) = (1.0, 0.1);
+/// Read and convert into a validated grid ([`read`], then [`super::to_grid`]).
+pub fn import(
+    raw_text: &str,
+    raw_file: &str,
+    dyr: Option<(&str, &str)>,
+    settings: &super::Settings,
+) -> Result<crate::grid::Grid, PsseImportError> {
+    let (case, machines) = read(raw_text, raw_file, dyr)?;
+    Ok(super::to_grid(case, &machines, settings)?)
+}
 
-/// The network as a validated grid (see [`import`]).
-pub fn to_grid(
-    net: &PsseNetwork,
-    mut report: super::ImportReport,
-    with_vsc_links: bool,
-) -> Result<crate::grid::Grid, crate::error::GenError> {
-    use serde_json::{Value, json};
+/// The network in grid.json's types.
+fn imported_case(net: &PsseNetwork, report: super::ImportReport) -> super::ImportedCase {
+    use crate::grid::{Bus, HvdcLink, Line, LinkEnd, Load, Shunt, Transformer};
     let base = net.base_mva;
-    // One voltage set-point per bus: the first unit's.
+    // One voltage set-point per bus (grid.json requires its units to agree): the first unit's.
     let mut v_set: BTreeMap<u32, f64> = BTreeMap::new();
     for u in &net.units {
         v_set.entry(u.bus).or_insert(u.v_set_pu);
     }
-    let mut generators = Vec::new();
-    let mut statics = Vec::new();
-    let mut slack_done = false;
-    let mut slack_defaulted = None;
-    for u in &net.units {
-        let pq = u.q_limits_mvar.0 == u.q_limits_mvar.1 && !u.slack;
-        let slack = u.slack && !slack_done;
-        let machine = match (u.machine, slack) {
-            (Some(m), _) => Some(m),
-            (None, true) => {
-                slack_defaulted = Some(u.id.clone());
-                Some(DEFAULT_MACHINE)
-            }
-            (None, false) => None,
-        };
-        let v = v_set.get(&u.bus).copied().unwrap_or(u.v_set_pu);
-        match machine {
-            Some((h, d, xd, ra)) if !pq => {
-                slack_done |= slack;
-                let mut g = json!({
-                    "id": u.id, "bus": u.bus, "s_mva": u.mbase_mva, "h_s": h, "d_pu": d,
-                    "xd_prime_pu": xd, "ra_pu": ra, "p_mw": u.p_mw, "v_set_pu": v,
-                    "slack": slack,
-                    "q_min_mvar": u.q_limits_mvar.0, "q_max_mvar": u.q_limits_mvar.1,
-                });
-                if slack {
-                    g["angle_deg"] = json!(u.angle_deg);
-                }
-                generators.push(g);
-            }
-            _ => {
-                let mut s = json!({
-                    "id": u.id, "bus": u.bus, "p_mw": u.p_mw, "q_mvar": u.q_mvar,
-                    "s_mva": u.mbase_mva,
-                });
-                if !pq {
-                    s["v_set_pu"] = json!(v);
-                    s["q_min_mvar"] = json!(u.q_limits_mvar.0);
-                    s["q_max_mvar"] = json!(u.q_limits_mvar.1);
-                }
-                statics.push(s);
-            }
-        }
-    }
-    if let Some(id) = slack_defaulted {
-        report.defaults_used.push(format!(
-            "swing unit {id} has no DYR machine record: H = {} s, D = {} pu, X'd = {} pu, Ra = {} pu on its MBASE",
-            DEFAULT_MACHINE.0, DEFAULT_MACHINE.1, DEFAULT_MACHINE.2, DEFAULT_MACHINE.3
-        ));
-    }
-    let mut hvdc = Vec::new();
-    if with_vsc_links {
-        for l in &net.links {
-            hvdc.push(json!({
-                "id": l.id, "from_bus": l.from_bus, "to_bus": l.to_bus,
-                "i_ac_max_pu": l.i_ac_max_pu, "u_dc_pu": VSC_LINK_DEFAULTS.0,
-                "i_dc_max_pu": l.i_ac_max_pu, "z_x_pu": VSC_LINK_DEFAULTS.1,
-                "p_mw": l.p_mw, "r_dc_pu": l.r_dc_pu,
-            }));
-        }
-        if !net.links.is_empty() {
-            report.defaults_used.push(format!(
-                "VSC links: u_dc_pu = {}, z_x_pu = {} pu, i_dc_max_pu = i_ac_max_pu",
-                VSC_LINK_DEFAULTS.0, VSC_LINK_DEFAULTS.1
-            ));
-        }
-    }
-    let counts = [
-        ("buses", net.buses.len()),
-        ("lines", net.lines.len()),
-        ("transformers", net.transformers.len()),
-        ("loads", net.loads.len()),
-        ("shunts", net.shunts.len()),
-        ("machines", generators.len()),
-        ("static_generators", statics.len()),
-        ("links", hvdc.len()),
-    ];
-    report.counts = counts.iter().map(|(k, v)| (k.to_string(), *v)).collect();
-    let buses: Vec<Value> = net
-        .buses
+    let units = net
+        .units
         .iter()
-        .map(|b| {
-            let mut v = json!({ "id": b.id, "name": b.name });
-            if let Some(kv) = b.base_kv {
-                v["base_kv"] = json!(kv);
-            }
-            v
+        .map(|u| super::ImportedUnit {
+            record: u.record.clone(),
+            bus: u.bus,
+            id: u.raw_id.clone(),
+            p_mw: u.p_mw,
+            q_mvar: u.q_mvar,
+            v_set_pu: v_set.get(&u.bus).copied().unwrap_or(u.v_set_pu),
+            q_min_mvar: Some(u.q_limits_mvar.0),
+            q_max_mvar: Some(u.q_limits_mvar.1),
+            mbase_mva: Some(u.mbase_mva),
+            p_max_mw: None,
+            regulating: u.regulating,
         })
         .collect();
-    let grid = json!({
-        "name": net.name,
-        "system": { "base_mva": base, "f_hz": net.f_hz },
-        "buses": buses,
-        "lines": net.lines.iter().map(|l| json!({
-            "from": l.from, "to": l.to, "r_pu": l.r_pu, "x_pu": l.x_pu, "b_pu": l.b_pu,
-        })).collect::<Vec<_>>(),
-        "transformers": net.transformers.iter().map(|t| json!({
-            "from": t.from, "to": t.to, "r_pu": t.r_pu, "x_pu": t.x_pu, "s_mva": base,
-            "tap_pu": t.tap_pu, "shift_deg": t.shift_deg,
-        })).collect::<Vec<_>>(),
-        "loads": net.loads.iter().map(|l| json!({
-            "bus": l.bus, "p_mw": l.p_mw, "q_mvar": l.q_mvar,
-        })).collect::<Vec<_>>(),
-        "shunts": net.shunts.iter().map(|s| json!({
-            "bus": s.bus, "q_mvar": s.q_mvar, "p_mw": s.p_mw,
-        })).collect::<Vec<_>>(),
-        "generators": generators,
-        "static_generators": statics,
-        "hvdc": hvdc,
-        "import": report,
-    });
-    let grid: crate::grid::Grid = serde_json::from_value(grid)
-        .map_err(|e| crate::error::GenError::invalid("grid", "import", "", e.to_string()))?;
-    grid.validate_except_size()?;
-    Ok(grid)
+    let slack = net
+        .units
+        .iter()
+        .find(|u| u.slack)
+        .map(|u| (u.bus, u.angle_deg))
+        .unwrap_or((0, 0.0));
+    super::ImportedCase {
+        name: net.name.clone(),
+        base_mva: base,
+        f_hz: Some(net.f_hz),
+        buses: net
+            .buses
+            .iter()
+            .map(|b| Bus {
+                id: b.id,
+                name: b.name.clone(),
+                base_kv: b.base_kv,
+                status: true,
+            })
+            .collect(),
+        lines: net
+            .lines
+            .iter()
+            .map(|l| Line {
+                from: l.from,
+                to: l.to,
+                r_pu: l.r_pu,
+                x_pu: l.x_pu,
+                b_pu: l.b_pu,
+                circuits: 1,
+                status: true,
+            })
+            .collect(),
+        transformers: net
+            .transformers
+            .iter()
+            .map(|t| Transformer {
+                from: t.from,
+                to: t.to,
+                r_pu: t.r_pu,
+                x_pu: t.x_pu,
+                s_mva: base,
+                tap_pu: t.tap_pu,
+                shift_deg: t.shift_deg,
+                b_pu: 0.0,
+                status: true,
+            })
+            .collect(),
+        loads: net
+            .loads
+            .iter()
+            .map(|l| Load {
+                bus: l.bus,
+                p_mw: l.p_mw,
+                q_mvar: l.q_mvar,
+                status: true,
+            })
+            .collect(),
+        shunts: net
+            .shunts
+            .iter()
+            .map(|s| Shunt {
+                bus: s.bus,
+                q_mvar: s.q_mvar,
+                p_mw: s.p_mw,
+                status: true,
+            })
+            .collect(),
+        units,
+        slack,
+        hvdc: net
+            .links
+            .iter()
+            .map(|l| {
+                let rating_pu = l.i_ac_max_pu;
+                HvdcLink {
+                    id: l.id.clone(),
+                    from_bus: l.from_bus,
+                    to_bus: l.to_bus,
+                    i_ac_max_pu: rating_pu,
+                    u_dc_pu: super::LINK_U_DC_PU,
+                    i_dc_max_pu: rating_pu / super::LINK_U_DC_PU,
+                    z_r_pu: 0.0,
+                    z_x_pu: super::LINK_Z_X_PU_ON_RATING / rating_pu,
+                    p_mw: l.p_mw,
+                    q_from_mvar: 0.0,
+                    q_to_mvar: 0.0,
+                    dc_energy_time_constant_s: None,
+                    c_dc_uf: None,
+                    u_dc_rated_kv: None,
+                    r_dc_pu: l.r_dc_pu,
+                    loss_per_current_mw_per_pu: 0.0,
+                    dc_voltage_control: LinkEnd::To,
+                    dc_voltage_bandwidth_rad_s: crate::grid::DEFAULT_DC_VOLTAGE_BANDWIDTH_RAD_S,
+                    u_dc_trip_low_pu: None,
+                    u_dc_trip_high_pu: None,
+                    status: true,
+                }
+            })
+            .collect(),
+        report,
+    }
 }
