@@ -82,7 +82,9 @@ fn truncated_files_never_panic() {
     for cut in (0..dyr.len()).step_by(7) {
         let part = dyr.get(..cut).unwrap_or("");
         let r = std::panic::catch_unwind(|| {
-            psse::import(&text, "k.raw", Some((part, "k.dyr")), &Default::default()).map(|_| ())
+            psse::import(&text, "k.raw", Some((part, "k.dyr")), &Default::default())
+                .map(|_| ())
+                .map_err(|e| e.to_string())
         });
         assert!(r.is_ok(), "DYR truncated at byte {cut}: panic");
     }

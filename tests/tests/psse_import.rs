@@ -361,3 +361,42 @@ fn every_raw_file_imports_into_a_valid_grid() {
         }
     }
 }
+
+/// End to end: Kundur's RAW + DYR with a link 7–9 of 420 MW (the shipped grid's I_AC,max
+/// 4.2 pu) through the model: the electromechanical modes against the shipped grid.json's.
+/// The data differ in details: the shipped machines have Ra = 0.0025 pu (the RAW's ZSORCE
+/// ZR), the imported ones Ra = 0 (GENROU has no Ra); the link's converter reactance is the
+/// importer's default. The oscillation frequencies must agree to 2 %.
+#[test]
+fn kundur_import_modes_match_the_shipped_grid() {
+    use generator::{linearise, operating_point};
+    let (text, name) = data("11BUS_KUNDUR.raw");
+    let (dyr, dyr_name) = data("11BUS_KUNDUR_B.dyr");
+    let settings = generator::import::Settings {
+        links: vec!["7:9:420".parse().unwrap()],
+        ..Default::default()
+    };
+    let imported = psse::import(&text, &name, Some((&dyr, &dyr_name)), &settings).unwrap();
+    let shipped_text =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../grid.json"))
+            .unwrap();
+    let shipped = generator::grid::Grid::from_json(&shipped_text).unwrap();
+    let modes = |g: &generator::grid::Grid| {
+        let op = operating_point::compute(g).unwrap();
+        let model = linearise::linearise(&op);
+        let mut m: Vec<(f64, f64)> = linearise::modes(&model.a)
+            .unwrap()
+            .iter()
+            .filter(|m| m.im > 1e-3)
+            .map(|m| (m.re, m.im))
+            .collect();
+        m.sort_by(|a, b| a.1.total_cmp(&b.1));
+        m
+    };
+    let (a, b) = (modes(&imported), modes(&shipped));
+    eprintln!("imported modes (re, im rad/s): {a:?}\nshipped modes: {b:?}");
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x.1 - y.1).abs() <= 0.02 * y.1, "{x:?} vs {y:?}");
+    }
+}
