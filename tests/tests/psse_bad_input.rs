@@ -67,6 +67,7 @@ fn truncated_files_never_panic() {
                     &Default::default(),
                 )
                 .map(|_| ())
+                .map_err(|e| e.to_string())
             });
             match r {
                 Ok(Ok(())) => n_ok += 1,
