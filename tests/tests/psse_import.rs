@@ -393,6 +393,15 @@ fn kundur_import_modes_match_the_shipped_grid() {
         m.sort_by(|a, b| a.1.total_cmp(&b.1));
         m
     };
+    // What `generator import` writes reads back as the same grid.
+    let text_out = generator::import::grid_to_json(&imported).unwrap();
+    let back = generator::import::parse_grid_any_size(&text_out).unwrap();
+    assert_eq!(back, imported);
+    let out = std::env::temp_dir().join(format!("psse_kundur_{}.json", std::process::id()));
+    generator::import::write_atomic(&out, &text_out).unwrap();
+    let written = std::fs::read_to_string(&out).unwrap();
+    std::fs::remove_file(&out).unwrap();
+    assert_eq!(written, text_out);
     let (a, b) = (modes(&imported), modes(&shipped));
     eprintln!("imported modes (re, im rad/s): {a:?}\nshipped modes: {b:?}");
     assert_eq!(a.len(), b.len());
