@@ -409,3 +409,99 @@ fn kundur_import_modes_match_the_shipped_grid() {
         assert!((x.1 - y.1).abs() <= 0.02 * y.1, "{x:?} vs {y:?}");
     }
 }
+
+/// Version 34: case25 rewritten as v34 (no system-wide data, switched shunts without the
+/// v35 ID field) reads into the same records as the v35 original.
+#[test]
+fn a_v34_rewrite_of_case25_reads_the_same_records() {
+    let (text, name) = data("case25_v35_savnwb.raw");
+    let mut out = Vec::new();
+    let mut in_system_wide = false;
+    let mut in_swsh = false;
+    let mut n_title = 0;
+    let mut seen_case = false;
+    for line in text.lines() {
+        if line.starts_with("@!") {
+            continue;
+        }
+        if !seen_case {
+            out.push(line.replacen("100.00, 35,", "100.00, 34,", 1));
+            seen_case = true;
+            continue;
+        }
+        if n_title < 2 {
+            out.push(line.to_string());
+            n_title += 1;
+            in_system_wide = n_title == 2;
+            continue;
+        }
+        if in_system_wide {
+            in_system_wide = !line.starts_with("0 / END OF SYSTEM-WIDE DATA");
+            continue;
+        }
+        if line.starts_with("0 / END OF FACTS") {
+            in_swsh = true;
+            out.push(line.to_string());
+            continue;
+        }
+        if in_swsh && line.starts_with("0 /") {
+            in_swsh = false;
+        }
+        if in_swsh {
+            // Drop the second field ('ID').
+            let q1 = line.find('\'').unwrap();
+            let q2 = q1 + 1 + line[q1 + 1..].find('\'').unwrap();
+            out.push(format!("{}{}", &line[..q1], &line[q2 + 2..]));
+        } else {
+            out.push(line.to_string());
+        }
+    }
+    let v34 = out.join("\n");
+    let a = psse_raw::parse(&text, &name).unwrap();
+    let b = psse_raw::parse(&v34, "v34").unwrap();
+    assert_eq!((a.case.version, b.case.version), (35, 34));
+    let strip = |c: &psse_raw::RawCase| {
+        (
+            c.buses
+                .iter()
+                .map(|x| (x.id, x.ide, x.vm_pu, x.va_deg))
+                .collect::<Vec<_>>(),
+            c.generators
+                .iter()
+                .map(|x| (x.bus, x.pg_mw, x.mbase_mva, x.in_service))
+                .collect::<Vec<_>>(),
+            c.branches
+                .iter()
+                .map(|x| (x.from, x.to, x.x_pu, x.b_pu, x.in_service))
+                .collect::<Vec<_>>(),
+            c.transformers
+                .iter()
+                .map(|x| (x.buses, x.z, x.windings.clone()))
+                .collect::<Vec<_>>(),
+            c.switched_shunts
+                .iter()
+                .map(|x| (x.bus, x.modsw, x.binit_mvar))
+                .collect::<Vec<_>>(),
+            c.vsc_lines
+                .iter()
+                .map(|x| (x.name.clone(), x.converters.clone()))
+                .collect::<Vec<_>>(),
+        )
+    };
+    assert_eq!(strip(&a), strip(&b));
+    // Values read by hand from the file: the first switched shunt (bus 101) BINIT −115 MVAr,
+    // MODSW 1; the swing bus 213; VSC line VDCLINE1 from bus 212 (TYPE 2, DCSET −209 MW).
+    assert_eq!(a.switched_shunts[0].binit_mvar, -115.0);
+    assert_eq!(a.switched_shunts[0].modsw, 1);
+    assert_eq!(a.buses.iter().find(|b| b.ide == 3).unwrap().id, 213);
+    let v = &a.vsc_lines[0];
+    assert_eq!(
+        (
+            v.name.as_str(),
+            v.converters[0].bus,
+            v.converters[0].kind,
+            v.converters[0].dcset
+        ),
+        ("VDCLINE1", 212, 2, -209.0)
+    );
+}

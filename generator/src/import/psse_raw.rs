@@ -1069,3 +1069,30 @@ fn vsc(recs: &[Record]) -> Result<RawVscLine, RawError> {
         line: r.line,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::tokenize;
+
+    fn texts(line: &str) -> Vec<String> {
+        tokenize(line).0.into_iter().map(|t| t.text).collect()
+    }
+
+    #[test]
+    fn quoted_names_keep_commas_blanks_and_slashes() {
+        assert_eq!(
+            texts("  101,'A, B / C ',138.0 / comment, 'x'"),
+            ["101", "A, B / C ", "138.0"]
+        );
+        assert_eq!(texts("\"TWO, TERM\",1, 7.85"), ["TWO, TERM", "1", "7.85"]);
+    }
+
+    #[test]
+    fn blanks_and_commas_separate_and_double_commas_are_empty_fields() {
+        assert_eq!(texts("1 2   3"), ["1", "2", "3"]);
+        assert_eq!(texts("1,,3"), ["1", "", "3"]);
+        assert_eq!(texts("1 , 2 ,3,"), ["1", "2", "3"]);
+        assert!(tokenize("0 / END OF BUS DATA").1);
+        assert_eq!(texts("0 / END OF BUS DATA"), ["0"]);
+    }
+}
