@@ -89,6 +89,37 @@ fn truncated_files_never_panic() {
         });
         assert!(r.is_ok(), "DYR truncated at byte {cut}: panic");
     }
+    // The 2000-bus case and its DYR at a dozen points each (each import takes ~0.1 s).
+    let (big, _) = data("ACTIVSg2000.RAW");
+    let (big_dyr, _) = data("ACTIVSg2000_dynamics.dyr");
+    for k in 1..12 {
+        let cut = big.len() * k / 12;
+        let Some(part) = big.get(..cut) else { continue };
+        let r = std::panic::catch_unwind(|| {
+            psse::import(part, "big.raw", None, &Default::default())
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        });
+        assert!(
+            matches!(r, Ok(Err(_))),
+            "ACTIVSg2000.RAW cut at byte {cut}: {r:?}"
+        );
+        let cut = big_dyr.len() * k / 12;
+        let Some(part) = big_dyr.get(..cut) else {
+            continue;
+        };
+        let r = std::panic::catch_unwind(|| {
+            psse::import(
+                &big,
+                "big.raw",
+                Some((part, "big.dyr")),
+                &Default::default(),
+            )
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+        });
+        assert!(r.is_ok(), "ACTIVSg2000 DYR cut at byte {cut}: panic");
+    }
     // Most cuts must be rejected (a file cut inside a section is not a case).
     assert!(n_err > n_ok, "{n_err} errors, {n_ok} accepted");
 }
