@@ -309,7 +309,7 @@ fn case25_v35_matches_the_stored_solution() {
 
 /// ACTIVSg2000 with its DYR (435 machines, the other units static generators).
 #[test]
-#[ignore = "the dense power flow takes about 300 s on ACTIVSg2000 on this machine (the scale branch makes it sparse)"]
+#[ignore = "slow: the dense power flow with PV→PQ switching did not finish within 20 min on ACTIVSg2000 on this shared 2-core machine (one dense solve took ~300 s); the scale branch makes it sparse"]
 fn activsg2000_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("ACTIVSg2000.RAW", Some("ACTIVSg2000_dynamics.dyr"));
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
