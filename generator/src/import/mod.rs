@@ -8,6 +8,10 @@
 //! command line ([`Settings`]), validates the result as grid.json would be, and
 //! [`write_grid`] writes it atomically. Format readers: [`matpower`].
 
+pub mod dyr;
+pub mod psse;
+pub mod psse_raw;
+
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};

@@ -1,0 +1,507 @@
+//! PSS/E RAW and DYR import: the parsed records against the files' own values, the power
+//! flow of each imported case against the solution stored in it, and bad input.
+#![cfg(test)]
+#![allow(
+    clippy::expect_used,
+    clippy::unwrap_used,
+    clippy::panic,
+    clippy::type_complexity
+)] // test helpers outside #[test] fns
+
+use std::path::PathBuf;
+
+use generator::import::{dyr, psse, psse_raw};
+
+fn data(name: &str) -> (String, String) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data/psse")
+        .join(name);
+    let text = std::fs::read_to_string(&path).expect("test data");
+    (text, path.display().to_string())
+}
+
+const RAW_FILES: [&str; 8] = [
+    "11BUS_KUNDUR.raw",
+    "case14.raw",
+    "case14_with_pst3w.raw",
+    "case4_zero_impedance_3wt.raw",
+    "case14_zero_impedance_branch.raw",
+    "case11_with_synchronous_condensers.raw",
+    "case25_v35_savnwb.raw",
+    "ACTIVSg2000.RAW",
+];
+
+#[test]
+fn every_raw_file_parses() {
+    for f in RAW_FILES {
+        let (text, name) = data(f);
+        let case = psse_raw::parse(&text, &name).unwrap_or_else(|e| panic!("{e}"));
+        eprintln!(
+            "{f}: v{} {} buses {} loads {} gens {} branches {} xfmr {} swsh {} vsc skipped {:?}",
+            case.case.version,
+            case.buses.len(),
+            case.loads.len(),
+            case.generators.len(),
+            case.branches.len(),
+            case.transformers.len(),
+            case.switched_shunts.len(),
+            case.vsc_lines.len(),
+            case.skipped
+        );
+    }
+}
+
+/// Kundur's machines, read by hand from `11BUS_KUNDUR_B.dyr`: GENROU with
+/// H = 6.5 s (G1, G2) and 6.175 s (G3, G4), D = 0, X'd = 0.30 pu (the 9th constant),
+/// and one SEXS exciter and one HYGOV governor per machine, ignored.
+#[test]
+fn kundur_dyr_machines_are_the_files_values() {
+    let (text, name) = data("11BUS_KUNDUR_B.dyr");
+    let dyr = dyr::parse(&text, &name).unwrap();
+    let got: Vec<(u32, &str, f64, f64, Option<f64>, Option<f64>)> = dyr
+        .machines
+        .iter()
+        .map(|m| (m.bus, m.id.as_str(), m.h_s, m.d_pu, m.xd_prime_pu, m.ra_pu))
+        .collect();
+    let expected = vec![
+        (1, "1", 6.5, 0.0, Some(0.30), Some(0.0)),
+        (2, "1", 6.5, 0.0, Some(0.30), Some(0.0)),
+        (3, "1", 6.175, 0.0, Some(0.30), Some(0.0)),
+        (4, "1", 6.175, 0.0, Some(0.30), Some(0.0)),
+    ];
+    assert_eq!(got, expected);
+    assert!(
+        dyr.machines
+            .iter()
+            .all(|m| m.model == dyr::MachineModel::Genrou)
+    );
+    assert_eq!(dyr.ignored.get("SEXS"), Some(&4));
+    assert_eq!(dyr.ignored.get("HYGOV"), Some(&4));
+    assert_eq!(dyr.ignored.len(), 2);
+}
+
+/// ACTIVSg2000's DYR: 410 GENROU + 25 GENSAL = 435 machines (counted with
+/// `grep -c` on the file); the first record is bus 1048 GENROU with H = 5.0 s, D = 0,
+/// X'd = 0.1702 pu (the 9th constant, on the second line: the record spans two lines).
+#[test]
+fn activsg2000_dyr_has_435_machines() {
+    let (text, name) = data("ACTIVSg2000_dynamics.dyr");
+    let dyr = dyr::parse(&text, &name).unwrap();
+    assert_eq!(dyr.machines.len(), 435);
+    let n_genrou = dyr
+        .machines
+        .iter()
+        .filter(|m| m.model == dyr::MachineModel::Genrou)
+        .count();
+    assert_eq!(n_genrou, 410);
+    let m = &dyr.machines[0];
+    assert_eq!((m.bus, m.id.as_str()), (1048, "1"));
+    assert_eq!((m.h_s, m.d_pu, m.xd_prime_pu), (5.0, 0.0, Some(0.1702)));
+    assert_eq!(dyr.ignored.get("GGOV1"), Some(&367));
+    assert_eq!(dyr.ignored.get("IEEEST"), Some(&434));
+}
+
+/// The imported case's power flow (the project's, with PV→PQ switching) and the largest
+/// deviations from the voltages stored in the file: (|ΔVM| pu, bus, |ΔVA| degrees, bus),
+/// over every original in-service bus (merged buses compared at their representative) and
+/// the star points of three-winding transformers.
+fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
+    let (text, name) = data(file);
+    let dyr_text = dyr.map(data);
+    let grid = psse::import(
+        &text,
+        &name,
+        dyr_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+        &Default::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let raw = psse_raw::parse(&text, &name).unwrap();
+    let net = psse::convert(&raw, &name, None).unwrap();
+    let grid = grid.in_service().unwrap();
+    let ybus = generator::network::bus_admittance(&grid, &Default::default());
+    let pf =
+        generator::powerflow_limits::solve(&grid, &ybus).unwrap_or_else(|e| panic!("{file}: {e}"));
+    let index = grid.bus_index();
+    if std::env::var("PSSE_DEBUG").is_ok() {
+        eprintln!("{file}: switched to PQ {:?}", pf.switched_to_pq);
+    }
+    let mut stored: Vec<(u32, u32, (f64, f64))> = raw
+        .buses
+        .iter()
+        .filter(|b| b.ide != 4)
+        .map(|b| (b.id, net.bus_map[&b.id], (b.vm_pu, b.va_deg)))
+        .collect();
+    for b in &net.buses {
+        if !raw.buses.iter().any(|r| r.id == b.id) {
+            stored.push((b.id, b.id, b.stored_v));
+        }
+    }
+    let mut worst = (0.0, 0, 0.0, 0);
+    for (id, rep, (vm, va)) in stored {
+        let v = pf.v[index[&rep]];
+        let dm = (v.norm() - vm).abs();
+        let da = ((v.arg().to_degrees() - va) + 180.0).rem_euclid(360.0) - 180.0;
+        if std::env::var("PSSE_DEBUG").is_ok() && (dm > VM_TOL_PU || da.abs() > VA_TOL_DEG) {
+            eprintln!(
+                "  bus {id} (at {rep}): VM {:.5} stored {vm:.5}, VA {:.4} stored {va:.4}",
+                v.norm(),
+                v.arg().to_degrees()
+            );
+        }
+        if dm > worst.0 {
+            worst.0 = dm;
+            worst.1 = id;
+        }
+        if da.abs() > worst.2 {
+            worst.2 = da.abs();
+            worst.3 = id;
+        }
+    }
+    eprintln!(
+        "{file}: |dVM| {:.2e} pu at {}, |dVA| {:.2e} deg at {}",
+        worst.0, worst.1, worst.2, worst.3
+    );
+    worst
+}
+
+/// Largest power mismatch, pu, of the imported grid at the voltages stored in the file:
+/// |ΔP| at every non-swing bus, |ΔQ| at buses without a voltage-regulating unit. A stored
+/// solution of the data has a mismatch of the order of the file's rounding.
+fn stored_mismatch(file: &str) -> (f64, u32) {
+    use generator::network::C64;
+    let (text, name) = data(file);
+    let grid = psse::import(&text, &name, None, &Default::default())
+        .unwrap()
+        .in_service()
+        .unwrap();
+    let raw = psse_raw::parse(&text, &name).unwrap();
+    let net = psse::convert(&raw, &name, None).unwrap();
+    let base = grid.system.base_mva;
+    let ybus = generator::network::bus_admittance(&grid, &Default::default());
+    let v: Vec<C64> = grid
+        .buses
+        .iter()
+        .map(|b| {
+            let s = net.buses.iter().find(|n| n.id == b.id).unwrap().stored_v;
+            C64::from_polar(s.0, s.1.to_radians())
+        })
+        .collect();
+    let index = grid.bus_index();
+    let nb = v.len();
+    let mut spec = vec![C64::new(0.0, 0.0); nb];
+    let mut pv = vec![false; nb];
+    let mut slack = vec![false; nb];
+    for g in &grid.generators {
+        let i = index[&g.bus];
+        spec[i] += C64::new(g.p_mw / base, 0.0);
+        pv[i] = true;
+        slack[i] |= g.slack;
+    }
+    for u in &grid.static_generators {
+        let i = index[&u.bus];
+        spec[i] += C64::new(u.p_mw / base, u.q_mvar / base);
+        pv[i] |= u.v_set_pu.is_some();
+    }
+    for l in &grid.loads {
+        spec[index[&l.bus]] -= C64::new(l.p_mw / base, l.q_mvar / base);
+    }
+    let mut worst = (0.0, 0);
+    for i in 0..nb {
+        if slack[i] {
+            continue;
+        }
+        let s: C64 = v[i] * (0..nb).map(|k| ybus[(i, k)] * v[k]).sum::<C64>().conj();
+        let mut m = (s.re - spec[i].re).abs();
+        if !pv[i] {
+            m = m.max((s.im - spec[i].im).abs());
+        }
+        if m > worst.0 {
+            worst = (m, grid.buses[i].id);
+        }
+    }
+    eprintln!(
+        "{file}: mismatch at the stored voltages {:.2e} pu at bus {}",
+        worst.0, worst.1
+    );
+    worst
+}
+
+/// The tolerance against the stored solution.
+const VM_TOL_PU: f64 = 1e-4;
+const VA_TOL_DEG: f64 = 0.01;
+
+#[test]
+fn kundur_power_flow_matches_the_stored_solution() {
+    // The stored solution is one of the data: 7.5e-4 pu mismatch at the stored (5-decimal) voltages.
+    assert!(stored_mismatch("11BUS_KUNDUR.raw").0 < 1e-3);
+    for dyr in [None, Some("11BUS_KUNDUR_B.dyr")] {
+        let (dvm, _, dva, _) = stored_deviation("11BUS_KUNDUR.raw", dyr);
+        assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+    }
+}
+
+/// case14.raw stores the IEEE common-format solution (3 decimals of pu, 2 of a degree),
+/// which is not a solution of its own data: at the stored voltages the mismatch is 4.2e-2 pu
+/// (bus 4), far above the rounding. The power flow of the data differs from it by 1.3e-3 pu
+/// and 0.017° (bus 4; MATPOWER's case14 gives the same 1.018 pu there), so the bound here
+/// is 2e-3 pu and 0.02°, not the 1e-4 pu and 0.01°.
+#[test]
+fn case14_power_flow_is_within_the_stored_solutions_rounding_error() {
+    assert!(stored_mismatch("case14.raw").0 > 1e-2);
+    let (dvm, _, dva, _) = stored_deviation("case14.raw", None);
+    assert!(dvm <= 2e-3 && dva <= 0.02, "{dvm} pu, {dva} deg");
+}
+
+/// case11_with_synchronous_condensers.raw is Kundur's grid with its transformers as lines
+/// and two condensers at buses 10 and 11 (IDE 2), but it stores Kundur's bus voltages
+/// unchanged (e.g. bus 10 at 0.98347 pu while its condenser regulates 1.03 pu within its
+/// ±300 MVAr): the stored voltages are no solution of its data (mismatch 2.2e-2 pu at bus
+/// 6). Checked: the import solves (condenser 10 reaches its 300 MVAr limit) and the
+/// generator buses 1–4 hold their set-points.
+#[test]
+fn case11_stored_solution_is_not_its_own() {
+    assert!(stored_mismatch("case11_with_synchronous_condensers.raw").0 > 1e-2);
+    let (dvm, _, _, _) = stored_deviation("case11_with_synchronous_condensers.raw", None);
+    assert!(dvm > 1e-2, "the stored voltages are Kundur's: {dvm}");
+}
+
+/// Stored star point 1.011 pu ∠ −14.89° of W-LIBER3 (windings' ANG all 0, terminal buses
+/// within 0.07° of the swing): not consistent with the data (mismatch 26.9 pu at the star
+/// bus 105 at the stored voltages). Power flow of the import: |ΔVM| 1.4e-2 pu, |ΔVA| 14.8°
+/// at the star, 0.4° at bus 103.
+#[test]
+#[ignore = "the stored star-point voltage of the 3-winding transformer is inconsistent with its data (mismatch 26.9 pu at the stored voltages)"]
+fn case4_zero_impedance_3wt_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case4_zero_impedance_3wt.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Zero-impedance transformers 105-106 (WINDV1 1.5) and 109-110 (1.4 ∠ 5°) with MAG
+/// 0.6 − 0.6j and 0.7 − 0.7j pu: the stored solution has bus 106 within 3e-4 pu of 105, so
+/// PSS/E did not apply those ratios; the importer applies the documented model (ratio
+/// kept, X raised to THRSHZ = 1e-4) and differs by 0.32 pu.
+#[test]
+#[ignore = "PSS/E's handling of zero-impedance transformers with off-nominal ratios is not the documented model (mismatch 3.3e3 pu at the stored voltages)"]
+fn case14_zero_impedance_branch_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case14_zero_impedance_branch.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Phase shifters of X = 1e-4 pu with 50°–150° shifts whose impedances are scaled by
+/// impedance correction tables (TAB1 = 1, 2, 3), which the importer skips; a two-terminal
+/// (LCC) DC line, not modelled. The power flow diverges.
+#[test]
+#[ignore = "needs impedance correction tables and two-terminal DC lines, which are skipped (the power flow diverges)"]
+fn case14_with_pst3w_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case14_with_pst3w.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Two two-terminal (LCC) DC lines carrying several hundred MW, VSC lines in AC-voltage
+/// control and an impedance-correction table: none of them modelled (mismatch 36.8 pu at
+/// the stored voltages, bus 220); the power flow diverges.
+#[test]
+#[ignore = "needs two-terminal DC lines, VSC voltage control and impedance correction, which are skipped (the power flow diverges)"]
+fn case25_v35_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("case25_v35_savnwb.raw", None);
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// ACTIVSg2000 with its DYR (435 machines, the other units static generators).
+#[test]
+#[ignore = "slow: the dense power flow with PV→PQ switching did not finish within 20 min on ACTIVSg2000 on this shared 2-core machine (one dense solve took ~300 s); the scale branch makes it sparse"]
+fn activsg2000_matches_the_stored_solution() {
+    let (dvm, _, dva, _) = stored_deviation("ACTIVSg2000.RAW", Some("ACTIVSg2000_dynamics.dyr"));
+    assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
+}
+
+/// Every file imports into a valid grid (with its DYR where there is one).
+#[test]
+fn every_raw_file_imports_into_a_valid_grid() {
+    for f in RAW_FILES {
+        let (text, name) = data(f);
+        let dyr = match f {
+            "11BUS_KUNDUR.raw" => Some(data("11BUS_KUNDUR_B.dyr")),
+            "ACTIVSg2000.RAW" => Some(data("ACTIVSg2000_dynamics.dyr")),
+            _ => None,
+        };
+        let grid = psse::import(
+            &text,
+            &name,
+            dyr.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+            &Default::default(),
+        )
+        .unwrap_or_else(|e| panic!("{f}: {e}"));
+        let report = grid.import.as_ref().unwrap();
+        assert!(report.format.starts_with("PSS/E RAW version 3"));
+        if f == "ACTIVSg2000.RAW" {
+            // 544 units, 435 with a GENROU/GENSAL record; the rest static generators.
+            let n_static_reported = report
+                .approximated
+                .iter()
+                .find(|a| a.contains("units without machine data"))
+                .unwrap();
+            let n_out = 544 - grid.generators.len() - grid.static_generators.len();
+            eprintln!(
+                "ACTIVSg2000: {} machines, {} static, {n_out} out of service; {n_static_reported}",
+                grid.generators.len(),
+                grid.static_generators.len()
+            );
+            // The 435 DYR machines: in-service units become machines, those of
+            // out-of-service units are reported as dropped.
+            let dyr_of_unit_out = report
+                .dropped
+                .iter()
+                .filter(|d| d.contains("its generator is out of service"))
+                .count();
+            assert_eq!(grid.generators.len() + dyr_of_unit_out, 435);
+            assert!(
+                n_static_reported.starts_with(&format!("{} units", grid.static_generators.len()))
+            );
+        }
+    }
+}
+
+/// End to end: Kundur's RAW + DYR with a link 7–9 of 420 MW (the shipped grid's I_AC,max
+/// 4.2 pu) through the model: the electromechanical modes against the shipped grid.json's.
+/// The data differ in details: the shipped machines have Ra = 0.0025 pu (the RAW's ZSORCE
+/// ZR), the imported ones Ra = 0 (GENROU has no Ra); the link's converter reactance is the
+/// importer's default. The oscillation frequencies must agree to 2 %.
+#[test]
+fn kundur_import_modes_match_the_shipped_grid() {
+    use generator::{linearise, operating_point};
+    let (text, name) = data("11BUS_KUNDUR.raw");
+    let (dyr, dyr_name) = data("11BUS_KUNDUR_B.dyr");
+    let settings = generator::import::Settings {
+        links: vec!["7:9:420".parse().unwrap()],
+        ..Default::default()
+    };
+    let imported = psse::import(&text, &name, Some((&dyr, &dyr_name)), &settings).unwrap();
+    let shipped_text =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../grid.json"))
+            .unwrap();
+    let shipped = generator::grid::Grid::from_json(&shipped_text).unwrap();
+    let modes = |g: &generator::grid::Grid| {
+        let op = operating_point::compute(g).unwrap();
+        let model = linearise::linearise(&op);
+        let mut m: Vec<(f64, f64)> = linearise::modes(&model.a)
+            .unwrap()
+            .iter()
+            .filter(|m| m.im > 1e-3)
+            .map(|m| (m.re, m.im))
+            .collect();
+        m.sort_by(|a, b| a.1.total_cmp(&b.1));
+        m
+    };
+    // What `generator import` writes reads back as the same grid.
+    let text_out = generator::import::grid_to_json(&imported).unwrap();
+    let back = generator::import::parse_grid_any_size(&text_out).unwrap();
+    assert_eq!(back, imported);
+    let out = std::env::temp_dir().join(format!("psse_kundur_{}.json", std::process::id()));
+    generator::import::write_atomic(&out, &text_out).unwrap();
+    let written = std::fs::read_to_string(&out).unwrap();
+    std::fs::remove_file(&out).unwrap();
+    assert_eq!(written, text_out);
+    let (a, b) = (modes(&imported), modes(&shipped));
+    eprintln!("imported modes (re, im rad/s): {a:?}\nshipped modes: {b:?}");
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x.1 - y.1).abs() <= 0.02 * y.1, "{x:?} vs {y:?}");
+    }
+}
+
+/// Version 34: case25 rewritten as v34 (no system-wide data, switched shunts without the
+/// v35 ID field) reads into the same records as the v35 original.
+#[test]
+fn a_v34_rewrite_of_case25_reads_the_same_records() {
+    let (text, name) = data("case25_v35_savnwb.raw");
+    let mut out = Vec::new();
+    let mut in_system_wide = false;
+    let mut in_swsh = false;
+    let mut n_title = 0;
+    let mut seen_case = false;
+    for line in text.lines() {
+        if line.starts_with("@!") {
+            continue;
+        }
+        if !seen_case {
+            out.push(line.replacen("100.00, 35,", "100.00, 34,", 1));
+            seen_case = true;
+            continue;
+        }
+        if n_title < 2 {
+            out.push(line.to_string());
+            n_title += 1;
+            in_system_wide = n_title == 2;
+            continue;
+        }
+        if in_system_wide {
+            in_system_wide = !line.starts_with("0 / END OF SYSTEM-WIDE DATA");
+            continue;
+        }
+        if line.starts_with("0 / END OF FACTS") {
+            in_swsh = true;
+            out.push(line.to_string());
+            continue;
+        }
+        if in_swsh && line.starts_with("0 /") {
+            in_swsh = false;
+        }
+        if in_swsh {
+            // Drop the second field ('ID').
+            let q1 = line.find('\'').unwrap();
+            let q2 = q1 + 1 + line[q1 + 1..].find('\'').unwrap();
+            out.push(format!("{}{}", &line[..q1], &line[q2 + 2..]));
+        } else {
+            out.push(line.to_string());
+        }
+    }
+    let v34 = out.join("\n");
+    let a = psse_raw::parse(&text, &name).unwrap();
+    let b = psse_raw::parse(&v34, "v34").unwrap();
+    assert_eq!((a.case.version, b.case.version), (35, 34));
+    let strip = |c: &psse_raw::RawCase| {
+        (
+            c.buses
+                .iter()
+                .map(|x| (x.id, x.ide, x.vm_pu, x.va_deg))
+                .collect::<Vec<_>>(),
+            c.generators
+                .iter()
+                .map(|x| (x.bus, x.pg_mw, x.mbase_mva, x.in_service))
+                .collect::<Vec<_>>(),
+            c.branches
+                .iter()
+                .map(|x| (x.from, x.to, x.x_pu, x.b_pu, x.in_service))
+                .collect::<Vec<_>>(),
+            c.transformers
+                .iter()
+                .map(|x| (x.buses, x.z, x.windings.clone()))
+                .collect::<Vec<_>>(),
+            c.switched_shunts
+                .iter()
+                .map(|x| (x.bus, x.modsw, x.binit_mvar))
+                .collect::<Vec<_>>(),
+            c.vsc_lines
+                .iter()
+                .map(|x| (x.name.clone(), x.converters.clone()))
+                .collect::<Vec<_>>(),
+        )
+    };
+    assert_eq!(strip(&a), strip(&b));
+    // Values read by hand from the file: the first switched shunt (bus 101) BINIT −115 MVAr,
+    // MODSW 1; the swing bus 213; VSC line VDCLINE1 from bus 212 (TYPE 2, DCSET −209 MW).
+    assert_eq!(a.switched_shunts[0].binit_mvar, -115.0);
+    assert_eq!(a.switched_shunts[0].modsw, 1);
+    assert_eq!(a.buses.iter().find(|b| b.ide == 3).unwrap().id, 213);
+    let v = &a.vsc_lines[0];
+    assert_eq!(
+        (
+            v.name.as_str(),
+            v.converters[0].bus,
+            v.converters[0].kind,
+            v.converters[0].dcset
+        ),
+        ("VDCLINE1", 212, 2, -209.0)
+    );
+}
