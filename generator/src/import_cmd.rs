@@ -2,7 +2,8 @@
 //! [--link FROM:TO:RATING_MW]… [--controller FILE.json] [--f-hz HZ]`: convert a grid in
 //! another format to grid.json.
 //!
-//! Formats: MATPOWER case files (`.m`, version 2). The written file is validated as
+//! Formats: MATPOWER case files (`.m`, version 2) and PSS/E RAW files (`.raw`, versions 33–35,
+//! with `--dyr` for GENCLS/GENROU/GENSAL machine data). The written file is validated as
 //! grid.json is, then written atomically (an existing `--out` is never touched on failure).
 //! Every dropped, approximated or defaulted element is printed and kept in the file's
 //! `import` key.
@@ -55,13 +56,6 @@ pub fn run(args: &ImportArgs) -> Result<()> {
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    if args.dyr.is_some() {
-        // Hook for the DYR reader (import/dyr.rs): it fills a MachineTable whose default is
-        // None, so units without a record become static generators.
-        bail!(
-            "--dyr: the DYR reader is not in this build (it comes with the PSS/E importer, generator/src/import/dyr.rs)"
-        );
-    }
     let machines = match &args.machines {
         Some(p) => MachineTable::from_machines_file(p)?,
         None => MachineTable::stated_defaults(),
@@ -76,13 +70,39 @@ pub fn run(args: &ImportArgs) -> Result<()> {
         f_hz: args.f_hz,
     };
     let grid = match ext.as_str() {
-        "m" => matpower::import(&args.file, Some(&machines), &settings)?,
-        "raw" => bail!(
-            "{}: PSS/E RAW files are not read by this build (generator/src/import/psse_raw.rs)",
-            args.file.display()
-        ),
+        "m" => {
+            if let Some(dyr) = &args.dyr {
+                bail!(
+                    "--dyr {}: DYR data goes with PSS/E RAW files; give a MATPOWER case its machines with --machines FILE.json",
+                    dyr.display()
+                );
+            }
+            matpower::import(&args.file, Some(&machines), &settings)?
+        }
+        "raw" => {
+            let raw_text = std::fs::read_to_string(&args.file)
+                .with_context(|| format!("cannot read {}", args.file.display()))?;
+            let raw_name = import::source_name(&args.file);
+            let dyr_text = match &args.dyr {
+                Some(p) => Some((
+                    std::fs::read_to_string(p)
+                        .with_context(|| format!("cannot read {}", p.display()))?,
+                    import::source_name(p),
+                )),
+                None => None,
+            };
+            if args.machines.is_some() {
+                bail!("--machines: a PSS/E RAW file takes its machine data from --dyr FILE.dyr");
+            }
+            import::psse::import(
+                &raw_text,
+                &raw_name,
+                dyr_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+                &settings,
+            )?
+        }
         _ => bail!(
-            "{}: unknown format (expected a MATPOWER case file, .m)",
+            "{}: unknown format (expected a MATPOWER case file, .m, or a PSS/E RAW file, .raw)",
             args.file.display()
         ),
     };
