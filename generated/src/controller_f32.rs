@@ -4,6 +4,7 @@
 //!
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f32`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
+use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
@@ -36,20 +37,41 @@ pub const CONTROL_DELAY_SAMPLES: usize = 0;
 pub const NP: usize = 6;
 /// NS: sub-sample steps per sample for fractional ages.
 pub const NS: usize = 4;
+/// N_PMU: phasor measurement units the estimator reads.
+pub const N_PMU: usize = 6;
+/// NY = 2·N_PMU: measurement rows (two per PMU).
+pub const NY: usize = 12;
+/// N_SLOTS = PDC_WAIT_SAMPLES + 2: time-stamp slots (and input record) of the estimator.
+pub const N_SLOTS: usize = 5;
 const _: () = assert!(NX == 2 * NG);
 const _: () = assert!(NU == 2 * NH);
 const _: () = assert!(NZ == N_HORIZON * NU + N_SLACK);
 const _: () = assert!(NP == MAX_DELAY_SAMPLES + CONTROL_DELAY_SAMPLES + 1);
+const _: () = assert!(NY == 2 * N_PMU);
 /// T: sample time, s.
 pub const DT_S: Real = 0.02;
 /// Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).
 pub const ANGLE_PLAUSIBLE_RAD: Real = 10000.0;
 /// Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.699112;
+/// f₀, Hz.
+pub const NOMINAL_FREQUENCY_HZ: Real = 60.0;
+/// Largest relative deviation of |E'| = |V + (Ra + jX'd) I| from the model's |E| in a plausible machine frame.
+pub const EMF_TOLERANCE: Real = 0.2;
+/// Largest plausible |V| of a frame, pu.
+pub const VOLTAGE_PLAUSIBLE_PU: Real = 2.0;
+/// Largest plausible |I| of a frame, pu on the system base.
+pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
+/// Largest plausible |f − f₀| of a frame, Hz (0.1 pu).
+pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
 /// Iteration cap of the QP solver: 2 × the worst case seen on the host (140) + 10.
 pub const MAX_ITERATIONS: u32 = 290;
+/// T in µs: the grid of the PMU time stamps the estimator accepts.
+pub const DT_US: u32 = 20000;
+/// Samples a time stamp waits for missing frames before the estimator uses the ones it has.
+pub const PDC_WAIT_SAMPLES: u32 = 3;
 /// x_ss (NX): the operating point, rad and rad/s. Stage: operating_point.rs.
 pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.0];
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.
@@ -12971,6 +12993,183 @@ pub static GAIN_UNCONSTRAINED: [[Real; NX]; NU] = [
         -0.9279485,
     ],
 ];
+/// C (NY × NX): measurement rows, (θ̃_i, θ̃̇_i) for a machine PMU, (Re, Im) of j·M_h1·V_g,ss (pu/rad) for a converter PMU. Stage: estimator.rs.
+pub static ESTIMATOR_C: [[Real; NX]; NY] = [
+    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+    [0.1140808, 0.19343221, 0.07389391, 0.11250164, 0.0, 0.0, 0.0, 0.0],
+    [0.31393126, 0.4616273, 0.03458017, 0.04526857, 0.0, 0.0, 0.0, 0.0],
+    [0.060468122, 0.09447404, 0.23875374, 0.3708022, 0.0, 0.0, 0.0, 0.0],
+    [0.054935936, 0.077855, 0.2009112, 0.2786221, 0.0, 0.0, 0.0, 0.0],
+];
+/// K (NX × NY): steady-state Kalman gain P Cᵀ (C P Cᵀ + R)⁻¹, P from the DARE of the dual problem. Stage: estimator.rs.
+pub static ESTIMATOR_GAIN: [[Real; NY]; NX] = [
+    [
+        0.061211586,
+        0.006800949,
+        0.0019607728,
+        0.0023519106,
+        -0.0009500638,
+        0.00026020096,
+        -0.0010854156,
+        0.0004059816,
+        0.0068606525,
+        0.01916479,
+        0.0032757958,
+        0.003036776,
+    ],
+    [
+        0.001908602,
+        0.0021507337,
+        0.058493704,
+        0.006723667,
+        -0.0012260875,
+        0.0003419247,
+        -0.001420028,
+        0.0005352266,
+        0.010520546,
+        0.025638422,
+        0.0047062235,
+        0.003920126,
+    ],
+    [
+        -0.00092440244,
+        0.00010686806,
+        -0.00122558,
+        0.00018904833,
+        0.062773034,
+        0.006846981,
+        0.0019577353,
+        0.0021793568,
+        0.004202616,
+        0.001298911,
+        0.015130591,
+        0.012667389,
+    ],
+    [
+        -0.0010479653,
+        0.0001268884,
+        -0.0014085089,
+        0.00022319307,
+        0.0019426584,
+        0.0019974331,
+        0.059450995,
+        0.006670154,
+        0.0059477272,
+        0.0016293437,
+        0.02156489,
+        0.016225247,
+    ],
+    [
+        0.09802034,
+        0.41430643,
+        0.031845286,
+        0.0019355168,
+        0.0015830195,
+        0.00039010335,
+        0.0018941648,
+        0.00052934757,
+        0.016752103,
+        0.043290194,
+        0.009911843,
+        0.008626208,
+    ],
+    [
+        0.03389748,
+        0.0019355168,
+        0.09955538,
+        0.4139498,
+        0.0028003426,
+        0.00042396694,
+        0.003331782,
+        0.0005430404,
+        0.022187475,
+        0.053245824,
+        0.013061861,
+        0.010861903,
+    ],
+    [
+        0.0037502097,
+        0.00039010335,
+        0.0050627794,
+        0.00042396694,
+        0.101423234,
+        0.41420013,
+        0.029817287,
+        0.0018814503,
+        0.011404308,
+        0.007819864,
+        0.034964856,
+        0.028467245,
+    ],
+    [
+        0.005851309,
+        0.00052934757,
+        0.007924944,
+        0.0005430404,
+        0.032282464,
+        0.0018814503,
+        0.09957074,
+        0.41388327,
+        0.014644219,
+        0.0103742285,
+        0.044275418,
+        0.03405375,
+    ],
+];
+/// Noise standard deviation of each measurement row (NY): rad, rad/s, pu (not used online). Stage: estimator.rs.
+pub static ESTIMATOR_NOISE_STD: [Real; NY] = [
+    0.0047776676,
+    0.018137993,
+    0.0047136787,
+    0.018137993,
+    0.004712703,
+    0.018137993,
+    0.0046945214,
+    0.018137993,
+    0.004882846,
+    0.004882846,
+    0.0047751693,
+    0.0047751693,
+];
+/// Ra per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_R_PU: [Real; NG] = [
+    0.00027777778,
+    0.00027777778,
+    0.00027777778,
+    0.00027777778,
+];
+/// X'd per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_X_PU: [Real; NG] = [
+    0.033333335,
+    0.033333335,
+    0.033333335,
+    0.033333335,
+];
+/// |E| per machine (NG), pu. Stage: estimator.rs.
+pub static EMF_MAGNITUDE_PU: [Real; NG] = [1.1149138, 1.1134403, 1.1133883, 1.1029568];
+/// Re M_h2 (NH × NH), pu: V_h = M_h1 V_g + M_h2 I_h. Stage: estimator.rs.
+pub static CONVERTER_MH2_RE: [[Real; NH]; NH] = [
+    [0.0118376715, 0.005700469],
+    [0.005700469, 0.016494887],
+];
+/// Im M_h2 (NH × NH), pu. Stage: estimator.rs.
+pub static CONVERTER_MH2_IM: [[Real; NH]; NH] = [
+    [0.027538618, 0.004610474],
+    [0.004610474, 0.022676563],
+];
+/// Re r_ss = Re(M_h1 V_g,ss) (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_RE: [Real; NH] = [0.8554073, 0.61232424];
+/// Im r_ss (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_IM: [Real; NH] = [-0.49390858, -0.7644981];
+/// What each PMU watches: g < NG for machine g (terminal bus), NG + m for converter end m. Stage: estimator.rs.
+pub static PMU_TARGET: [usize; N_PMU] = [0, 1, 2, 3, 4, 5];
 /// Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent).
 pub const SETTINGS: Settings<Real> = Settings {
     primal_tol: 1e-5,
@@ -13026,4 +13225,40 @@ pub fn step(
     arrived: bool,
 ) -> Output<Real, NU> {
     mpc::step(&DATA, controller, measurement, age_s, arrived)
+}
+/// The state estimator's constants, as the hand-written `estimator::estimate` takes them.
+pub static ESTIMATOR_DATA: EstimatorData<'static, Real, NX, NU, NG, NH, N_PMU, NY> = EstimatorData {
+    dt_us: DT_US,
+    pdc_wait_samples: PDC_WAIT_SAMPLES,
+    x_ss: &X_SS,
+    u_ss: &U_SS,
+    a: &A_DISCRETE,
+    b: &B_DISCRETE,
+    c: &ESTIMATOR_C,
+    gain: &ESTIMATOR_GAIN,
+    pmu_target: &PMU_TARGET,
+    machine_r_pu: &MACHINE_R_PU,
+    machine_x_pu: &MACHINE_X_PU,
+    emf_pu: &EMF_MAGNITUDE_PU,
+    mh2_re: &CONVERTER_MH2_RE,
+    mh2_im: &CONVERTER_MH2_IM,
+    r_ss_re: &CONVERTER_R_SS_RE,
+    r_ss_im: &CONVERTER_R_SS_IM,
+    nominal_frequency_hz: NOMINAL_FREQUENCY_HZ,
+    emf_tolerance: EMF_TOLERANCE,
+    voltage_plausible_pu: VOLTAGE_PLAUSIBLE_PU,
+    current_plausible_pu: CURRENT_PLAUSIBLE_PU,
+    frequency_plausible_hz: FREQUENCY_PLAUSIBLE_HZ,
+};
+/// The estimator state the firmware owns (the estimate, the time-stamp slots, the input record); `Estimator::new()` is a `const fn`.
+pub type Estimator = estimator::Estimator<Real, NX, NU, N_PMU, N_SLOTS>;
+/// One period at `now_us` (µs, the GPS time base): the PMU frames that arrived since the last call and the input
+/// (pu) that acted over the last period. Returns the estimate at its time stamp and its age, for `step`.
+pub fn estimate(
+    estimator: &mut Estimator,
+    now_us: u64,
+    frames: &[Frame<Real>],
+    u_prev: &[Real; NU],
+) -> EstimatorOutput<Real, NX> {
+    estimator::estimate(&ESTIMATOR_DATA, estimator, now_us, frames, u_prev)
 }

@@ -4,6 +4,7 @@
 //!
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f64`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
+use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
@@ -36,20 +37,41 @@ pub const CONTROL_DELAY_SAMPLES: usize = 0;
 pub const NP: usize = 6;
 /// NS: sub-sample steps per sample for fractional ages.
 pub const NS: usize = 4;
+/// N_PMU: phasor measurement units the estimator reads.
+pub const N_PMU: usize = 6;
+/// NY = 2·N_PMU: measurement rows (two per PMU).
+pub const NY: usize = 12;
+/// N_SLOTS = PDC_WAIT_SAMPLES + 2: time-stamp slots (and input record) of the estimator.
+pub const N_SLOTS: usize = 5;
 const _: () = assert!(NX == 2 * NG);
 const _: () = assert!(NU == 2 * NH);
 const _: () = assert!(NZ == N_HORIZON * NU + N_SLACK);
 const _: () = assert!(NP == MAX_DELAY_SAMPLES + CONTROL_DELAY_SAMPLES + 1);
+const _: () = assert!(NY == 2 * N_PMU);
 /// T: sample time, s.
 pub const DT_S: Real = 0.02;
 /// Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).
 pub const ANGLE_PLAUSIBLE_RAD: Real = 10000.0;
 /// Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.69911184307752;
+/// f₀, Hz.
+pub const NOMINAL_FREQUENCY_HZ: Real = 60.0;
+/// Largest relative deviation of |E'| = |V + (Ra + jX'd) I| from the model's |E| in a plausible machine frame.
+pub const EMF_TOLERANCE: Real = 0.2;
+/// Largest plausible |V| of a frame, pu.
+pub const VOLTAGE_PLAUSIBLE_PU: Real = 2.0;
+/// Largest plausible |I| of a frame, pu on the system base.
+pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
+/// Largest plausible |f − f₀| of a frame, Hz (0.1 pu).
+pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
 /// Iteration cap of the QP solver: 2 × the worst case seen on the host (140) + 10.
 pub const MAX_ITERATIONS: u32 = 290;
+/// T in µs: the grid of the PMU time stamps the estimator accepts.
+pub const DT_US: u32 = 20000;
+/// Samples a time stamp waits for missing frames before the estimator uses the ones it has.
+pub const PDC_WAIT_SAMPLES: u32 = 3;
 /// x_ss (NX): the operating point, rad and rad/s. Stage: operating_point.rs.
 pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.0];
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.
@@ -13371,6 +13393,224 @@ pub static GAIN_UNCONSTRAINED: [[Real; NX]; NU] = [
         -0.9279484487459745,
     ],
 ];
+/// C (NY × NX): measurement rows, (θ̃_i, θ̃̇_i) for a machine PMU, (Re, Im) of j·M_h1·V_g,ss (pu/rad) for a converter PMU. Stage: estimator.rs.
+pub static ESTIMATOR_C: [[Real; NX]; NY] = [
+    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+    [
+        0.11408080307093295,
+        0.19343221766582772,
+        0.07389391097723005,
+        0.11250164230424713,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+    [
+        0.3139312705563747,
+        0.4616273034703021,
+        0.03458017054973936,
+        0.04526857048712077,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+    [
+        0.06046812196461659,
+        0.09447403869040404,
+        0.23875373529270777,
+        0.37080219524264724,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+    [
+        0.05493593519280582,
+        0.0778549994615376,
+        0.2009111934167942,
+        0.2786220960275417,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+];
+/// K (NX × NY): steady-state Kalman gain P Cᵀ (C P Cᵀ + R)⁻¹, P from the DARE of the dual problem. Stage: estimator.rs.
+pub static ESTIMATOR_GAIN: [[Real; NY]; NX] = [
+    [
+        0.06121158778761378,
+        0.006800949285315358,
+        0.0019607727228517285,
+        0.0023519105093721664,
+        -0.0009500638355755843,
+        0.0002602009698517796,
+        -0.0010854156519465134,
+        0.00040598162133343335,
+        0.006860652528765531,
+        0.019164789584759902,
+        0.00327579580939219,
+        0.0030367761070074595,
+    ],
+    [
+        0.00190860198102237,
+        0.00215073364292797,
+        0.058493705060759085,
+        0.006723667073028502,
+        -0.0012260874559406605,
+        0.0003419247059236445,
+        -0.0014200280099630304,
+        0.0005352266146909591,
+        0.010520545779621318,
+        0.025638421818085066,
+        0.004706223582367653,
+        0.00392012581997555,
+    ],
+    [
+        -0.0009244024672191247,
+        0.00010686805842840213,
+        -0.0012255799420007477,
+        0.00018904832538242034,
+        0.06277303247290607,
+        0.0068469810071281785,
+        0.001957735299419114,
+        0.0021793568562992072,
+        0.004202615993190485,
+        0.001298911020531495,
+        0.015130590676028604,
+        0.012667388879367544,
+    ],
+    [
+        -0.0010479652045538176,
+        0.00012688839378614832,
+        -0.0014085088509957603,
+        0.0002231930751100382,
+        0.0019426584238125795,
+        0.0019974331436413235,
+        0.05945099515630301,
+        0.006670154210868265,
+        0.005947727263402929,
+        0.0016293436951926546,
+        0.02156489017187985,
+        0.016225246965376965,
+    ],
+    [
+        0.09802033416268136,
+        0.4143064301568994,
+        0.03184528627883079,
+        0.0019355167988264444,
+        0.0015830194560755362,
+        0.0003901033579349733,
+        0.0018941647890441276,
+        0.0005293475658279077,
+        0.016752103953879414,
+        0.04329019420750043,
+        0.00991184249220628,
+        0.008626207688200768,
+    ],
+    [
+        0.033897481715847284,
+        0.0019355167988264468,
+        0.09955537892300129,
+        0.41394977496113106,
+        0.0028003426058251894,
+        0.00042396692782129957,
+        0.0033317819811355125,
+        0.0005430403923765045,
+        0.022187475202810763,
+        0.053245823525358865,
+        0.013061860177656055,
+        0.0108619031409483,
+    ],
+    [
+        0.0037502097051944927,
+        0.00039010335793497353,
+        0.005062779476086041,
+        0.00042396692782129935,
+        0.10142323449176598,
+        0.41420012238233156,
+        0.029817286012238407,
+        0.0018814502455827466,
+        0.011404307927304867,
+        0.007819864393636586,
+        0.034964857100249144,
+        0.02846724583115034,
+    ],
+    [
+        0.00585130876845894,
+        0.0005293475658279081,
+        0.007924944506693565,
+        0.0005430403923765039,
+        0.032282464526709985,
+        0.0018814502455827462,
+        0.09957073981891888,
+        0.41388327847544437,
+        0.014644218931217562,
+        0.010374228150978573,
+        0.04427541776505841,
+        0.034053751643210756,
+    ],
+];
+/// Noise standard deviation of each measurement row (NY): rad, rad/s, pu (not used online). Stage: estimator.rs.
+pub static ESTIMATOR_NOISE_STD: [Real; NY] = [
+    0.004777667524473296,
+    0.01813799364234218,
+    0.004713678751029562,
+    0.01813799364234218,
+    0.004712703084379249,
+    0.01813799364234218,
+    0.004694521319662796,
+    0.01813799364234218,
+    0.0048828460150697256,
+    0.0048828460150697256,
+    0.004775169191084953,
+    0.004775169191084953,
+];
+/// Ra per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_R_PU: [Real; NG] = [
+    0.0002777777777777778,
+    0.0002777777777777778,
+    0.0002777777777777778,
+    0.0002777777777777778,
+];
+/// X'd per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_X_PU: [Real; NG] = [
+    0.03333333333333333,
+    0.03333333333333333,
+    0.03333333333333333,
+    0.03333333333333333,
+];
+/// |E| per machine (NG), pu. Stage: estimator.rs.
+pub static EMF_MAGNITUDE_PU: [Real; NG] = [
+    1.114913846888685,
+    1.1134402330045923,
+    1.113388315086599,
+    1.102956818806601,
+];
+/// Re M_h2 (NH × NH), pu: V_h = M_h1 V_g + M_h2 I_h. Stage: estimator.rs.
+pub static CONVERTER_MH2_RE: [[Real; NH]; NH] = [
+    [0.011837671345283424, 0.005700468893631952],
+    [0.00570046889363195, 0.016494887812683108],
+];
+/// Im M_h2 (NH × NH), pu. Stage: estimator.rs.
+pub static CONVERTER_MH2_IM: [[Real; NH]; NH] = [
+    [0.02753861782798049, 0.00461047424907685],
+    [0.004610474249076853, 0.02267656293964184],
+];
+/// Re r_ss = Re(M_h1 V_g,ss) (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_RE: [Real; NH] = [0.855407315063537, 0.6123242240986793];
+/// Im r_ss (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_IM: [Real; NH] = [-0.4939085740182379, -0.7644980911903756];
+/// What each PMU watches: g < NG for machine g (terminal bus), NG + m for converter end m. Stage: estimator.rs.
+pub static PMU_TARGET: [usize; N_PMU] = [0, 1, 2, 3, 4, 5];
 /// Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent).
 pub const SETTINGS: Settings<Real> = Settings {
     primal_tol: 1e-9,
@@ -13426,4 +13666,40 @@ pub fn step(
     arrived: bool,
 ) -> Output<Real, NU> {
     mpc::step(&DATA, controller, measurement, age_s, arrived)
+}
+/// The state estimator's constants, as the hand-written `estimator::estimate` takes them.
+pub static ESTIMATOR_DATA: EstimatorData<'static, Real, NX, NU, NG, NH, N_PMU, NY> = EstimatorData {
+    dt_us: DT_US,
+    pdc_wait_samples: PDC_WAIT_SAMPLES,
+    x_ss: &X_SS,
+    u_ss: &U_SS,
+    a: &A_DISCRETE,
+    b: &B_DISCRETE,
+    c: &ESTIMATOR_C,
+    gain: &ESTIMATOR_GAIN,
+    pmu_target: &PMU_TARGET,
+    machine_r_pu: &MACHINE_R_PU,
+    machine_x_pu: &MACHINE_X_PU,
+    emf_pu: &EMF_MAGNITUDE_PU,
+    mh2_re: &CONVERTER_MH2_RE,
+    mh2_im: &CONVERTER_MH2_IM,
+    r_ss_re: &CONVERTER_R_SS_RE,
+    r_ss_im: &CONVERTER_R_SS_IM,
+    nominal_frequency_hz: NOMINAL_FREQUENCY_HZ,
+    emf_tolerance: EMF_TOLERANCE,
+    voltage_plausible_pu: VOLTAGE_PLAUSIBLE_PU,
+    current_plausible_pu: CURRENT_PLAUSIBLE_PU,
+    frequency_plausible_hz: FREQUENCY_PLAUSIBLE_HZ,
+};
+/// The estimator state the firmware owns (the estimate, the time-stamp slots, the input record); `Estimator::new()` is a `const fn`.
+pub type Estimator = estimator::Estimator<Real, NX, NU, N_PMU, N_SLOTS>;
+/// One period at `now_us` (µs, the GPS time base): the PMU frames that arrived since the last call and the input
+/// (pu) that acted over the last period. Returns the estimate at its time stamp and its age, for `step`.
+pub fn estimate(
+    estimator: &mut Estimator,
+    now_us: u64,
+    frames: &[Frame<Real>],
+    u_prev: &[Real; NU],
+) -> EstimatorOutput<Real, NX> {
+    estimator::estimate(&ESTIMATOR_DATA, estimator, now_us, frames, u_prev)
 }

@@ -21,6 +21,7 @@ extern crate alloc;
 #[cfg(feature = "negative-control-std")]
 extern crate std;
 
+pub mod estimator;
 pub mod mpc;
 pub mod qp;
 

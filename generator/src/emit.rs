@@ -41,6 +41,8 @@ pub struct EmitInput {
     pub counts: Vec<(String, u32, String)>,
     /// Solver tolerances (primal, dual, zero) and the no-bound sentinel.
     pub solver_tolerances: (f64, f64, f64, f64),
+    /// Index arrays `[usize; DIM]` (name, dimension name, values, doc).
+    pub index_arrays: Vec<(String, String, Vec<usize>, String)>,
 }
 
 /// The shape of an emitted array.
@@ -316,6 +318,16 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         .iter()
         .map(|it| item_tokens(it, scalar))
         .collect::<Result<Vec<_>, _>>()?;
+    let index_arrays = input
+        .index_arrays
+        .iter()
+        .map(|(name, dim, values, doc)| {
+            let n = format_ident!("{}", name);
+            let d = format_ident!("{}", dim);
+            let v = values.iter().map(|x| Literal::usize_unsuffixed(*x));
+            quote! { #[doc = #doc] pub static #n: [usize; #d] = [#(#v),*]; }
+        })
+        .collect::<Vec<_>>();
     let (tp, td, tz, tinf) = input.solver_tolerances;
     let tp = float_tokens(tp, scalar, "primal_tol", 0, 0)?;
     let td = float_tokens(td, scalar, "dual_tol", 0, 0)?;
@@ -330,6 +342,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #![doc = #pre3]
         #![doc = #pre4]
 
+        use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
         use crate::mpc::{self, ControllerData, Output};
         use crate::qp::{QpData, Settings};
 
@@ -344,6 +357,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #(#scalars)*
         #(#counts)*
         #(#items)*
+        #(#index_arrays)*
 
         #[doc = " Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent)."]
         pub const SETTINGS: Settings<Real> = Settings {
@@ -398,6 +412,40 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #[doc = " `[U_MIN, U_MAX]`, with its status."]
         pub fn step(controller: &mut Controller, measurement: &[Real; NX], age_s: Real, arrived: bool) -> Output<Real, NU> {
             mpc::step(&DATA, controller, measurement, age_s, arrived)
+        }
+
+        #[doc = " The state estimator's constants, as the hand-written `estimator::estimate` takes them."]
+        pub static ESTIMATOR_DATA: EstimatorData<'static, Real, NX, NU, NG, NH, N_PMU, NY> = EstimatorData {
+            dt_us: DT_US,
+            pdc_wait_samples: PDC_WAIT_SAMPLES,
+            x_ss: &X_SS,
+            u_ss: &U_SS,
+            a: &A_DISCRETE,
+            b: &B_DISCRETE,
+            c: &ESTIMATOR_C,
+            gain: &ESTIMATOR_GAIN,
+            pmu_target: &PMU_TARGET,
+            machine_r_pu: &MACHINE_R_PU,
+            machine_x_pu: &MACHINE_X_PU,
+            emf_pu: &EMF_MAGNITUDE_PU,
+            mh2_re: &CONVERTER_MH2_RE,
+            mh2_im: &CONVERTER_MH2_IM,
+            r_ss_re: &CONVERTER_R_SS_RE,
+            r_ss_im: &CONVERTER_R_SS_IM,
+            nominal_frequency_hz: NOMINAL_FREQUENCY_HZ,
+            emf_tolerance: EMF_TOLERANCE,
+            voltage_plausible_pu: VOLTAGE_PLAUSIBLE_PU,
+            current_plausible_pu: CURRENT_PLAUSIBLE_PU,
+            frequency_plausible_hz: FREQUENCY_PLAUSIBLE_HZ,
+        };
+
+        #[doc = " The estimator state the firmware owns (the estimate, the time-stamp slots, the input record); `Estimator::new()` is a `const fn`."]
+        pub type Estimator = estimator::Estimator<Real, NX, NU, N_PMU, N_SLOTS>;
+
+        #[doc = " One period at `now_us` (µs, the GPS time base): the PMU frames that arrived since the last call and the input"]
+        #[doc = " (pu) that acted over the last period. Returns the estimate at its time stamp and its age, for `step`."]
+        pub fn estimate(estimator: &mut Estimator, now_us: u64, frames: &[Frame<Real>], u_prev: &[Real; NU]) -> EstimatorOutput<Real, NX> {
+            estimator::estimate(&ESTIMATOR_DATA, estimator, now_us, frames, u_prev)
         }
     };
     let parsed: syn::File = syn::parse2(file).map_err(|e| GenError::Numerical {

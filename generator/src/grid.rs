@@ -11,6 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde::Deserialize;
 
 use crate::error::GenError;
+pub use crate::grid_measurement::{MeasurementDesign, Pmu, PmuTarget};
 
 /// The whole grid description.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -46,6 +47,9 @@ pub struct Grid {
     /// The MPC design (sample time, horizon, weights, delays, constraints).
     #[serde(default)]
     pub controller: ControllerSpec,
+    /// PMU placement and noise, for the state estimator (optional; see [`MeasurementDesign`]).
+    #[serde(default)]
+    pub measurement: MeasurementDesign,
 }
 
 /// System base and frequency.
@@ -762,6 +766,7 @@ impl Grid {
         self.validate_hvdc(&buses)?;
         self.validate_operating_point()?;
         self.validate_controller()?;
+        self.measurement.validate(self)?;
         self.check_connected()?;
         Ok(())
     }

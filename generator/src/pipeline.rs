@@ -9,6 +9,7 @@ use crate::cap::{self, IterationCap};
 use crate::design::{self, Design};
 use crate::emit::{self, EmitInput, Item};
 use crate::error::GenError;
+use crate::estimator::EstimatorDesign;
 use crate::grid::{Grid, Scalar};
 use crate::mpc::NO_BOUND;
 
@@ -47,6 +48,8 @@ pub struct Designed {
     pub design: Design,
     /// The iteration cap and its evidence.
     pub cap: IterationCap,
+    /// The PMU state estimator ([`crate::estimator`]).
+    pub estimator: EstimatorDesign,
 }
 
 /// One emitted module.
@@ -161,6 +164,7 @@ pub fn design_with_progress(
 ) -> Result<Designed, GenError> {
     let grid = Grid::from_json(grid_text)?;
     let d = design::design_with_progress(grid, progress)?;
+    let estimator = crate::estimator::design(&d)?;
     let qp = &d.qp;
     let spec = &d.grid.controller;
     // The cap is measured on a region enlarged by CAP_REGION_FACTOR, and on twice as many
@@ -180,7 +184,11 @@ pub fn design_with_progress(
         spec.solver.max_iterations,
         &|done, total| progress("iteration cap (host solves)", done, total),
     );
-    Ok(Designed { design: d, cap })
+    Ok(Designed {
+        design: d,
+        cap,
+        estimator,
+    })
 }
 
 /// Emit the controller module of a design for `options.scalar`.
@@ -189,7 +197,12 @@ pub fn emit(
     grid_text: &str,
     options: &Options,
 ) -> Result<Generated, GenError> {
-    let emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    let mut emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    add_estimator(
+        &mut emitted,
+        &designed.estimator,
+        designed.design.discrete.dt_s,
+    );
     let text = emit::emit(&emitted)?;
     Ok(Generated { text, emitted })
 }
@@ -512,5 +525,137 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
             ("MAX_ITERATIONS".into(), cap.cap, format!(" Iteration cap of the QP solver: {} × the worst case seen on the host ({}) + {}.", cap::CAP_FACTOR, cap.worst_seen.map(|w| w.to_string()).unwrap_or_else(|| "not measured".into()), cap::CAP_MARGIN)),
         ],
         solver_tolerances: (tp, td, tz, NO_BOUND),
+        index_arrays: Vec::new(),
     }
+}
+
+/// Append the estimator's constants ([`crate::estimator`]) to the emitted module.
+fn add_estimator(e: &mut EmitInput, est: &EstimatorDesign, dt_s: f64) {
+    let stage = " Stage: estimator.rs.";
+    let n_pmu = est.n_pmu();
+    e.dims.push((
+        "N_PMU".into(),
+        n_pmu,
+        " N_PMU: phasor measurement units the estimator reads.".into(),
+    ));
+    e.dims.push((
+        "NY".into(),
+        2 * n_pmu,
+        " NY = 2·N_PMU: measurement rows (two per PMU).".into(),
+    ));
+    e.dims.push((
+        "N_SLOTS".into(),
+        est.pdc_wait_samples + 2,
+        " N_SLOTS = PDC_WAIT_SAMPLES + 2: time-stamp slots (and input record) of the estimator."
+            .into(),
+    ));
+    e.dim_checks.push(("NY".into(), "2 * N_PMU".into()));
+    e.counts.push((
+        "DT_US".into(),
+        (dt_s * 1e6).round() as u32,
+        " T in µs: the grid of the PMU time stamps the estimator accepts.".into(),
+    ));
+    e.counts.push((
+        "PDC_WAIT_SAMPLES".into(),
+        est.pdc_wait_samples as u32,
+        " Samples a time stamp waits for missing frames before the estimator uses the ones it has."
+            .into(),
+    ));
+    e.scalars.push((
+        "NOMINAL_FREQUENCY_HZ".into(),
+        est.nominal_frequency_hz,
+        " f₀, Hz.".into(),
+    ));
+    e.scalars.push((
+        "EMF_TOLERANCE".into(),
+        est.emf_tolerance,
+        " Largest relative deviation of |E'| = |V + (Ra + jX'd) I| from the model's |E| in a plausible machine frame.".into(),
+    ));
+    e.scalars.push((
+        "VOLTAGE_PLAUSIBLE_PU".into(),
+        crate::estimator::VOLTAGE_PLAUSIBLE_PU,
+        " Largest plausible |V| of a frame, pu.".into(),
+    ));
+    e.scalars.push((
+        "CURRENT_PLAUSIBLE_PU".into(),
+        crate::estimator::CURRENT_PLAUSIBLE_PU,
+        " Largest plausible |I| of a frame, pu on the system base.".into(),
+    ));
+    e.scalars.push((
+        "FREQUENCY_PLAUSIBLE_HZ".into(),
+        crate::estimator::FREQUENCY_PLAUSIBLE_PU * est.nominal_frequency_hz,
+        " Largest plausible |f − f₀| of a frame, Hz (0.1 pu).".into(),
+    ));
+    e.index_arrays.push((
+        "PMU_TARGET".into(),
+        "N_PMU".into(),
+        est.targets(),
+        " What each PMU watches: g < NG for machine g (terminal bus), NG + m for converter end m. Stage: estimator.rs.".into(),
+    ));
+    e.items.extend([
+        Item::matrix(
+            "ESTIMATOR_C",
+            &format!(" C (NY × NX): measurement rows, (θ̃_i, θ̃̇_i) for a machine PMU, (Re, Im) of j·M_h1·V_g,ss (pu/rad) for a converter PMU.{stage}"),
+            "NY",
+            "NX",
+            &est.c,
+        ),
+        Item::matrix(
+            "ESTIMATOR_GAIN",
+            &format!(" K (NX × NY): steady-state Kalman gain P Cᵀ (C P Cᵀ + R)⁻¹, P from the DARE of the dual problem.{stage}"),
+            "NX",
+            "NY",
+            &est.gain,
+        ),
+        Item::vector(
+            "ESTIMATOR_NOISE_STD",
+            &format!(" Noise standard deviation of each measurement row (NY): rad, rad/s, pu (not used online).{stage}"),
+            "NY",
+            &est.noise_std,
+        ),
+        Item::vector(
+            "MACHINE_R_PU",
+            &format!(" Ra per machine (NG), pu on the system base.{stage}"),
+            "NG",
+            &est.machine_r_pu,
+        ),
+        Item::vector(
+            "MACHINE_X_PU",
+            &format!(" X'd per machine (NG), pu on the system base.{stage}"),
+            "NG",
+            &est.machine_x_pu,
+        ),
+        Item::vector(
+            "EMF_MAGNITUDE_PU",
+            &format!(" |E| per machine (NG), pu.{stage}"),
+            "NG",
+            &est.emf_pu,
+        ),
+        Item::matrix(
+            "CONVERTER_MH2_RE",
+            &format!(" Re M_h2 (NH × NH), pu: V_h = M_h1 V_g + M_h2 I_h.{stage}"),
+            "NH",
+            "NH",
+            &est.mh2_re,
+        ),
+        Item::matrix(
+            "CONVERTER_MH2_IM",
+            &format!(" Im M_h2 (NH × NH), pu.{stage}"),
+            "NH",
+            "NH",
+            &est.mh2_im,
+        ),
+        Item::vector(
+            "CONVERTER_R_SS_RE",
+            &format!(" Re r_ss = Re(M_h1 V_g,ss) (NH), pu.{stage}"),
+            "NH",
+            &est.r_ss_re,
+        ),
+        Item::vector(
+            "CONVERTER_R_SS_IM",
+            &format!(" Im r_ss (NH), pu.{stage}"),
+            "NH",
+            &est.r_ss_im,
+        ),
+    ]);
 }
