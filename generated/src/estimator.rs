@@ -21,7 +21,8 @@
 //!    predict `x̃⁻ = A x̃ + B ũ` with the input that acted over the interval before the
 //!    time stamp (the caller's record), then `x̃ = x̃⁻ + K (y − C x̃⁻)` over the rows that the
 //!    slot holds (missing rows have zero innovation). Machine rows: y = (arg E' − θ_ss,
-//!    2π(f − f₀)), the angle innovation reduced to [−π, π]; converter rows (only when every
+//!    2π(f − f₀)), the angle innovation reduced to [−π, π], the frequency (of the terminal
+//!    voltage, not of the rotor) through its row of C; converter rows (only when every
 //!    converter end reported): y = (Re, Im)(V_h − M_h2 I_h − r_ss).
 //! 4. **Output**: the estimate at the time stamp of the newest processed slot and its age
 //!    t_k − t_stamp, exactly the (state, age) pair that `mpc::step` compensates. `arrived` is
@@ -661,11 +662,18 @@ fn process_next<
                 }
                 continue;
             }
-            let (Some(&xt), Some(&xw)) = (est.x_dev.get(t), est.x_dev.get(NG + t)) else {
+            let Some(&xt) = est.x_dev.get(t) else {
                 continue;
             };
             set(&mut nu, &mut used, r0, wrap_angle(theta - th_ss - xt));
-            set(&mut nu, &mut used, r1, speed - w_ss - xw);
+            // The terminal frequency through its C row (d/dt arg V, not the rotor speed).
+            if let Some(crow) = data.c.get(r1) {
+                let mut pred = w_ss;
+                for (c, x) in crow.iter().zip(est.x_dev.iter()) {
+                    pred += *c * *x;
+                }
+                set(&mut nu, &mut used, r1, speed - pred);
+            }
         } else if conv_all && !initialising {
             let m = t - NG;
             let (Some(mre), Some(mim), Some(&rre), Some(&rim)) = (

@@ -9,7 +9,9 @@
 //!
 //! ```text
 //! machine PMU (machine i):  E'_i = V_i + (Ra_i + jX'd_i)·I_i   (exact in the classical model)
-//!                           y = (arg E'_i − θ_ss,i,  2π(f − f₀))  = (θ̃_i, θ̃̇_i) + v
+//!                           y = (arg E'_i − θ_ss,i,  2π(f − f₀))
+//!                             ≈ (θ̃_i,  Σ_j Im((δ_ij − Z_i M_g1[i,j]) j V_g,ss,j / V_t,ss,i) θ̃̇_j) + v
+//!                           (f is the terminal voltage's frequency, d/dt arg V_i, not the rotor's)
 //! converter PMU (end m):    r_m = V_h,m − Σ_n M_h2[m,n] I_h,n  = Σ_i M_h1[m,i] |E_i| e^{jθ_i}
 //!                           y = (Re, Im)(r_m − r_ss,m) ≈ Σ_i (Re, Im)(j M_h1[m,i] V_g,ss,i) θ̃_i + v
 //! ```
@@ -180,9 +182,20 @@ pub fn design(design: &Design) -> Result<EstimatorDesign, GenError> {
         match pmu.target {
             PmuTarget::Machine(g) => {
                 c[(r0, g)] = 1.0;
-                c[(r1, ng + g)] = 1.0;
-                let zi = z.get(g).copied().unwrap_or_default() * ig_ss[g];
+                let zg = z.get(g).copied().unwrap_or_default();
+                let zi = zg * ig_ss[g];
                 let v = e_ss[g] - zi;
+                // The terminal frequency: d/dt arg V_t,g with V_t = E − Z (M_g1 E + M_g2 I_h),
+                // linearised (the inputs held): Σ_j Im((δ_gj − Z M_g1[g,j]) j E_j / V_t,g) θ̃̇_j.
+                for j in 0..ng {
+                    let t = if j == g {
+                        C64::new(1.0, 0.0)
+                    } else {
+                        C64::new(0.0, 0.0)
+                    } - zg * plant.network.mg1[(g, j)];
+                    let w = t * C64::new(0.0, 1.0) * e_ss[j] / v;
+                    c[(r1, ng + j)] = w.im;
+                }
                 let var = (v.norm_sqr() + zi.norm_sqr()) * tve * tve / 4.0;
                 std[r0] = var.sqrt() / e_ss[g].norm().max(f64::MIN_POSITIVE);
                 std[r1] = speed_std;

@@ -32,11 +32,14 @@ pub type SizedData<
     const NS: usize,
 > = ControllerData<'static, T, NX, NU, NZ, NC, NP, NS>;
 
-fn leak<T: 'static>(v: T) -> &'static T {
+pub(crate) fn leak<T: 'static>(v: T) -> &'static T {
     Box::leak(Box::new(v))
 }
 
-fn vector<T: Real, const N: usize>(v: &DVector<f64>, what: &str) -> Result<[T; N], String> {
+pub(crate) fn vector<T: Real, const N: usize>(
+    v: &DVector<f64>,
+    what: &str,
+) -> Result<[T; N], String> {
     if v.len() != N {
         return Err(format!("{what} has {} entries, expected {N}", v.len()));
     }
@@ -48,7 +51,7 @@ fn vector<T: Real, const N: usize>(v: &DVector<f64>, what: &str) -> Result<[T; N
 }
 
 /// A matrix on the heap (the large ones would not fit a thread's stack comfortably).
-fn matrix<T: Real, const R: usize, const C: usize>(
+pub(crate) fn matrix<T: Real, const R: usize, const C: usize>(
     m: &DMatrix<f64>,
     what: &str,
 ) -> Result<&'static [[T; C]; R], String> {

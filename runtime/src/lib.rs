@@ -15,6 +15,7 @@ pub mod heatmap;
 pub mod metrics;
 pub mod paper;
 pub mod plot;
+pub mod pmu;
 pub mod scenario;
 pub mod sim;
 pub mod sweep;
@@ -61,6 +62,16 @@ pub fn run_designed(
     overridden: bool,
     scenario: &scenario::Scenario,
 ) -> Result<(sim::Trace, metrics::Metrics), RuntimeError> {
+    run_designed_pmu(grid_text, designed, overridden, scenario).map(|(t, m, _)| (t, m))
+}
+
+/// [`run_designed`], with the PMU chain's statistics when the scenario has a `pmu` section.
+pub fn run_designed_pmu(
+    grid_text: &str,
+    designed: &generator::pipeline::Designed,
+    overridden: bool,
+    scenario: &scenario::Scenario,
+) -> Result<(sim::Trace, metrics::Metrics, Option<pmu::PmuStats>), RuntimeError> {
     let d = &designed.design;
     let mut ctrl: Box<dyn controllers::LoopController> = match scenario.controller {
         scenario::ControllerChoice::Mpc | scenario::ControllerChoice::MpcIgnoringDelay => {
@@ -78,9 +89,9 @@ pub fn run_designed(
         }),
         scenario::ControllerChoice::Clarabel => Box::new(controllers::ClarabelMpc::new(d)),
     };
-    let trace = sim::simulate(d, scenario, ctrl.as_mut())?;
+    let (trace, pmu) = sim::simulate_with_pmu(d, scenario, ctrl.as_mut())?;
     let m = metrics::metrics(&trace);
-    Ok((trace, m))
+    Ok((trace, m, pmu))
 }
 
 /// The design for a scenario: the shipped grid's, or one with the overrides applied

@@ -31,6 +31,7 @@ fn base(name: &str, controller: ControllerChoice) -> Scenario {
         measurement: MeasurementSpec::default(),
         faults: Vec::new(),
         plant_step_s: 0.001,
+        pmu: None,
     }
 }
 

@@ -63,6 +63,7 @@ pub fn scenario() -> Scenario {
         },
         faults: Vec::new(),
         plant_step_s: 0.001,
+        pmu: None,
     }
 }
 

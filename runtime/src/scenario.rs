@@ -29,6 +29,10 @@ pub struct Scenario {
     /// Plant integration step, s (default 0.001; RK4; must divide T).
     #[serde(default = "one_ms")]
     pub plant_step_s: f64,
+    /// PMUs and the generated estimator between the plant and the controller (replaces
+    /// the ideal `measurement` when present; see [`crate::pmu`]).
+    #[serde(default)]
+    pub pmu: Option<crate::pmu::PmuSpec>,
 }
 
 fn ten() -> f64 {

@@ -239,6 +239,16 @@ pub fn simulate(
     scenario: &Scenario,
     controller: &mut dyn LoopController,
 ) -> Result<Trace, RuntimeError> {
+    simulate_with_pmu(design, scenario, controller).map(|(trace, _)| trace)
+}
+
+/// [`simulate`], with the statistics of the PMU chain when the scenario has a `pmu`
+/// section ([`crate::pmu`]: the controller then gets the generated estimator's output).
+pub fn simulate_with_pmu(
+    design: &Design,
+    scenario: &Scenario,
+    controller: &mut dyn LoopController,
+) -> Result<(Trace, Option<crate::pmu::PmuStats>), RuntimeError> {
     let started = std::time::Instant::now();
     let dt = design.discrete.dt_s;
     let h = scenario.plant_step_s;
@@ -296,6 +306,12 @@ pub fn simulate(
     history.push_back((0.0, x.clone()));
     let mut rows = Vec::with_capacity(n_samples);
     let m = &scenario.measurement;
+    let mut chain = match &scenario.pmu {
+        Some(spec) => Some(crate::pmu::PmuChain::new(design, spec, h)?),
+        None => None,
+    };
+    let mut acting_prev = op.u_ss.clone();
+    let mut plant_steps = 0usize;
     for k in 0..n_samples {
         let t = k as f64 * dt;
         // The wide-area measurement of this sample.
@@ -314,10 +330,13 @@ pub fn simulate(
         for (i, d) in m.angle_disturbance_rad.iter().enumerate().take(ng) {
             xm[i] += d;
         }
-        let meas = Measurement {
-            x: xm.iter().copied().collect(),
-            age_s: tau,
-            arrived: !lost,
+        let meas = match chain.as_mut() {
+            Some(chain) => chain.measurement(t, &acting_prev),
+            None => Measurement {
+                x: xm.iter().copied().collect(),
+                age_s: tau,
+                arrived: !lost,
+            },
         };
         let out = controller.step(&meas);
         let command = DVector::from_vec(out.command.clone());
@@ -349,7 +368,15 @@ pub fn simulate(
         for j in 0..substeps {
             let ts = t + j as f64 * h;
             let model = plant.model_at(ts)?;
+            plant_steps += 1;
+            let reporting = chain
+                .as_ref()
+                .filter(|c| c.is_frame_step(plant_steps))
+                .map(|_| (x.clone(), dc.applied_input(model, &x, &acting, &dc_state)));
             (x, dc_state) = dc.step(model, &x, &acting, &dc_state, h);
+            if let (Some(chain), Some((x_before, u_now))) = (chain.as_mut(), reporting) {
+                chain.report(ts + h, h, model, &x_before, &x, &u_now);
+            }
             dc.protect(&mut dc_state, ts + h, &mut dc_events);
             for ((p, u), r) in dc_peak
                 .iter_mut()
@@ -369,12 +396,14 @@ pub fn simulate(
             }
             history.push_back((ts + h, x.clone()));
         }
+        acting_prev = acting;
         while history.len() > 2 && history.front().is_some_and(|(ti, _)| *ti < t + dt - keep_s) {
             history.pop_front();
         }
     }
     let c = &design.grid.controller.constraints;
-    Ok(Trace {
+    let stats = chain.map(|c| c.stats());
+    let trace = Trace {
         name: scenario.name.clone(),
         rows,
         x_ss: op.x_ss.iter().copied().collect(),
@@ -388,5 +417,6 @@ pub fn simulate(
         dc_balance_ss_mw: dc.links().iter().map(|l| l.balance_ss_pu * base).collect(),
         dc_peak_deviation_pu: dc_peak,
         dc_events,
-    })
+    };
+    Ok((trace, stats))
 }

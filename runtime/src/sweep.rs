@@ -606,6 +606,7 @@ impl Context<'_> {
                 x_pu: f.x_pu,
             }],
             plant_step_s: self.spec.plant_step_s,
+            pmu: None,
         };
         let mut ctrl = self.controller(choice)?;
         match simulate(self.design, &scenario, ctrl.as_mut()) {

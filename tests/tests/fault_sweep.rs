@@ -184,6 +184,7 @@ fn cct_with_the_mpc_beats_open_loop_at_bus_8_and_files_are_written() {
                 x_pu: 0.001,
             }],
             plant_step_s: 0.001,
+            pmu: None,
         };
         let mut mpc = runtime::controllers::GeneratedMpc::shipped(false);
         let survived = match runtime::sim::simulate(&d.design, &scenario, &mut mpc) {

@@ -42,6 +42,7 @@ fn open_loop(theta_offset: Vec<f64>, h: f64, duration: f64) -> sim::Trace {
         measurement: Default::default(),
         faults: Vec::new(),
         plant_step_s: h,
+        pmu: None,
     };
     let mut c = OpenLoop {
         u_ss: d.op.u_ss.iter().copied().collect(),
