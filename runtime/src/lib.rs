@@ -14,6 +14,7 @@ pub mod delay_curve;
 pub mod heatmap;
 pub mod metrics;
 pub mod paper;
+pub mod paper_pmu;
 pub mod plot;
 pub mod pmu;
 pub mod scenario;

@@ -383,7 +383,8 @@ pub fn run(grid_text: &str, out: &Path) -> Result<BTreeMap<String, Metrics>, Run
     let json = serde_json::to_string_pretty(&all)
         .map_err(|e| RuntimeError::Scenario(format!("metrics: {e}")))?;
     std::fs::write(out.join("metrics.json"), json + "\n")?;
-    std::fs::write(out.join("summary.md"), summary(&all))?;
+    let pmu_section = crate::paper_pmu::run(grid_text, out, &all, &traces)?;
+    std::fs::write(out.join("summary.md"), summary(&all) + &pmu_section)?;
     Ok(all)
 }
 
