@@ -15,8 +15,10 @@
 //!    is a duplicate. Rejected frames are counted by [`FrameStatus`] and never touch the
 //!    estimate.
 //! 2. **Align by time stamp.** Accepted frames go into the slot of their time stamp (not of
-//!    their arrival). A slot is processed once it holds a frame of every PMU, or once it is
-//!    `pdc_wait_samples` old; every older slot is processed first, in time order.
+//!    their arrival). A slot is processed once it holds a frame of every PMU, or once it
+//!    holds some and is `pdc_wait_samples` old; every older slot is processed first, in time
+//!    order (an empty one as a pure prediction). A slot more than NW − 1 samples old is
+//!    processed to make room for a newer time stamp.
 //! 3. **Kalman filter per slot** (steady-state gain from the generator, the dual DARE):
 //!    predict `x̃⁻ = A x̃ + B ũ` with the input that acted over the interval before the
 //!    time stamp (the caller's record), then `x̃ = x̃⁻ + K (y − C x̃⁻)` over the rows that the
@@ -512,11 +514,13 @@ pub fn estimate<
     let mut s = est.last + 1;
     while s <= now {
         let idx = (s % nw) as usize;
-        let complete = est
+        let (complete, any) = est
             .slots
             .get(idx)
-            .is_some_and(|sl| sl.stamp == s && sl.present.iter().all(|p| *p));
-        if complete || now - s >= wait {
+            .filter(|sl| sl.stamp == s)
+            .map(|sl| (sl.present.iter().all(|p| *p), sl.present.iter().any(|p| *p)))
+            .unwrap_or((false, false));
+        if complete || (any && now - s >= wait) {
             target = s;
         }
         s += 1;

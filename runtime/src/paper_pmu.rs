@@ -28,7 +28,8 @@ pub const FAULT_PMU_DELAY_S: f64 = 0.07;
 
 /// The PMU runs: the paper's run at the default noise (1 % TVE, 5 mHz, 20 ms + ≤ 10 ms
 /// delay), at 3 % TVE, with G1's PMU failed for 2 s, with a burst of 10 lost frames; the
-/// speed kick with δ_max = 0.1 rad (the bound binds); the bus-8 fault.
+/// speed kick with δ_max = 0.2 rad (the bound binds; with 0.1 rad the ideal run already
+/// trips the link and loses the grid, see `docs/design.md`); the bus-8 fault.
 pub fn runs() -> Vec<PmuRun> {
     let paper = crate::paper::scenarios();
     let find = |n: &str| paper.iter().find(|s| s.name == n).cloned();
@@ -82,9 +83,9 @@ pub fn runs() -> Vec<PmuRun> {
         },
     );
     push(
-        "kick_mpc_dmax_0.1",
+        "kick_mpc_dmax_0.2",
         "PMUs, 1 % TVE",
-        "pmu_kick_mpc_dmax_0.1",
+        "pmu_kick_mpc_dmax_0.2",
         PmuSpec::default(),
     );
     push(
