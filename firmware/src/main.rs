@@ -38,6 +38,92 @@ mod data {
     include!("../data/sequence.rs");
 }
 
+#[cfg(feature = "estimator")]
+#[allow(dead_code)]
+mod pmu_data {
+    include!("../data/pmu_sequence.rs");
+}
+
+/// The estimator state (feature `estimator`): in `.bss`, owned by the replay only.
+#[cfg(feature = "estimator")]
+static mut ESTIMATOR: ctrl::Estimator = ctrl::Estimator::new();
+
+/// Most frames one estimator call of the recorded sequence receives (it has at most 7).
+#[cfg(feature = "estimator")]
+const MAX_FRAMES_PER_CALL: usize = 16;
+
+/// Feature `estimator`: replay the recorded PMU frames (`data/pmu_sequence.rs`) through
+/// `ctrl::estimate`, each call bracketed by the markers, printing every output in the
+/// format of `data/expected_pmu_f32.txt` (`k x0 … x7 age arrived status accepted rejected`).
+#[cfg(feature = "estimator")]
+fn replay_estimator(line: &mut Line) {
+    use generated::estimator::Frame;
+    // SAFETY: the only reference to ESTIMATOR, taken once.
+    let est: &'static mut ctrl::Estimator = unsafe { &mut *addr_of_mut!(ESTIMATOR) };
+    fw_step_end(fw_step_begin(u32::MAX));
+    for (k, (now_us, first, count, u)) in pmu_data::PMU_CALLS.iter().enumerate() {
+        let mut frames = [Frame::<ctrl::Real> {
+            pmu: 0,
+            time_us: 0,
+            v_pu: [0.0; 2],
+            i_pu: [0.0; 2],
+            frequency_hz: 0.0,
+            rocof_hz_s: 0.0,
+        }; MAX_FRAMES_PER_CALL];
+        let n = (*count).min(MAX_FRAMES_PER_CALL);
+        for (f, (pmu, time_us, v)) in frames
+            .iter_mut()
+            .zip(pmu_data::PMU_FRAME_DATA.iter().skip(*first).take(n))
+        {
+            #[cfg(feature = "f64")]
+            let v = v.map(f64::from);
+            #[cfg(not(feature = "f64"))]
+            let v = *v;
+            *f = Frame {
+                pmu: *pmu,
+                time_us: *time_us,
+                v_pu: [v[0], v[1]],
+                i_pu: [v[2], v[3]],
+                frequency_hz: v[4],
+                rocof_hz_s: v[5],
+            };
+        }
+        #[cfg(feature = "f64")]
+        let u = u.map(f64::from);
+        #[cfg(not(feature = "f64"))]
+        let u = *u;
+        let k = fw_step_begin(k as u32) as usize;
+        let out = ctrl::estimate(est, *now_us, &frames[..n], &u);
+        fw_step_end(out.frames[0]);
+        let _ = write!(line, "{k}");
+        for x in out.x.iter().chain(core::iter::once(&out.age_s)) {
+            #[cfg(not(feature = "f64"))]
+            let _ = write!(line, " {:08x}", x.to_bits());
+            #[cfg(feature = "f64")]
+            let _ = write!(line, " {:016x}", x.to_bits());
+        }
+        let rejected: u32 = out.frames.iter().skip(1).sum();
+        let _ = writeln!(
+            line,
+            " {} {} {} {}",
+            u8::from(out.arrived),
+            out.status as u8,
+            out.frames[0],
+            rejected
+        );
+        line.flush();
+    }
+    let (used, reserved) = stack_high_water();
+    let _ = writeln!(
+        line,
+        "fw: stack_high_water_bytes={used} stack_reserved_bytes={reserved} estimator_bytes={} calls={}",
+        core::mem::size_of::<ctrl::Estimator>(),
+        pmu_data::PMU_PERIODS
+    );
+    line.flush();
+    exit(true)
+}
+
 /// The controller state: in `.bss`, owned by the control loop in `main` only.
 static mut CONTROLLER: ctrl::Controller = ctrl::Controller::new();
 
@@ -191,6 +277,9 @@ fn main() -> ! {
     // SAFETY: the only reference to CONTROLLER, taken once; main never returns.
     let controller: &'static mut ctrl::Controller = unsafe { &mut *addr_of_mut!(CONTROLLER) };
     let mut line = Line::new();
+
+    #[cfg(feature = "estimator")]
+    replay_estimator(&mut line);
 
     // The markers' own cost (region 0 of the insncount plugin).
     fw_step_end(fw_step_begin(u32::MAX));

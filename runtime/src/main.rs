@@ -12,6 +12,7 @@
 //!   and loss; CSV, PNG heat maps, summary.md. The grid is the spec's `grid`.
 
 mod record;
+mod record_pmu;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -174,6 +175,11 @@ fn run(args: &[String]) -> Result<()> {
                 s.max_iterations.1,
                 s.f32_f64_status_differences,
                 a.out.display()
+            );
+            let p = record_pmu::run(&grid_text, &a.out)?;
+            println!(
+                "recorded {} estimator calls ({} frames, {} rejected by the f32 replay); wrote pmu_sequence.rs, expected_pmu_f32.txt, expected_pmu_f64.txt",
+                p.periods, p.frames, p.rejected
             );
         }
         "delay-curve" => {

@@ -59,6 +59,10 @@ pub struct PmuSpec {
     pub failures: Vec<PmuFailure>,
     /// Seed of the noise, jitter and losses (default 7).
     pub seed: u64,
+    /// Keep every estimator call's inputs in [`PmuStats::calls`] (for `runtime record`;
+    /// not a scenario key).
+    #[serde(skip)]
+    pub record_calls: bool,
 }
 
 impl Default for PmuSpec {
@@ -76,6 +80,7 @@ impl Default for PmuSpec {
             frame_loss_bursts: Vec::new(),
             failures: Vec::new(),
             seed: 7,
+            record_calls: false,
         }
     }
 }
@@ -226,6 +231,19 @@ pub struct PmuStats {
     pub rms_angle_error_rad: f64,
     /// Largest estimate age delivered, s.
     pub max_age_s: f64,
+    /// Every estimator call (only with `record_calls`).
+    pub calls: Vec<EstimatorCall>,
+}
+
+/// The inputs of one estimator call.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EstimatorCall {
+    /// t_k, µs.
+    pub now_us: u64,
+    /// The frames that arrived.
+    pub frames: Vec<Frame<f64>>,
+    /// The input that acted over the last period, pu.
+    pub u_prev: [f64; shipped::NU],
 }
 
 /// The PMUs, the concentrator and the estimator of one run.
@@ -440,6 +458,13 @@ impl PmuChain {
             *a = *b;
         }
         let now_us = (t_s * 1e6).round() as u64;
+        if self.spec.record_calls {
+            self.stats.calls.push(EstimatorCall {
+                now_us,
+                frames: frames.clone(),
+                u_prev: u,
+            });
+        }
         let out = estimator::estimate(self.data, &mut self.state, now_us, &frames, &u);
         for (s, n) in self
             .stats
