@@ -224,6 +224,43 @@ if [ -n "${WORST[f32]:-}" ] && build prof profile-qp; then
 fi
 
 # ---------------------------------------------------------------------------------------
+# 4b. The PMU state estimator (feature `estimator`): the recorded PMU frames
+# (data/pmu_sequence.rs) replayed through `estimate`, bit for bit against the host
+# (data/expected_pmu_{f32,f64}.txt); instructions per estimator call (one call per
+# sample period, with the frames that arrived in it: 0-7 on this sequence).
+pmu_calls=$(grep -c . "$DATA/expected_pmu_f32.txt")
+for p in f32 f64; do
+    name=est-$p
+    features=estimator
+    [ $p = f64 ] && features=estimator,f64
+    if ! build "$name" "$features"; then
+        fail "$name: the estimator firmware does not build (log $OUT/build-$name.log)"
+        show "$OUT/build-$name.log"
+        continue
+    fi
+    set +e
+    boot "$name"
+    rc=$?
+    set -e
+    if [ $rc != 0 ]; then
+        fail "$name: the guest exited with status $rc: $(grep -m1 '^fw: \(PANIC\|HARDFAULT\)' "$OUT/$name.out" || head -c 300 "$OUT/$name.err")"
+        continue
+    fi
+    if compare "$name" "$DATA/expected_pmu_$p.txt"; then
+        pass "$name: $pmu_calls/$pmu_calls estimator outputs bit-identical to the host (estimate bits, age, arrived, status, frame counts)"
+    else
+        fail "$name: outputs differ from $DATA/expected_pmu_$p.txt ($(grep -c '^[<>]' "$OUT/$name.diff") diff lines, $OUT/$name.diff)"
+        head -n 6 "$OUT/$name.diff" | sed -e 's/^/    | /'
+    fi
+    read -r med worst wi mn regions base < <(stats "$name")
+    [ "$regions" = "$pmu_calls" ] || fail "$name: insncount saw $regions estimator regions, expected $pmu_calls"
+    frames=$(sed -n "$((wi + 1))p" "$DATA/expected_pmu_$p.txt" | awk '{print $(NF - 1) + $NF}')
+    est_bytes=$(sed -nE 's/.*estimator_bytes=([0-9]+).*/\1/p' "$OUT/$name.out")
+    stack=$(sed -nE 's/^fw: stack_high_water_bytes=([0-9]+).*/\1/p' "$OUT/$name.out")
+    echo "INFO: $name: instructions per estimator call: median $med, worst $worst (call $wi, $frames frames), min $mn; Estimator $est_bytes B, stack high-water $stack B"
+done
+
+# ---------------------------------------------------------------------------------------
 # 5. Gate and budget.
 if [ -n "${WORST[f32]:-}" ]; then
     if [ "${WORST[f32]}" -le "$F32_WORST_STEP_MAX" ]; then

@@ -1,4 +1,5 @@
-//! Link-time proof that no panic is reachable from `generated`'s `step` (f64 and f32).
+//! Link-time proof that no panic is reachable from `generated`'s `step` and `estimate` (f64
+//! and f32).
 //!
 //! A `#![no_std]`, `#![no_main]` x86_64-linux binary against the C runtime only. Its panic
 //! handler calls `generated_controller_has_a_reachable_panic`, which is defined nowhere:
@@ -9,7 +10,8 @@
 //!
 //! It prints nothing. Exit code 0 when every command is finite and inside
 //! `[U_MIN, U_MAX]`, lost / NaN samples are classified as such and fresh samples are
-//! solved; otherwise a bit mask (f64 in bits 0-3, f32 in bits 4-7).
+//! solved; otherwise a bit mask (f64 in bits 0-3, f32 in bits 4-7, a non-finite estimate in
+//! bit 8 (f64) or 9 (f32)).
 #![no_std]
 #![no_main]
 
@@ -146,11 +148,55 @@ macro_rules! exercise {
     }};
 }
 
+/// Runs one estimator through frames of every kind (plausible or not, unknown PMUs, NaN,
+/// off-grid and stale time stamps, varying counts per call); returns 1 if an estimate or its
+/// age is ever non-finite.
+macro_rules! exercise_estimator {
+    ($m:ident, $seed:expr) => {{
+        use generated::estimator::Frame;
+        use generated::$m as c;
+        let s = $seed as c::Real;
+        let mut est = c::Estimator::new();
+        let mut fails = 0i32;
+        let dt = c::DT_US as u64;
+        for k in 0..24u64 {
+            let mut frames = [Frame {
+                pmu: 0,
+                time_us: 0,
+                v_pu: [0.0; 2],
+                i_pu: [0.0; 2],
+                frequency_hz: 0.0,
+                rocof_hz_s: 0.0,
+            }; 8];
+            for (p, f) in frames.iter_mut().enumerate() {
+                *f = Frame {
+                    pmu: black_box(p + (k as usize % 3)),
+                    time_us: black_box(k.saturating_sub(p as u64 % 3) * dt + u64::from(k % 7 == 3)),
+                    v_pu: black_box([s * 0.9, s * 0.1 * (p as c::Real)]),
+                    i_pu: black_box([s * 0.5, if k == 5 { c::Real::NAN } else { -s * 0.2 }]),
+                    frequency_hz: black_box(c::NOMINAL_FREQUENCY_HZ + 0.01 * s),
+                    rocof_hz_s: black_box(0.0),
+                };
+            }
+            let n = black_box((k as usize) % 9);
+            let slice = frames.get(..n).unwrap_or(&frames);
+            let out = c::estimate(&mut est, black_box(k * dt), slice, black_box(&c::U_SS));
+            let out = black_box(out);
+            if !(out.x.iter().all(|v| v.is_finite()) && out.age_s.is_finite()) {
+                fails = 1;
+            }
+        }
+        fails
+    }};
+}
+
 /// C entry point (called by the C runtime's `_start`).
 #[unsafe(no_mangle)]
 pub extern "C" fn main(argc: i32, _argv: *const *const u8) -> i32 {
     let seed = black_box(argc);
     let f64_fails = exercise!(controller_f64, seed);
     let f32_fails = exercise!(controller_f32, seed);
-    f64_fails | (f32_fails << 4)
+    let est_fails = exercise_estimator!(controller_f64, seed)
+        | (exercise_estimator!(controller_f32, seed) << 1);
+    f64_fails | (f32_fails << 4) | (est_fails << 8)
 }
