@@ -96,12 +96,17 @@ fn replay_estimator(line: &mut Line) {
         let out = ctrl::estimate(est, *now_us, &frames[..n], &u);
         fw_step_end(out.frames[0]);
         let _ = write!(line, "{k}");
-        for x in out.x.iter().chain(core::iter::once(&out.age_s)) {
+        for (j, x) in out.x.iter().chain(core::iter::once(&out.age_s)).enumerate() {
+            if j == 4 {
+                line.flush();
+            }
             #[cfg(not(feature = "f64"))]
             let _ = write!(line, " {:08x}", x.to_bits());
             #[cfg(feature = "f64")]
             let _ = write!(line, " {:016x}", x.to_bits());
         }
+        // Three writes: an f64 line is longer than the line buffer.
+        line.flush();
         let rejected: u32 = out.frames.iter().skip(1).sum();
         let _ = writeln!(
             line,
