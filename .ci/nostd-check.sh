@@ -90,7 +90,7 @@ probe_bin() {
 bin=$PROBE_DIR/$HOST/release/probe_bin
 if run "$LOGS/probe_bin.log" probe_bin; then
     if "$bin"; then
-        pass "link probe: no reachable panic from step (f64, f32); the probe runs (exit 0)"
+        pass "link probe: no reachable panic from step and estimate (f64, f32); the probe runs (exit 0)"
     else
         fail "link probe: links, but the probe exited with $? (bit mask, see probe_bin/src/main.rs)"
     fi

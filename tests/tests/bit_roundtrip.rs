@@ -46,7 +46,10 @@ macro_rules! compiled {
             Q_WEIGHT, R_WEIGHT, TERMINAL_WEIGHT, LQR_GAIN, DELAY_A_POW, DELAY_A_POW_B,
             DELAY_FRAC_A, DELAY_FRAC_B, HESSIAN, LINEAR_TERM_FROM_STATE, LINEAR_TERM_CONSTANT,
             CONSTRAINT_MATRIX, CONSTRAINT_BOUND, CONSTRAINT_FROM_STATE, Z_LOWER, Z_UPPER,
-            HESSIAN_CHOL_INV, CONSTRAINT_MATRIX_SCALED, GAIN_UNCONSTRAINED)
+            HESSIAN_CHOL_INV, CONSTRAINT_MATRIX_SCALED, GAIN_UNCONSTRAINED,
+            ESTIMATOR_C, ESTIMATOR_GAIN, ESTIMATOR_NOISE_STD, MACHINE_R_PU, MACHINE_X_PU,
+            EMF_MAGNITUDE_PU, CONVERTER_MH2_RE, CONVERTER_MH2_IM, CONVERTER_R_SS_RE,
+            CONVERTER_R_SS_IM)
     }};
     (@ $m:ident; $($name:ident),* $(,)?) => {
         vec![$((stringify!($name), bits(&$m::$name))),*]
@@ -83,6 +86,7 @@ fn vector(v: &DVector<f64>) -> Vec<f64> {
 /// from the emitter's input), for the items that map one to one onto a field.
 fn design_values() -> Vec<(&'static str, Vec<f64>)> {
     let d = &shipped_design().design;
+    let est = &shipped_design().estimator;
     let (qp, disc) = (&d.qp, &d.discrete);
     let mut a_pow_b = disc.a_pow_b.clone();
     // The emitted table has NP entries A^j B, j < NP; the design keeps one fewer.
@@ -119,6 +123,16 @@ fn design_values() -> Vec<(&'static str, Vec<f64>)> {
             "GAIN_UNCONSTRAINED",
             row_major(&qp.gain_unconstrained.rows(0, qp.nu).into_owned()),
         ),
+        ("ESTIMATOR_C", row_major(&est.c)),
+        ("ESTIMATOR_GAIN", row_major(&est.gain)),
+        ("ESTIMATOR_NOISE_STD", vector(&est.noise_std)),
+        ("MACHINE_R_PU", vector(&est.machine_r_pu)),
+        ("MACHINE_X_PU", vector(&est.machine_x_pu)),
+        ("EMF_MAGNITUDE_PU", vector(&est.emf_pu)),
+        ("CONVERTER_MH2_RE", row_major(&est.mh2_re)),
+        ("CONVERTER_MH2_IM", row_major(&est.mh2_im)),
+        ("CONVERTER_R_SS_RE", vector(&est.r_ss_re)),
+        ("CONVERTER_R_SS_IM", vector(&est.r_ss_im)),
     ]
 }
 
