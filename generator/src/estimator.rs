@@ -284,7 +284,7 @@ pub fn design(design: &Design) -> Result<EstimatorDesign, GenError> {
         r_ss_re: r_ss.map(|z| z.re),
         r_ss_im: r_ss.map(|z| z.im),
         nominal_frequency_hz: grid.system.f_hz,
-        pdc_wait_samples: spec.pdc_wait_samples,
+        pdc_wait_samples: spec.pdc_wait(grid),
         emf_tolerance: spec.emf_tolerance,
     })
 }

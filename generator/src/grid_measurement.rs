@@ -25,6 +25,9 @@ pub mod limits {
     pub const EMF_TOLERANCE: (f64, f64) = (1e-3, 0.9);
 }
 
+/// The default PDC wait, samples (60 ms at T = 20 ms), unless d_max is smaller.
+pub const DEFAULT_PDC_WAIT_SAMPLES: usize = 3;
+
 /// The `measurement` section.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -41,8 +44,8 @@ pub struct MeasurementDesign {
     /// 0.01): how far the estimator trusts its linear model.
     pub process_noise_rad_s: f64,
     /// How many samples the estimator waits for the frames of one time stamp before it
-    /// uses the ones it has (default 3).
-    pub pdc_wait_samples: usize,
+    /// uses the ones it has (default: 3, or d_max if that is smaller).
+    pub pdc_wait_samples: Option<usize>,
     /// Largest relative deviation of a reconstructed |E'| from the model's |E| before a
     /// machine frame is implausible (default 0.2).
     pub emf_tolerance: f64,
@@ -55,7 +58,7 @@ impl Default for MeasurementDesign {
             tve_pct: 1.0,
             frequency_error_mhz: 5.0,
             process_noise_rad_s: 0.01,
-            pdc_wait_samples: 3,
+            pdc_wait_samples: None,
             emf_tolerance: 0.2,
         }
     }
@@ -106,26 +109,34 @@ impl MeasurementDesign {
             "(relative)",
         )?;
         let (lo, hi) = limits::PDC_WAIT_SAMPLES;
-        if !(lo..=hi).contains(&self.pdc_wait_samples) {
+        let wait = self.pdc_wait(grid);
+        if !(lo..=hi).contains(&wait) {
             return Err(GenError::invalid(
                 el,
                 "pdc_wait_samples",
-                self.pdc_wait_samples,
+                wait,
                 format!("must be between {lo} and {hi} samples"),
             ));
         }
         let d_max = grid.controller.delay.max_measurement_delay_samples;
-        if self.pdc_wait_samples > d_max {
+        if wait > d_max {
             return Err(GenError::invalid(
                 el,
                 "pdc_wait_samples",
-                self.pdc_wait_samples,
+                wait,
                 format!(
                     "must not exceed controller.delay.max_measurement_delay_samples = {d_max}: the controller compensates estimates up to that age"
                 ),
             ));
         }
         self.pmus(grid).map(|_| ())
+    }
+
+    /// The PDC wait in samples: `pdc_wait_samples`, or min(3, d_max) by default.
+    pub fn pdc_wait(&self, grid: &Grid) -> usize {
+        self.pdc_wait_samples.unwrap_or_else(|| {
+            DEFAULT_PDC_WAIT_SAMPLES.min(grid.controller.delay.max_measurement_delay_samples)
+        })
     }
 
     /// The PMUs, in the order of `pmu_buses` (or the default placement).
