@@ -48,6 +48,11 @@ pub const CORE_SOURCES: &[CoreSource] = &[
         origin: "mpc-core/src/fast.rs",
         text: include_str!("../../mpc-core/src/fast.rs"),
     },
+    CoreSource {
+        module: "estimator",
+        origin: "mpc-core/src/estimator.rs",
+        text: include_str!("../../mpc-core/src/estimator.rs"),
+    },
 ];
 
 /// Top-level entries of a crate folder that [`compare_crate`] tolerates besides the emitted

@@ -14,6 +14,7 @@ mod ext;
 pub use ext::StaticGenerator;
 
 use crate::error::GenError;
+pub use crate::grid_measurement::{MeasurementDesign, Pmu, PmuTarget};
 
 /// The whole grid description.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -56,6 +57,9 @@ pub struct Grid {
     /// What an importer dropped, approximated or defaulted (accepted and ignored by the design).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub import: Option<crate::import::ImportReport>,
+    /// PMU placement and noise, for the state estimator (optional; see [`MeasurementDesign`]).
+    #[serde(default)]
+    pub measurement: MeasurementDesign,
 }
 
 /// System base and frequency.
@@ -843,6 +847,7 @@ impl Grid {
         self.validate_hvdc(&buses)?;
         self.validate_operating_point()?;
         self.validate_controller()?;
+        self.measurement.validate(self)?;
         self.check_connected()?;
         Ok(())
     }

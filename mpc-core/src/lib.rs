@@ -26,6 +26,7 @@ extern crate alloc;
 extern crate std;
 
 pub mod fast;
+pub mod estimator;
 pub mod mpc;
 pub mod qp;
 
