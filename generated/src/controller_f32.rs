@@ -5,6 +5,7 @@
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f32`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
 use crate::fast::FastLaw;
+use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
@@ -39,21 +40,42 @@ pub const NP: usize = 6;
 pub const NS: usize = 4;
 /// First variable of the fast path's base working set W₀ = {zᵢ ≥ z_lo,ᵢ : i ≥ FAST_PINNED_FIRST} (the slacks).
 pub const FAST_PINNED_FIRST: usize = 40;
+/// N_PMU: phasor measurement units the estimator reads.
+pub const N_PMU: usize = 6;
+/// NY = 2·N_PMU: measurement rows (two per PMU).
+pub const NY: usize = 12;
+/// N_SLOTS = PDC_WAIT_SAMPLES + 2: time-stamp slots (and input record) of the estimator.
+pub const N_SLOTS: usize = 5;
 const _: () = assert!(NX == 2 * NG);
 const _: () = assert!(NU == 2 * NH);
 const _: () = assert!(NZ == N_HORIZON * NU + N_SLACK);
 const _: () = assert!(NP == MAX_DELAY_SAMPLES + CONTROL_DELAY_SAMPLES + 1);
 const _: () = assert!(FAST_PINNED_FIRST == NZ - N_SLACK);
+const _: () = assert!(NY == 2 * N_PMU);
 /// T: sample time, s.
 pub const DT_S: Real = 0.02;
 /// Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).
 pub const ANGLE_PLAUSIBLE_RAD: Real = 10000.0;
 /// Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.699112;
+/// f₀, Hz.
+pub const NOMINAL_FREQUENCY_HZ: Real = 60.0;
+/// Largest relative deviation of |E'| = |V + (Ra + jX'd) I| from the model's |E| in a plausible machine frame.
+pub const EMF_TOLERANCE: Real = 0.2;
+/// Largest plausible |V| of a frame, pu.
+pub const VOLTAGE_PLAUSIBLE_PU: Real = 2.0;
+/// Largest plausible |I| of a frame, pu on the system base.
+pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
+/// Largest plausible |f − f₀| of a frame, Hz (0.1 pu).
+pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
 /// Iteration cap of the QP solver: 2 × the worst case seen on the host (140) + 10.
 pub const MAX_ITERATIONS: u32 = 290;
+/// T in µs: the grid of the PMU time stamps the estimator accepts.
+pub const DT_US: u32 = 20000;
+/// Samples a time stamp waits for missing frames before the estimator uses the ones it has.
+pub const PDC_WAIT_SAMPLES: u32 = 3;
 /// x_ss (NX): the operating point, rad and rad/s. Stage: operating_point.rs.
 pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.0];
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.
@@ -14315,6 +14337,183 @@ pub static FAST_DUAL_GAIN: [[Real; NX]; N_SLACK] = [
 ];
 /// λ₀ (N_SLACK): the constant part of W₀'s multipliers (the penalties ρ). Stage: fast_law.rs.
 pub static FAST_DUAL_OFFSET: [Real; N_SLACK] = [47080.05];
+/// C (NY × NX): measurement rows, (θ̃_i, θ̃̇_i) for a machine PMU, (Re, Im) of j·M_h1·V_g,ss (pu/rad) for a converter PMU. Stage: estimator.rs.
+pub static ESTIMATOR_C: [[Real; NX]; NY] = [
+    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.73645735, 0.22570555, 0.0151769, 0.020812793],
+    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.23417313, 0.70503074, 0.024992738, 0.034546886],
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.025427112, 0.037506115, 0.73899233, 0.21118818],
+    [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.04053388, 0.06004892, 0.22650988, 0.6920774],
+    [0.1140808, 0.19343221, 0.07389391, 0.11250164, 0.0, 0.0, 0.0, 0.0],
+    [0.31393126, 0.4616273, 0.03458017, 0.04526857, 0.0, 0.0, 0.0, 0.0],
+    [0.060468122, 0.09447404, 0.23875374, 0.3708022, 0.0, 0.0, 0.0, 0.0],
+    [0.054935936, 0.077855, 0.2009112, 0.2786221, 0.0, 0.0, 0.0, 0.0],
+];
+/// K (NX × NY): steady-state Kalman gain P Cᵀ (C P Cᵀ + R)⁻¹, P from the DARE of the dual problem. Stage: estimator.rs.
+pub static ESTIMATOR_GAIN: [[Real; NY]; NX] = [
+    [
+        0.08543099,
+        0.009662404,
+        -0.020764077,
+        -3.5062178e-5,
+        -0.0017005554,
+        5.575139e-5,
+        -0.0025953746,
+        0.00016260211,
+        0.0052007777,
+        0.016580515,
+        0.0019341889,
+        0.0020912327,
+    ],
+    [
+        -0.020211603,
+        -0.00038526766,
+        0.085134484,
+        0.009943156,
+        -0.0030955982,
+        7.613101e-6,
+        -0.005181985,
+        0.0001554909,
+        0.0123870075,
+        0.030233234,
+        0.0040367437,
+        0.0033458031,
+    ],
+    [
+        -0.0016546232,
+        -0.00017637448,
+        -0.0030943167,
+        -0.0002302382,
+        0.08663948,
+        0.009702797,
+        -0.019834803,
+        -8.760132e-5,
+        0.0031625966,
+        0.00013242492,
+        0.012654381,
+        0.01128735,
+    ],
+    [
+        -0.0025058254,
+        -0.00035471973,
+        -0.005139949,
+        -0.00050849013,
+        -0.019682052,
+        -0.0004754466,
+        0.08737947,
+        0.010094343,
+        0.00653166,
+        5.7991845e-5,
+        0.026113445,
+        0.019151142,
+    ],
+    [
+        0.21082552,
+        0.42664805,
+        -0.079654455,
+        -0.0035866678,
+        -0.0035819043,
+        -0.00019871698,
+        -0.007096985,
+        0.0017112753,
+        0.0076829586,
+        0.02868484,
+        0.0020524438,
+        0.002939119,
+    ],
+    [
+        -0.07056452,
+        -0.008761732,
+        0.23600811,
+        0.4266739,
+        -0.007781215,
+        -0.00027370523,
+        -0.017647812,
+        0.0039994144,
+        0.032465335,
+        0.07933206,
+        0.009320551,
+        0.00774857,
+    ],
+    [
+        -0.001957117,
+        -0.0040493296,
+        -0.0060859676,
+        -0.00528138,
+        0.21544096,
+        0.427048,
+        -0.078594476,
+        -0.0011402416,
+        0.005345723,
+        0.000444763,
+        0.021254743,
+        0.020425405,
+    ],
+    [
+        -0.0021983152,
+        -0.0069401907,
+        -0.010493751,
+        -0.009120571,
+        -0.07150167,
+        -0.01015919,
+        0.24540055,
+        0.42769566,
+        0.018465972,
+        0.0027902452,
+        0.070220724,
+        0.051174898,
+    ],
+];
+/// Noise standard deviation of each measurement row (NY): rad, rad/s, pu (not used online). Stage: estimator.rs.
+pub static ESTIMATOR_NOISE_STD: [Real; NY] = [
+    0.0047776676,
+    0.018137993,
+    0.0047136787,
+    0.018137993,
+    0.004712703,
+    0.018137993,
+    0.0046945214,
+    0.018137993,
+    0.004882846,
+    0.004882846,
+    0.0047751693,
+    0.0047751693,
+];
+/// Ra per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_R_PU: [Real; NG] = [
+    0.00027777778,
+    0.00027777778,
+    0.00027777778,
+    0.00027777778,
+];
+/// X'd per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_X_PU: [Real; NG] = [
+    0.033333335,
+    0.033333335,
+    0.033333335,
+    0.033333335,
+];
+/// |E| per machine (NG), pu. Stage: estimator.rs.
+pub static EMF_MAGNITUDE_PU: [Real; NG] = [1.1149138, 1.1134403, 1.1133883, 1.1029568];
+/// Re M_h2 (NH × NH), pu: V_h = M_h1 V_g + M_h2 I_h. Stage: estimator.rs.
+pub static CONVERTER_MH2_RE: [[Real; NH]; NH] = [
+    [0.0118376715, 0.005700469],
+    [0.005700469, 0.016494887],
+];
+/// Im M_h2 (NH × NH), pu. Stage: estimator.rs.
+pub static CONVERTER_MH2_IM: [[Real; NH]; NH] = [
+    [0.027538618, 0.004610474],
+    [0.004610474, 0.022676563],
+];
+/// Re r_ss = Re(M_h1 V_g,ss) (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_RE: [Real; NH] = [0.8554073, 0.61232424];
+/// Im r_ss (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_IM: [Real; NH] = [-0.49390858, -0.7644981];
+/// What each PMU watches: g < NG for machine g (terminal bus), NG + m for converter end m. Stage: estimator.rs.
+pub static PMU_TARGET: [usize; N_PMU] = [0, 1, 2, 3, 4, 5];
 /// Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent).
 pub const SETTINGS: Settings<Real> = Settings {
     primal_tol: 1e-5,
@@ -14379,4 +14578,40 @@ pub fn step(
     arrived: bool,
 ) -> Output<Real, NU> {
     mpc::step(&DATA, controller, measurement, age_s, arrived)
+}
+/// The state estimator's constants, as the hand-written `estimator::estimate` takes them.
+pub static ESTIMATOR_DATA: EstimatorData<'static, Real, NX, NU, NG, NH, N_PMU, NY> = EstimatorData {
+    dt_us: DT_US,
+    pdc_wait_samples: PDC_WAIT_SAMPLES,
+    x_ss: &X_SS,
+    u_ss: &U_SS,
+    a: &A_DISCRETE,
+    b: &B_DISCRETE,
+    c: &ESTIMATOR_C,
+    gain: &ESTIMATOR_GAIN,
+    pmu_target: &PMU_TARGET,
+    machine_r_pu: &MACHINE_R_PU,
+    machine_x_pu: &MACHINE_X_PU,
+    emf_pu: &EMF_MAGNITUDE_PU,
+    mh2_re: &CONVERTER_MH2_RE,
+    mh2_im: &CONVERTER_MH2_IM,
+    r_ss_re: &CONVERTER_R_SS_RE,
+    r_ss_im: &CONVERTER_R_SS_IM,
+    nominal_frequency_hz: NOMINAL_FREQUENCY_HZ,
+    emf_tolerance: EMF_TOLERANCE,
+    voltage_plausible_pu: VOLTAGE_PLAUSIBLE_PU,
+    current_plausible_pu: CURRENT_PLAUSIBLE_PU,
+    frequency_plausible_hz: FREQUENCY_PLAUSIBLE_HZ,
+};
+/// The estimator state the firmware owns (the estimate, the time-stamp slots, the input record); `Estimator::new()` is a `const fn`.
+pub type Estimator = estimator::Estimator<Real, NX, NU, N_PMU, N_SLOTS>;
+/// One period at `now_us` (µs, the GPS time base): the PMU frames that arrived since the last call and the input
+/// (pu) that acted over the last period. Returns the estimate at its time stamp and its age, for `step`.
+pub fn estimate(
+    estimator: &mut Estimator,
+    now_us: u64,
+    frames: &[Frame<Real>],
+    u_prev: &[Real; NU],
+) -> EstimatorOutput<Real, NX> {
+    estimator::estimate(&ESTIMATOR_DATA, estimator, now_us, frames, u_prev)
 }

@@ -5,6 +5,7 @@
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f64`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
 use crate::fast::FastLaw;
+use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
@@ -39,21 +40,42 @@ pub const NP: usize = 6;
 pub const NS: usize = 4;
 /// First variable of the fast path's base working set W₀ = {zᵢ ≥ z_lo,ᵢ : i ≥ FAST_PINNED_FIRST} (the slacks).
 pub const FAST_PINNED_FIRST: usize = 40;
+/// N_PMU: phasor measurement units the estimator reads.
+pub const N_PMU: usize = 6;
+/// NY = 2·N_PMU: measurement rows (two per PMU).
+pub const NY: usize = 12;
+/// N_SLOTS = PDC_WAIT_SAMPLES + 2: time-stamp slots (and input record) of the estimator.
+pub const N_SLOTS: usize = 5;
 const _: () = assert!(NX == 2 * NG);
 const _: () = assert!(NU == 2 * NH);
 const _: () = assert!(NZ == N_HORIZON * NU + N_SLACK);
 const _: () = assert!(NP == MAX_DELAY_SAMPLES + CONTROL_DELAY_SAMPLES + 1);
 const _: () = assert!(FAST_PINNED_FIRST == NZ - N_SLACK);
+const _: () = assert!(NY == 2 * N_PMU);
 /// T: sample time, s.
 pub const DT_S: Real = 0.02;
 /// Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).
 pub const ANGLE_PLAUSIBLE_RAD: Real = 10000.0;
 /// Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.69911184307752;
+/// f₀, Hz.
+pub const NOMINAL_FREQUENCY_HZ: Real = 60.0;
+/// Largest relative deviation of |E'| = |V + (Ra + jX'd) I| from the model's |E| in a plausible machine frame.
+pub const EMF_TOLERANCE: Real = 0.2;
+/// Largest plausible |V| of a frame, pu.
+pub const VOLTAGE_PLAUSIBLE_PU: Real = 2.0;
+/// Largest plausible |I| of a frame, pu on the system base.
+pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
+/// Largest plausible |f − f₀| of a frame, Hz (0.1 pu).
+pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
 /// Iteration cap of the QP solver: 2 × the worst case seen on the host (140) + 10.
 pub const MAX_ITERATIONS: u32 = 290;
+/// T in µs: the grid of the PMU time stamps the estimator accepts.
+pub const DT_US: u32 = 20000;
+/// Samples a time stamp waits for missing frames before the estimator uses the ones it has.
+pub const PDC_WAIT_SAMPLES: u32 = 3;
 /// x_ss (NX): the operating point, rad and rad/s. Stage: operating_point.rs.
 pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.0];
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.
@@ -14715,6 +14737,260 @@ pub static FAST_DUAL_GAIN: [[Real; NX]; N_SLACK] = [
 ];
 /// λ₀ (N_SLACK): the constant part of W₀'s multipliers (the penalties ρ). Stage: fast_law.rs.
 pub static FAST_DUAL_OFFSET: [Real; N_SLACK] = [47080.050363732196];
+/// C (NY × NX): measurement rows, (θ̃_i, θ̃̇_i) for a machine PMU, (Re, Im) of j·M_h1·V_g,ss (pu/rad) for a converter PMU. Stage: estimator.rs.
+pub static ESTIMATOR_C: [[Real; NX]; NY] = [
+    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.7364573774515699,
+        0.22570554719860275,
+        0.015176899270435171,
+        0.020812792179387724,
+    ],
+    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.23417314029320868,
+        0.7050307495367792,
+        0.024992738744098925,
+        0.034546884172161486,
+    ],
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.025427112367017685,
+        0.03750611504025445,
+        0.7389923103872682,
+        0.21118818202719009,
+    ],
+    [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    [
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.040533880569124776,
+        0.06004891987392547,
+        0.22650987978453035,
+        0.6920773872760879,
+    ],
+    [
+        0.11408080307093295,
+        0.19343221766582772,
+        0.07389391097723005,
+        0.11250164230424713,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+    [
+        0.3139312705563747,
+        0.4616273034703021,
+        0.03458017054973936,
+        0.04526857048712077,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+    [
+        0.06046812196461659,
+        0.09447403869040404,
+        0.23875373529270777,
+        0.37080219524264724,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+    [
+        0.05493593519280582,
+        0.0778549994615376,
+        0.2009111934167942,
+        0.2786220960275417,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ],
+];
+/// K (NX × NY): steady-state Kalman gain P Cᵀ (C P Cᵀ + R)⁻¹, P from the DARE of the dual problem. Stage: estimator.rs.
+pub static ESTIMATOR_GAIN: [[Real; NY]; NX] = [
+    [
+        0.08543098693038689,
+        0.00966240403531272,
+        -0.020764077876630153,
+        -3.506217798980653e-5,
+        -0.0017005554145606235,
+        5.575138735084889e-5,
+        -0.0025953745147984583,
+        0.0001626021088490061,
+        0.005200777607318413,
+        0.0165805153053994,
+        0.0019341888342077123,
+        0.0020912326700618707,
+    ],
+    [
+        -0.020211603164185746,
+        -0.00038526765961108565,
+        0.08513448683819418,
+        0.009943155352918827,
+        -0.0030955981357783614,
+        7.6131008138428015e-6,
+        -0.00518198489423924,
+        0.00015549089112617057,
+        0.01238700733571347,
+        0.030233233955779017,
+        0.004036743491171657,
+        0.003345803058488755,
+    ],
+    [
+        -0.0016546231547802331,
+        -0.00017637447330301045,
+        -0.0030943167759547507,
+        -0.00023023820781543181,
+        0.0866394765061354,
+        0.009702797325595404,
+        -0.019834802577368624,
+        -8.760132092769753e-5,
+        0.0031625965897568746,
+        0.000132424919665465,
+        0.012654381064847238,
+        0.011287349856046777,
+    ],
+    [
+        -0.0025058254682590107,
+        -0.00035471971868555695,
+        -0.0051399490278028525,
+        -0.0005084901448216793,
+        -0.01968205115523925,
+        -0.0004754466083371175,
+        0.08737947098682493,
+        0.010094342556079628,
+        0.006531660186085634,
+        5.799184420666446e-5,
+        0.026113445866300825,
+        0.019151142225995902,
+    ],
+    [
+        0.21082551473532748,
+        0.42664805668095923,
+        -0.07965445851162792,
+        -0.0035866678873208505,
+        -0.0035819043570184247,
+        -0.00019871698172169738,
+        -0.0070969847838899805,
+        0.0017112752664107996,
+        0.007682958560375295,
+        0.028684838967728492,
+        0.0020524438439652177,
+        0.00293911907036901,
+    ],
+    [
+        -0.07056451988076963,
+        -0.00876173169837017,
+        0.2360081029384756,
+        0.4266739028997311,
+        -0.00778121480794923,
+        -0.0002737052169703942,
+        -0.01764781185244561,
+        0.003999414482331838,
+        0.03246533537709866,
+        0.07933206389841148,
+        0.009320550280784191,
+        0.007748569843477902,
+    ],
+    [
+        -0.001957117021976778,
+        -0.004049329724933066,
+        -0.006085967498380431,
+        -0.005281380108054532,
+        0.21544096024424308,
+        0.427047985597189,
+        -0.07859447346195841,
+        -0.0011402416062495759,
+        0.005345723059369277,
+        0.0004447629811606116,
+        0.021254743317575254,
+        0.020425405922669233,
+    ],
+    [
+        -0.0021983152700296754,
+        -0.006940190626126479,
+        -0.010493750280761239,
+        -0.0091205717560976,
+        -0.07150166909452155,
+        -0.010159189362169434,
+        0.24540054751476495,
+        0.42769564944405775,
+        0.01846597074408371,
+        0.002790245335521585,
+        0.07022072065650106,
+        0.05117489954556421,
+    ],
+];
+/// Noise standard deviation of each measurement row (NY): rad, rad/s, pu (not used online). Stage: estimator.rs.
+pub static ESTIMATOR_NOISE_STD: [Real; NY] = [
+    0.004777667524473296,
+    0.01813799364234218,
+    0.004713678751029562,
+    0.01813799364234218,
+    0.004712703084379249,
+    0.01813799364234218,
+    0.004694521319662796,
+    0.01813799364234218,
+    0.0048828460150697256,
+    0.0048828460150697256,
+    0.004775169191084953,
+    0.004775169191084953,
+];
+/// Ra per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_R_PU: [Real; NG] = [
+    0.0002777777777777778,
+    0.0002777777777777778,
+    0.0002777777777777778,
+    0.0002777777777777778,
+];
+/// X'd per machine (NG), pu on the system base. Stage: estimator.rs.
+pub static MACHINE_X_PU: [Real; NG] = [
+    0.03333333333333333,
+    0.03333333333333333,
+    0.03333333333333333,
+    0.03333333333333333,
+];
+/// |E| per machine (NG), pu. Stage: estimator.rs.
+pub static EMF_MAGNITUDE_PU: [Real; NG] = [
+    1.114913846888685,
+    1.1134402330045923,
+    1.113388315086599,
+    1.102956818806601,
+];
+/// Re M_h2 (NH × NH), pu: V_h = M_h1 V_g + M_h2 I_h. Stage: estimator.rs.
+pub static CONVERTER_MH2_RE: [[Real; NH]; NH] = [
+    [0.011837671345283424, 0.005700468893631952],
+    [0.00570046889363195, 0.016494887812683108],
+];
+/// Im M_h2 (NH × NH), pu. Stage: estimator.rs.
+pub static CONVERTER_MH2_IM: [[Real; NH]; NH] = [
+    [0.02753861782798049, 0.00461047424907685],
+    [0.004610474249076853, 0.02267656293964184],
+];
+/// Re r_ss = Re(M_h1 V_g,ss) (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_RE: [Real; NH] = [0.855407315063537, 0.6123242240986793];
+/// Im r_ss (NH), pu. Stage: estimator.rs.
+pub static CONVERTER_R_SS_IM: [Real; NH] = [-0.4939085740182379, -0.7644980911903756];
+/// What each PMU watches: g < NG for machine g (terminal bus), NG + m for converter end m. Stage: estimator.rs.
+pub static PMU_TARGET: [usize; N_PMU] = [0, 1, 2, 3, 4, 5];
 /// Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent).
 pub const SETTINGS: Settings<Real> = Settings {
     primal_tol: 1e-9,
@@ -14779,4 +15055,40 @@ pub fn step(
     arrived: bool,
 ) -> Output<Real, NU> {
     mpc::step(&DATA, controller, measurement, age_s, arrived)
+}
+/// The state estimator's constants, as the hand-written `estimator::estimate` takes them.
+pub static ESTIMATOR_DATA: EstimatorData<'static, Real, NX, NU, NG, NH, N_PMU, NY> = EstimatorData {
+    dt_us: DT_US,
+    pdc_wait_samples: PDC_WAIT_SAMPLES,
+    x_ss: &X_SS,
+    u_ss: &U_SS,
+    a: &A_DISCRETE,
+    b: &B_DISCRETE,
+    c: &ESTIMATOR_C,
+    gain: &ESTIMATOR_GAIN,
+    pmu_target: &PMU_TARGET,
+    machine_r_pu: &MACHINE_R_PU,
+    machine_x_pu: &MACHINE_X_PU,
+    emf_pu: &EMF_MAGNITUDE_PU,
+    mh2_re: &CONVERTER_MH2_RE,
+    mh2_im: &CONVERTER_MH2_IM,
+    r_ss_re: &CONVERTER_R_SS_RE,
+    r_ss_im: &CONVERTER_R_SS_IM,
+    nominal_frequency_hz: NOMINAL_FREQUENCY_HZ,
+    emf_tolerance: EMF_TOLERANCE,
+    voltage_plausible_pu: VOLTAGE_PLAUSIBLE_PU,
+    current_plausible_pu: CURRENT_PLAUSIBLE_PU,
+    frequency_plausible_hz: FREQUENCY_PLAUSIBLE_HZ,
+};
+/// The estimator state the firmware owns (the estimate, the time-stamp slots, the input record); `Estimator::new()` is a `const fn`.
+pub type Estimator = estimator::Estimator<Real, NX, NU, N_PMU, N_SLOTS>;
+/// One period at `now_us` (µs, the GPS time base): the PMU frames that arrived since the last call and the input
+/// (pu) that acted over the last period. Returns the estimate at its time stamp and its age, for `step`.
+pub fn estimate(
+    estimator: &mut Estimator,
+    now_us: u64,
+    frames: &[Frame<Real>],
+    u_prev: &[Real; NU],
+) -> EstimatorOutput<Real, NX> {
+    estimator::estimate(&ESTIMATOR_DATA, estimator, now_us, frames, u_prev)
 }

@@ -1,3 +1,4 @@
+// Copied from mpc-core/src/estimator.rs by the generator; do not edit (edit that file and regenerate).
 //! The embedded state estimator: PMU frames in, (θ, θ̇) and its age out, for
 //! [`crate::mpc::step`].
 //!

@@ -1,3 +1,4 @@
+// Copied from mpc-core/src/fast.rs by the generator; do not edit (edit that file and regenerate).
 //! The fast common path of [`crate::mpc::step`]: the QP's solution on its base working set,
 //! affine in the parameter p, with every margin, precomputed by the generator
 //! (`generator/src/fast_law.rs`; the emitted `FAST_*` items).

@@ -58,7 +58,7 @@ pub struct Grid {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub import: Option<crate::import::ImportReport>,
     /// PMU placement and noise, for the state estimator (optional; see [`MeasurementDesign`]).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "MeasurementDesign::is_default")]
     pub measurement: MeasurementDesign,
 }
 

@@ -6,7 +6,7 @@
 //! frequency error). The section does not change the MPC design. Documented key by key in
 //! `docs/grid-json.md`.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::GenError;
 use crate::grid::{Grid, in_range};
@@ -29,7 +29,7 @@ pub mod limits {
 pub const DEFAULT_PDC_WAIT_SAMPLES: usize = 3;
 
 /// The `measurement` section.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct MeasurementDesign {
     /// Bus ids with a PMU (default: every non-stiff machine's terminal bus, then every
@@ -49,6 +49,13 @@ pub struct MeasurementDesign {
     /// Largest relative deviation of a reconstructed |E'| from the model's |E| before a
     /// machine frame is implausible (default 0.2).
     pub emf_tolerance: f64,
+}
+
+impl MeasurementDesign {
+    /// Whether every key has its default (then a written grid.json omits the section).
+    pub fn is_default(&self) -> bool {
+        *self == MeasurementDesign::default()
+    }
 }
 
 impl Default for MeasurementDesign {

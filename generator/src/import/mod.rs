@@ -554,6 +554,7 @@ pub fn to_grid(
         operating_point: OperatingPointSpec::PowerFlow,
         controller: settings.controller.clone().unwrap_or_default(),
         import: None,
+        measurement: Default::default(),
     };
     for (key, n) in [
         ("buses", grid.buses.len()),
