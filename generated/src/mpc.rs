@@ -528,8 +528,7 @@ pub fn step<
                 p = mat_vec(ac, &ctrl.estimate);
             }
             for j in 0..c {
-                // Interval k+c−1−j uses the command issued j+1 samples ago... shifted by c:
-                // the command issued at k−1−j is applied during interval k−1−j+c.
+                // The command issued at k−1−j (record[j]) acts during interval k+c−1−j.
                 if let (Some(ajb), Some(u)) = (data.a_pow_b.get(j), ctrl.record.get(j)) {
                     add_assign(&mut p, &mat_vec(ajb, u));
                 }

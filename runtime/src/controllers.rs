@@ -134,23 +134,58 @@ impl GeneratedMpc {
         }
     }
     /// The same generated code on constants of another design produced in-process by the
-    /// generator's pipeline: of the shipped dimensions (e.g. another δ_max), or with the
-    /// DC power balance (9) added ([`NC_WITH_BALANCE`] rows).
+    /// generator's pipeline: of the shipped dimensions (e.g. another δ_max), with the DC
+    /// power balance (9) added ([`NC_WITH_BALANCE`] rows), and with any control delay
+    /// c < N the design accepts (NP = d_max + c + 1 delay-table entries, see
+    /// [`MAX_CONTROL_DELAY_SAMPLES`]).
     pub fn from_design(designed: &Designed, ignore_delay: bool) -> Result<Self, RuntimeError> {
-        let inner: Box<dyn LoopController> =
-            if designed.design.qp.nc() == NC_WITH_BALANCE && NC_WITH_BALANCE != shipped::NC {
-                Box::new(SizedMpc::new(
-                    crate::data::build::<f64, { shipped::NZ }, NC_WITH_BALANCE, { shipped::NP }>(
-                        designed,
-                        generator::grid::Scalar::F64,
-                    )
-                    .map_err(RuntimeError::Dimensions)?,
-                    ignore_delay,
-                ))
-            } else {
-                Box::new(SizedMpc::new(leak_data(designed)?, ignore_delay))
-            };
+        let balance = designed.design.qp.nc() == NC_WITH_BALANCE && NC_WITH_BALANCE != shipped::NC;
+        let inner = if balance {
+            sized_by_delay::<NC_WITH_BALANCE>(designed, ignore_delay)?
+        } else {
+            sized_by_delay::<{ shipped::NC }>(designed, ignore_delay)?
+        };
         Ok(GeneratedMpc { inner })
+    }
+}
+
+/// The largest control delay c (samples) the runtime instantiates the generated MPC for with
+/// the shipped grid's d_max: every c < N of the shipped horizon (N = 10), which is every
+/// c the design accepts (`constraints.rs`: c < N).
+pub const MAX_CONTROL_DELAY_SAMPLES: usize = 9;
+
+/// The generated MPC on NC rows, for the design's NP = d_max + c + 1 (one instance per c).
+fn sized_by_delay<const NC: usize>(
+    designed: &Designed,
+    ignore_delay: bool,
+) -> Result<Box<dyn LoopController>, RuntimeError> {
+    fn one<const NC: usize, const NP: usize>(
+        designed: &Designed,
+        ignore_delay: bool,
+    ) -> Result<Box<dyn LoopController>, RuntimeError> {
+        let data = crate::data::build::<f64, { shipped::NZ }, NC, NP>(
+            designed,
+            generator::grid::Scalar::F64,
+        )
+        .map_err(RuntimeError::Dimensions)?;
+        Ok(Box::new(SizedMpc::new(data, ignore_delay)))
+    }
+    // NP of the shipped d_max with no control delay; c adds one entry each.
+    const NP0: usize = shipped::NP - shipped::CONTROL_DELAY_SAMPLES;
+    let np = designed.design.discrete.a_pow.len();
+    match np.checked_sub(NP0) {
+        Some(0) => one::<NC, NP0>(designed, ignore_delay),
+        Some(1) => one::<NC, { NP0 + 1 }>(designed, ignore_delay),
+        Some(2) => one::<NC, { NP0 + 2 }>(designed, ignore_delay),
+        Some(3) => one::<NC, { NP0 + 3 }>(designed, ignore_delay),
+        Some(4) => one::<NC, { NP0 + 4 }>(designed, ignore_delay),
+        Some(5) => one::<NC, { NP0 + 5 }>(designed, ignore_delay),
+        Some(6) => one::<NC, { NP0 + 6 }>(designed, ignore_delay),
+        Some(7) => one::<NC, { NP0 + 7 }>(designed, ignore_delay),
+        Some(8) => one::<NC, { NP0 + 8 }>(designed, ignore_delay),
+        Some(9) => one::<NC, { NP0 + 9 }>(designed, ignore_delay),
+        // Another d_max (or c ≥ 10): the shipped size's error names the dimensions.
+        _ => one::<NC, NP0>(designed, ignore_delay),
     }
 }
 

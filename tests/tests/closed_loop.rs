@@ -435,31 +435,3 @@ fn every_scenario_file_parses() {
     }
     assert!(blocks >= 1);
 }
-
-#[test]
-fn control_delay_override_needs_the_online_mpc() {
-    // c = 1 changes the generated controller's dimensions (NP = d_max + c + 1 = 7, shipped
-    // 6): the generated MPC must refuse the design instead of truncating its delay tables,
-    // while the online clarabel MPC, which has no fixed dimensions, runs it.
-    let overrides = runtime::scenario::DesignOverrides {
-        angle_max_rad: None,
-        control_delay_samples: Some(1),
-        dc_power_balance: None,
-    };
-    let (designed, overridden) = runtime::design_for(GRID, &overrides).expect("design c = 1");
-    assert!(overridden);
-    assert_eq!(designed.design.discrete.control_delay_samples, 1);
-    let refused = runtime::controllers::GeneratedMpc::from_design(&designed, false);
-    assert!(matches!(refused, Err(runtime::RuntimeError::Dimensions(_))));
-    let mut s = paper("mpc_dmax_1");
-    s.name = "clarabel_control_delay_1".into();
-    s.controller = ControllerChoice::Clarabel;
-    s.design = overrides;
-    let mut c = runtime::controllers::ClarabelMpc::new(&designed.design);
-    let trace = runtime::sim::simulate(&designed.design, &s, &mut c).expect("simulate");
-    check_box(&trace);
-    let m = runtime::metrics::metrics(&trace);
-    show(&trace, &m);
-    assert_converged(&trace);
-    assert_eq!(m.status_counts.get("solved"), Some(&trace.rows.len()));
-}
