@@ -4,6 +4,8 @@
 //!
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f32`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
+//!
+//! Iteration cap `MAX_ITERATIONS` = 226: sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
 use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.
@@ -48,8 +50,8 @@ pub const ANGLE_PLAUSIBLE_RAD: Real = 10000.0;
 pub const SPEED_PLAUSIBLE_RAD_S: Real = 37.699112;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
-/// Iteration cap of the QP solver: 2 × the worst case seen on the host (140) + 10.
-pub const MAX_ITERATIONS: u32 = 290;
+/// Iteration cap of the QP solver: the worst case seen on the host, no margin; sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone).
+pub const MAX_ITERATIONS: u32 = 226;
 /// x_ss (NX): the operating point, rad and rad/s. Stage: operating_point.rs.
 pub static X_SS: [Real; NX] = [0.0, -0.0168, -0.2998, -0.3235, 0.0, 0.0, 0.0, 0.0];
 /// u_ss (NU): the steady-state converter currents (Re…, Im…), pu. Stage: operating_point.rs.

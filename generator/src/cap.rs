@@ -1,36 +1,173 @@
-//! Stage 8: the iteration cap, from the worst case observed with the embedded solver itself.
+//! Stage 8: the iteration cap and its sampling certificate, from the embedded solver itself.
 //!
-//! In: the [`CondensedQp`] and the sampled operating region. Out: [`IterationCap`]. The
-//! very solver the controller runs (`generated/src/qp.rs`, compiled into the generator
-//! with `#[path]`) is run on the host, on the QP padded to a fixed size class (extra
-//! variables unbounded with zero cost, extra rows disabled: the active-set path is the
-//! same), over (a) cold starts at every sampled state, (b) warm starts from one sampled
-//! state to the next (a harsh warm start), and (c) closed-loop sequences of the linear
-//! model from angle perturbations at half the angle bound. The cap is
-//! `CAP_FACTOR · worst + CAP_MARGIN`.
+//! In: the [`Design`] (its [`CondensedQp`], discrete model, delays and operating region).
+//! Out: [`IterationCap`] with its [`Certificate`]. The very solver the controller runs
+//! (`generated/src/qp.rs`, compiled into the generator with `#[path]`) is run on the host,
+//! on the QP padded to a fixed size class (extra variables unbounded with zero cost, extra
+//! rows disabled: the active-set path is the same), on `controller.solver.certificate_samples`
+//! QPs (default 100,000) in four families of equal size ([`Family`]), all in the region
+//! R = the design region (angles ±δ_max, speeds ±`region_speed_rad_s`) scaled by
+//! [`CAP_REGION_FACTOR`]:
+//!
+//! 1. [`Family::Interior`]: uniform in R, cold starts;
+//! 2. [`Family::Boundary`]: uniform on the boundary ∂R (one coordinate at ±its bound), cold;
+//! 3. [`Family::Aged`]: the controller's parameter from a measurement in R of every age
+//!    d + q/NS samples (d = 0 … d_max, q = 0 … NS−1, uniform), after 0 … K lost samples
+//!    (K = `max_lost_samples`), predicted over the control delay c, with the issued inputs
+//!    uniform in the input box; each warm-started from the previous one (a harsh warm start);
+//! 4. [`Family::ClosedLoop`]: closed-loop sequences of [`SEQUENCE_STEPS`] samples on the
+//!    linear model started on ∂R, with a disturbance of [`SEQUENCE_DISTURBANCE`] of R's
+//!    half-widths per sample (the model error the delay compensation cannot see), each
+//!    sample lost with probability [`SEQUENCE_LOSS_PROBABILITY`] (at most K in a row) or
+//!    measured with an age uniform in 0 … d_max, the estimate and the parameter formed as
+//!    `generated/src/mpc.rs` forms them, and the solver warm-started along the sequence.
+//!
+//! The work is split into chunks of [`CHUNK_SOLVES`] solves, each with its own seed and
+//! workspace, run in parallel with rayon and collected in chunk order: the counts, the cap
+//! and the emitted bytes are the same on every run and on any number of threads.
+//!
+//! The cap is the worst case seen, with no margin. The certificate is the scenario bound:
+//! with n samples and none above the cap, P(iterations > cap) ≤ ε holds with confidence
+//! 1 − (1 − ε)ⁿ; ε is chosen for the confidence 1 − [`CERTIFICATE_RISK`]. Only the cold
+//! families draw independent samples; the warm-started ones depend on their predecessor, so
+//! the report also gives ε over the independent samples alone. A state beyond the cap is
+//! still safe: `mpc::step` returns a box-feasible command no worse than the shifted plan.
 
-use nalgebra::DVector;
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 use crate::condense::CondensedQp;
+use crate::design::{Design, SplitMix};
+use crate::error::GenError;
 use crate::mpc::NO_BOUND;
 use crate::qp::{self, QpData, Settings, Workspace};
 
-/// The sampled states of the cap measurement are the design region scaled by this.
+/// The sampled states of the certificate are the design region scaled by this.
 pub const CAP_REGION_FACTOR: f64 = 1.5;
-/// Cap = CAP_FACTOR · worst + CAP_MARGIN.
-pub const CAP_FACTOR: u32 = 2;
-/// See [`CAP_FACTOR`].
-pub const CAP_MARGIN: u32 = 10;
 /// The cap used when the problem is too large to measure on the host.
 pub const UNMEASURED_CAP_PER_CONSTRAINT: u32 = 4;
+/// Solves per chunk: the unit of parallel work and of seeding.
+pub const CHUNK_SOLVES: usize = 500;
+/// Samples of one closed-loop sequence.
+pub const SEQUENCE_STEPS: usize = 100;
+/// Probability that a sample of a closed-loop sequence is lost.
+pub const SEQUENCE_LOSS_PROBABILITY: f64 = 0.2;
+/// Disturbance per sample in the closed-loop sequences, as a fraction of R's half-widths
+/// (uniform, every state).
+pub const SEQUENCE_DISTURBANCE: f64 = 0.02;
+/// β = 1 − confidence of the certificate.
+pub const CERTIFICATE_RISK: f64 = 1e-6;
+/// Seed of the certificate's samples (chunk k uses a seed derived from it and k).
+pub const CERTIFICATE_SEED: u64 = 0x5EED_0004;
 
 /// Iteration limit of one host solve of the measurement: 10 active-set changes per
-/// variable and row (the shipped design needs at most 140 for NZ + NC = 121), between
-/// 1000 and 100,000. It bounds the measurement's work when a problem cycles; such a solve
-/// counts as not solved, and its count enters the worst case.
+/// variable and row, between 1000 and 100,000. It bounds the measurement's work when a
+/// problem cycles; such a solve counts as not solved, and its count enters the worst case.
 pub fn host_iteration_limit(nz: usize, nc: usize) -> u32 {
     let limit = 10usize.saturating_mul(nz.saturating_add(nc));
     limit.clamp(1000, 100_000) as u32
+}
+
+/// A family of sampled QPs (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    /// Uniform in R, cold.
+    Interior,
+    /// Uniform on ∂R, cold.
+    Boundary,
+    /// Every measurement age, lost samples and the control delay, warm from the previous.
+    Aged,
+    /// Closed-loop sequences from ∂R with losses and ages, warm along the sequence.
+    ClosedLoop,
+}
+
+impl Family {
+    /// All families, in chunk order (chunk k is of family k mod 4).
+    pub const ALL: [Family; 4] = [
+        Family::Interior,
+        Family::Boundary,
+        Family::Aged,
+        Family::ClosedLoop,
+    ];
+
+    /// Short name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Family::Interior => "interior (cold)",
+            Family::Boundary => "boundary (cold)",
+            Family::Aged => "ages/losses (warm)",
+            Family::ClosedLoop => "closed loop (warm)",
+        }
+    }
+
+    /// Whether its samples are independent draws.
+    pub const fn independent(self) -> bool {
+        matches!(self, Family::Interior | Family::Boundary)
+    }
+}
+
+/// The counts of one family.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FamilyCounts {
+    /// Which family.
+    pub family: Family,
+    /// Solves.
+    pub solves: usize,
+    /// Worst iteration count.
+    pub worst: u32,
+    /// Median iteration count.
+    pub median: u32,
+    /// Largest final working set |W|.
+    pub max_active: usize,
+    /// Solves that did not end `Solved`.
+    pub unsolved: usize,
+}
+
+/// The sampling certificate of the cap (scenario approach).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Certificate {
+    /// n: sampled QPs.
+    pub samples: usize,
+    /// Of those, independent draws (the cold families).
+    pub independent_samples: usize,
+    /// ε: P(iterations > cap) ≤ ε with confidence 1 − (1 − ε)ⁿ = 1 − β.
+    pub epsilon: f64,
+    /// ε over the independent samples alone, at the same confidence.
+    pub epsilon_independent: f64,
+    /// 1 − (1 − ε)ⁿ.
+    pub confidence: f64,
+    /// Per family.
+    pub families: Vec<FamilyCounts>,
+    /// Largest final working set |W| seen.
+    pub max_active: usize,
+    /// Wall time of the sampling, s (not emitted: it differs between runs).
+    pub elapsed_s: f64,
+}
+
+impl Certificate {
+    /// One line: n, ε, the confidence and the worst case.
+    pub fn summary(&self, worst: u32) -> String {
+        format!(
+            "sampling certificate: n = {} QPs ({} independent), none above {worst} iterations: \
+             P(iterations > {worst}) ≤ ε = {:.2e} with confidence 1 − (1 − ε)ⁿ = {:.6} \
+             (ε = {:.2e} over the independent samples alone)",
+            self.samples,
+            self.independent_samples,
+            self.epsilon,
+            self.confidence,
+            self.epsilon_independent
+        )
+    }
+}
+
+/// ε with 1 − (1 − ε)ⁿ = 1 − β, i.e. ε = 1 − β^(1/n) (1 if n = 0).
+pub fn scenario_epsilon(n: usize, beta: f64) -> f64 {
+    if n == 0 {
+        return 1.0;
+    }
+    -(beta.ln() / n as f64).exp_m1()
 }
 
 /// The chosen cap and the evidence.
@@ -46,58 +183,229 @@ pub struct IterationCap {
     pub solves: usize,
     /// Solves that did not end `Solved` (they should not exist in the sampled region).
     pub unsolved: usize,
+    /// The sampling certificate (None if not measured).
+    pub certificate: Option<Certificate>,
 }
 
-/// Iteration statistics of one run of the padded host solver.
+/// What the sampling needs of the design, in nalgebra form.
+struct Context<'a> {
+    qp: &'a CondensedQp,
+    a: &'a DMatrix<f64>,
+    b: &'a DMatrix<f64>,
+    frac_a: &'a [DMatrix<f64>],
+    frac_b: &'a [DMatrix<f64>],
+    max_delay: usize,
+    control_delay: usize,
+    max_lost: usize,
+    /// Half-widths of R per state.
+    half: DVector<f64>,
+    /// Input box of ũ (absent sides at 0).
+    u_lo: DVector<f64>,
+    u_hi: DVector<f64>,
+}
+
+/// The iteration counts of one chunk.
 struct Counts {
+    family: Family,
     iterations: Vec<u32>,
+    max_active: usize,
     unsolved: usize,
 }
 
-fn run<const N: usize, const M: usize>(
-    qp_data: &CondensedQp,
-    cold: &[DVector<f64>],
-    sequences: &[DVector<f64>],
-    a: &nalgebra::DMatrix<f64>,
-    b: &nalgebra::DMatrix<f64>,
-    steps: usize,
-    progress: &dyn Fn(usize, usize),
+fn uniform(rng: &mut SplitMix) -> f64 {
+    0.5 * (rng.symmetric() + 1.0)
+}
+
+fn index(rng: &mut SplitMix, n: usize) -> usize {
+    (rng.next_u64() % (n.max(1) as u64)) as usize
+}
+
+impl Context<'_> {
+    fn interior(&self, rng: &mut SplitMix) -> DVector<f64> {
+        DVector::from_fn(self.half.len(), |i, _| rng.symmetric() * self.half[i])
+    }
+
+    fn boundary(&self, rng: &mut SplitMix) -> DVector<f64> {
+        let mut x = self.interior(rng);
+        let i = index(rng, x.len());
+        if let (Some(v), Some(h)) = (x.get_mut(i), self.half.get(i)) {
+            *v = if rng.next_u64() & 1 == 0 { *h } else { -*h };
+        }
+        x
+    }
+
+    fn input(&self, rng: &mut SplitMix) -> DVector<f64> {
+        DVector::from_fn(self.u_lo.len(), |i, _| {
+            self.u_lo[i] + (self.u_hi[i] - self.u_lo[i]) * uniform(rng)
+        })
+    }
+
+    /// The parameter of a measurement in R of a random age, after random losses,
+    /// predicted over c, with random issued inputs.
+    fn aged(&self, rng: &mut SplitMix) -> DVector<f64> {
+        let mut x = self.interior(rng);
+        let d = index(rng, self.max_delay + 1);
+        let q = index(rng, self.frac_a.len());
+        let lost = if rng.next_u64() & 1 == 0 {
+            0
+        } else {
+            index(rng, self.max_lost + 1)
+        };
+        if let (Some(fa), Some(fb)) = (self.frac_a.get(q), self.frac_b.get(q)) {
+            x = fa * x + fb * self.input(rng);
+        }
+        for _ in 0..(d + lost + self.control_delay) {
+            x = self.a * x + self.b * self.input(rng);
+        }
+        x
+    }
+
+    fn clip(&self, u: &mut DVector<f64>) {
+        for ((v, lo), hi) in u.iter_mut().zip(self.u_lo.iter()).zip(self.u_hi.iter()) {
+            *v = if v.is_finite() {
+                v.clamp(*lo, *hi)
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+fn run_chunk<const N: usize, const M: usize>(
+    ctx: &Context,
+    padded: &Padded<N, M>,
+    chunk: usize,
+    solves: usize,
 ) -> Counts {
+    let family = Family::ALL[chunk % Family::ALL.len()];
+    let mut rng = SplitMix(CERTIFICATE_SEED ^ (chunk as u64).wrapping_mul(0xA24B_AED4_963E_E407));
     let mut counts = Counts {
-        iterations: Vec::new(),
+        family,
+        iterations: Vec::with_capacity(solves),
+        max_active: 0,
         unsolved: 0,
     };
-    let Some(padded) = Padded::<N, M>::new(qp_data) else {
-        return counts;
-    };
     let mut ws: Box<Workspace<f64, N, M>> = Box::default();
-    let total = 2 * cold.len() + sequences.len() * steps;
+    let nu = ctx.qp.nu;
     let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
-        let (status, iterations) = padded.solve(qp_data, p, ws);
+        let (status, iterations) = padded.solve(ctx.qp, p, ws);
         counts.iterations.push(iterations);
-        progress(counts.iterations.len(), total);
-        if status != qp::Status::Solved {
+        counts.max_active = counts.max_active.max(ws.active_len());
+        let solved = status == qp::Status::Solved;
+        if !solved {
             counts.unsolved += 1;
         }
-        DVector::from_fn(qp_data.nu, |k, _| ws.z()[k])
+        let mut u = DVector::from_fn(nu, |k, _| ws.z()[k]);
+        if !solved {
+            ws.reset();
+            u.fill(0.0);
+        }
+        ctx.clip(&mut u);
+        u
     };
-    for p in cold {
-        ws.reset();
-        solve(p, &mut ws, &mut counts);
-    }
-    ws.reset();
-    for p in cold {
-        solve(p, &mut ws, &mut counts);
-    }
-    for x0 in sequences {
-        ws.reset();
-        let mut x = x0.clone();
-        for _ in 0..steps {
-            let u = solve(&x, &mut ws, &mut counts);
-            x = a * &x + b * u;
+    match family {
+        Family::Interior | Family::Boundary => {
+            for _ in 0..solves {
+                let p = if family == Family::Interior {
+                    ctx.interior(&mut rng)
+                } else {
+                    ctx.boundary(&mut rng)
+                };
+                ws.reset();
+                solve(&p, &mut ws, &mut counts);
+            }
+        }
+        Family::Aged => {
+            for _ in 0..solves {
+                let p = ctx.aged(&mut rng);
+                solve(&p, &mut ws, &mut counts);
+            }
+        }
+        Family::ClosedLoop => {
+            let (c, d_max, k_max) = (ctx.control_delay, ctx.max_delay, ctx.max_lost);
+            let zero = DVector::zeros(nu);
+            let mut left = solves;
+            while left > 0 {
+                let steps = left.min(SEQUENCE_STEPS);
+                left -= steps;
+                ws.reset();
+                let mut x = ctx.boundary(&mut rng);
+                // True states x_k, inputs applied during interval k, commands issued at k.
+                let mut states = vec![x.clone()];
+                let mut applied: Vec<DVector<f64>> = Vec::with_capacity(steps);
+                let mut issued: Vec<DVector<f64>> = Vec::with_capacity(steps);
+                let mut estimate = x.clone();
+                let mut lost_in_row = 0;
+                for k in 0..steps {
+                    let lost = k > 0
+                        && lost_in_row < k_max
+                        && uniform(&mut rng) < SEQUENCE_LOSS_PROBABILITY;
+                    if lost {
+                        let u = applied.get(k - 1).unwrap_or(&zero);
+                        estimate = ctx.a * &estimate + ctx.b * u;
+                        lost_in_row += 1;
+                    } else {
+                        let d = index(&mut rng, d_max + 1).min(k);
+                        estimate = states.get(k - d).cloned().unwrap_or_else(|| x.clone());
+                        for j in (k - d)..k {
+                            estimate = ctx.a * &estimate + ctx.b * applied.get(j).unwrap_or(&zero);
+                        }
+                        lost_in_row = 0;
+                    }
+                    // p = x̃(t_{k+c}): interval k+j carries the command issued at k+j−c.
+                    let mut p = estimate.clone();
+                    for j in 0..c {
+                        let u = (k + j)
+                            .checked_sub(c)
+                            .and_then(|i| issued.get(i))
+                            .unwrap_or(&zero);
+                        p = ctx.a * &p + ctx.b * u;
+                    }
+                    let u = solve(&p, &mut ws, &mut counts);
+                    issued.push(u);
+                    let acting = k
+                        .checked_sub(c)
+                        .and_then(|i| issued.get(i))
+                        .cloned()
+                        .unwrap_or_else(|| zero.clone());
+                    let w = DVector::from_fn(x.len(), |i, _| {
+                        SEQUENCE_DISTURBANCE * ctx.half[i] * rng.symmetric()
+                    });
+                    x = ctx.a * &x + ctx.b * &acting + w;
+                    applied.push(acting);
+                    states.push(x.clone());
+                }
+            }
         }
     }
     counts
+}
+
+fn run<const N: usize, const M: usize>(
+    ctx: &Context,
+    samples: usize,
+    progress: &dyn Fn(usize, usize),
+) -> Option<Vec<Counts>> {
+    let padded = Padded::<N, M>::new(ctx.qp)?;
+    let chunks = samples.div_ceil(CHUNK_SOLVES);
+    let size = |k: usize| CHUNK_SOLVES.min(samples - k * CHUNK_SOLVES);
+    // Batches of chunks, so that the progress is reported from this thread.
+    let batch = 8 * rayon::current_num_threads().max(1);
+    let mut out = Vec::with_capacity(chunks);
+    let mut done = 0;
+    let mut start = 0;
+    while start < chunks {
+        let end = (start + batch).min(chunks);
+        let part: Vec<Counts> = (start..end)
+            .into_par_iter()
+            .map(|k| run_chunk(ctx, &padded, k, size(k)))
+            .collect();
+        done += part.iter().map(|c| c.iterations.len()).sum::<usize>();
+        out.extend(part);
+        progress(done, samples);
+        start = end;
+    }
+    Some(out)
 }
 
 /// The exact solutions of the QPs of `params` (cold starts) by the embedded active-set
@@ -219,68 +527,178 @@ impl<const N: usize, const M: usize> Padded<N, M> {
     }
 }
 
-/// Measure the worst case and choose the cap (or take the user's).
-pub fn choose_cap(
-    qp_data: &CondensedQp,
-    samples: &[DVector<f64>],
-    a: &nalgebra::DMatrix<f64>,
-    b: &nalgebra::DMatrix<f64>,
-    angle_bound_rad: f64,
+/// Largest estimated work of the sampling certificate, [`certificate_work`]: about a
+/// minute on one core (the shipped design, n = 100,000, NZ = 41, NC = 80: 6.0e10, 10.6 s of
+/// CPU measured on a loaded 2-core machine).
+pub const MAX_CERTIFICATE_WORK: f64 = 3e11;
+
+/// The estimated work of the certificate: `certificate_samples · NZ · (NZ + NC)²` (one
+/// solve of O(NZ + NC) iterations of O(NZ · (NZ + NC)) each per sample).
+pub fn certificate_work(samples: usize, nz: usize, nc: usize) -> f64 {
+    samples as f64 * nz as f64 * ((nz + nc) as f64).powi(2)
+}
+
+/// Run the sampling certificate on `samples` QPs and choose the cap (or take the user's).
+///
+/// Errors: the estimated work ([`certificate_work`]) above [`MAX_CERTIFICATE_WORK`], naming
+/// `controller.solver.certificate_samples`.
+pub fn certify(
+    d: &Design,
+    samples: usize,
     user_cap: Option<usize>,
     progress: &dyn Fn(usize, usize),
-) -> IterationCap {
-    let ng = qp_data.nx / 2;
-    let mut sequences = Vec::new();
-    for i in 0..ng {
-        for sign in [1.0, -1.0] {
-            let mut x = DVector::zeros(qp_data.nx);
-            x[i] = sign * 0.5 * angle_bound_rad;
-            sequences.push(x);
-        }
+) -> Result<IterationCap, GenError> {
+    let started = Instant::now();
+    let qp_data = &d.qp;
+    let work = certificate_work(samples, qp_data.nz, qp_data.nc());
+    if work > MAX_CERTIFICATE_WORK {
+        return Err(GenError::invalid(
+            "controller.solver",
+            "certificate_samples",
+            samples,
+            format!(
+                "the iteration cap's sampling certificate would take too long: certificate_samples · NZ · (NZ + NC)² = {work:.2e} (NZ = {}, NC = {}) exceeds the limit {MAX_CERTIFICATE_WORK:e} (about a minute); use fewer `certificate_samples` (at least 100), a shorter `horizon` or fewer polygon facets",
+                qp_data.nz,
+                qp_data.nc()
+            ),
+        ));
     }
-    let steps = 100;
+    let spec = &d.grid.controller;
+    let disc = &d.discrete;
+    let ng = qp_data.nx / 2;
+    let angle = spec.constraints.angle_max_rad.unwrap_or(0.5);
+    let speed = spec.solver.region_speed_rad_s;
+    let finite_or_zero = |v: f64| if v.abs() < NO_BOUND { v } else { 0.0 };
+    let ctx = Context {
+        qp: qp_data,
+        a: &disc.a,
+        b: &disc.b,
+        frac_a: &disc.frac_a,
+        frac_b: &disc.frac_b,
+        max_delay: disc.max_delay_samples,
+        control_delay: disc.control_delay_samples,
+        max_lost: spec.delay.max_lost_samples,
+        half: DVector::from_fn(qp_data.nx, |i, _| {
+            CAP_REGION_FACTOR * if i < ng { angle } else { speed }
+        }),
+        u_lo: d.problem.u_lower.map(finite_or_zero),
+        u_hi: d.problem.u_upper.map(finite_or_zero),
+    };
     let (nz, nc) = (qp_data.nz, qp_data.nc());
-    let counts = if nz <= 64 && nc <= 256 {
-        Some(run::<64, 256>(
-            qp_data, samples, &sequences, a, b, steps, progress,
-        ))
+    // The tightest size class (the shipped design, NZ = 41, NC = 80 or 90, fits the first).
+    let counts = if nz <= 48 && nc <= 96 {
+        run::<48, 96>(&ctx, samples, progress)
+    } else if nz <= 64 && nc <= 256 {
+        run::<64, 256>(&ctx, samples, progress)
     } else if nz <= 128 && nc <= 512 {
-        Some(run::<128, 512>(
-            qp_data, samples, &sequences, a, b, steps, progress,
-        ))
+        run::<128, 512>(&ctx, samples, progress)
     } else if nz <= 256 && nc <= 1024 {
-        Some(run::<256, 1024>(
-            qp_data, samples, &sequences, a, b, steps, progress,
-        ))
+        run::<256, 1024>(&ctx, samples, progress)
     } else {
         None
     };
-    let (worst, median, solves, unsolved) = match &counts {
-        Some(c) if !c.iterations.is_empty() => {
-            let mut v = c.iterations.clone();
-            v.sort_unstable();
-            (
-                v.last().copied(),
-                v.get(v.len() / 2).copied(),
-                v.len(),
-                c.unsolved,
-            )
+    let median = |v: &mut Vec<u32>| {
+        v.sort_unstable();
+        v.get(v.len() / 2).copied()
+    };
+    let (worst, median_all, solves, unsolved, certificate) = match counts {
+        Some(chunks) if chunks.iter().any(|c| !c.iterations.is_empty()) => {
+            let mut families = Vec::new();
+            for family in Family::ALL {
+                let mut v: Vec<u32> = chunks
+                    .iter()
+                    .filter(|c| c.family == family)
+                    .flat_map(|c| c.iterations.iter().copied())
+                    .collect();
+                let of = chunks.iter().filter(|c| c.family == family);
+                let max_active = of.clone().map(|c| c.max_active).max().unwrap_or(0);
+                let unsolved = of.map(|c| c.unsolved).sum();
+                let solves = v.len();
+                let med = median(&mut v).unwrap_or(0);
+                families.push(FamilyCounts {
+                    family,
+                    solves,
+                    worst: v.last().copied().unwrap_or(0),
+                    median: med,
+                    max_active,
+                    unsolved,
+                });
+            }
+            let mut all: Vec<u32> = chunks
+                .iter()
+                .flat_map(|c| c.iterations.iter().copied())
+                .collect();
+            let n = all.len();
+            let med = median(&mut all);
+            let worst = all.last().copied();
+            let independent: usize = families
+                .iter()
+                .filter(|f| f.family.independent())
+                .map(|f| f.solves)
+                .sum();
+            let epsilon = scenario_epsilon(n, CERTIFICATE_RISK);
+            let unsolved = families.iter().map(|f| f.unsolved).sum();
+            let certificate = Certificate {
+                samples: n,
+                independent_samples: independent,
+                epsilon,
+                epsilon_independent: scenario_epsilon(independent, CERTIFICATE_RISK),
+                confidence: -(n as f64 * (-epsilon).ln_1p()).exp_m1(),
+                max_active: families.iter().map(|f| f.max_active).max().unwrap_or(0),
+                families,
+                elapsed_s: started.elapsed().as_secs_f64(),
+            };
+            (worst, med, n, unsolved, Some(certificate))
         }
-        _ => (None, None, 0, 0),
+        _ => (None, None, 0, 0, None),
     };
     let measured_cap = match worst {
-        Some(w) => CAP_FACTOR.saturating_mul(w).saturating_add(CAP_MARGIN),
+        Some(w) => w.max(1),
         None => {
             UNMEASURED_CAP_PER_CONSTRAINT.saturating_mul(u32::try_from(nz + nc).unwrap_or(u32::MAX))
         }
     };
-    IterationCap {
+    Ok(IterationCap {
         cap: user_cap
             .map(|c| u32::try_from(c).unwrap_or(u32::MAX))
             .unwrap_or(measured_cap),
         worst_seen: worst,
-        median_seen: median,
+        median_seen: median_all,
         solves,
         unsolved,
+        certificate,
+    })
+}
+
+/// The doc line of the emitted `MAX_ITERATIONS`: the cap, its origin and the certificate.
+/// Deterministic (no wall time).
+pub fn cap_doc(cap: &IterationCap) -> String {
+    match (&cap.certificate, cap.worst_seen) {
+        (Some(c), Some(w)) if w == cap.cap => format!(
+            " Iteration cap of the QP solver: the worst case seen on the host, no margin; {}.",
+            c.summary(w)
+        ),
+        (Some(c), Some(w)) => format!(
+            " Iteration cap of the QP solver: {} (controller.solver.max_iterations); worst case seen on the host {w}, {}.",
+            cap.cap,
+            c.summary(w)
+        ),
+        _ => format!(
+            " Iteration cap of the QP solver: {} (not measured: the QP is larger than the host size classes).",
+            cap.cap
+        ),
+    }
+}
+
+/// The preamble paragraph of the emitted module: the deadline certificate of the cap
+/// (n, ε, the confidence and the worst case). Deterministic (no wall time).
+pub fn preamble_notes(cap: &IterationCap) -> Vec<String> {
+    match (&cap.certificate, cap.worst_seen) {
+        (Some(c), Some(w)) => vec![format!(
+            "Iteration cap `MAX_ITERATIONS` = {}: {}; sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×{CAP_REGION_FACTOR} and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).",
+            cap.cap,
+            c.summary(w)
+        )],
+        _ => Vec::new(),
     }
 }

@@ -41,6 +41,8 @@ pub struct EmitInput {
     pub counts: Vec<(String, u32, String)>,
     /// Solver tolerances (primal, dual, zero) and the no-bound sentinel.
     pub solver_tolerances: (f64, f64, f64, f64),
+    /// Paragraphs appended to the preamble (e.g. the iteration cap's certificate).
+    pub preamble_notes: Vec<String>,
 }
 
 /// The shape of an emitted array.
@@ -268,6 +270,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         " Checked by `tests/tests/generated_is_fresh.rs`; regenerate with the command above."
             .to_string();
     let pre3 = format!(" Case: {}. Scalar type: `{scalar_name}`.", input.case_name);
+    let notes = input.preamble_notes.iter().map(|n| format!(" {n}"));
     let pre4 = " All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.".to_string();
     let dims = input
         .dims
@@ -329,6 +332,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #![doc = ""]
         #![doc = #pre3]
         #![doc = #pre4]
+        #(#![doc = ""] #![doc = #notes])*
 
         use crate::mpc::{self, ControllerData, Output};
         use crate::qp::{QpData, Settings};

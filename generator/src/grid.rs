@@ -612,6 +612,9 @@ pub struct SolverSpec {
     pub region_speed_rad_s: f64,
     /// Number of sampled states (default 300).
     pub region_samples: usize,
+    /// n: QPs solved on the host for the iteration cap's sampling certificate
+    /// (`cap.rs`; default 100,000).
+    pub certificate_samples: usize,
 }
 
 impl Default for SolverSpec {
@@ -620,6 +623,7 @@ impl Default for SolverSpec {
             max_iterations: None,
             region_speed_rad_s: 1.0,
             region_samples: 300,
+            certificate_samples: 100_000,
         }
     }
 }
@@ -695,6 +699,8 @@ pub mod limits {
     pub const MAX_ITERATIONS: usize = 100_000;
     /// `controller.solver.region_samples`.
     pub const REGION_SAMPLES: (usize, usize) = (20, 5000);
+    /// `controller.solver.certificate_samples`.
+    pub const CERTIFICATE_SAMPLES: (usize, usize) = (100, 10_000_000);
     /// `controller.solver.region_speed_rad_s`, rad/s (upper end: [`SPEED_PLAUSIBLE_PU`] · ω_s).
     pub const MIN_REGION_SPEED_RAD_S: f64 = 1e-3;
     /// `controller.constraints.angle_max_rad`, rad.

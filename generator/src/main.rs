@@ -208,6 +208,20 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
             .unwrap_or_else(|| "-".into()),
         cap.unsolved
     );
+    if let (Some(c), Some(w)) = (&cap.certificate, cap.worst_seen) {
+        println!("Solver: {} (sampling {:.2} s)", c.summary(w), c.elapsed_s);
+        for f in &c.families {
+            println!(
+                "  {:<20} {:>7} QPs, worst {:>4}, median {:>3} iterations, largest |W| {:>3}, {} not solved",
+                f.family.name(),
+                f.solves,
+                f.worst,
+                f.median,
+                f.max_active,
+                f.unsolved
+            );
+        }
+    }
     let mut stale = false;
     let mut outputs = Vec::new();
     for scalar in scalars {

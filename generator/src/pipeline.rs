@@ -161,25 +161,12 @@ pub fn design_with_progress(
 ) -> Result<Designed, GenError> {
     let grid = Grid::from_json(grid_text)?;
     let d = design::design_with_progress(grid, progress)?;
-    let qp = &d.qp;
-    let spec = &d.grid.controller;
-    // The cap is measured on a region enlarged by CAP_REGION_FACTOR, and on twice as many
-    // states, so that states somewhat beyond the design region stay within the cap.
-    let samples: Vec<_> =
-        design::sample_region(&d.grid, qp.nx, 2 * spec.solver.region_samples, 0x5EED_0003)
-            .into_iter()
-            .map(|p| p * cap::CAP_REGION_FACTOR)
-            .collect();
-    let angle_bound = spec.constraints.angle_max_rad.unwrap_or(0.5);
-    let cap = cap::choose_cap(
-        qp,
-        &samples,
-        &d.discrete.a,
-        &d.discrete.b,
-        angle_bound,
-        spec.solver.max_iterations,
+    let cap = cap::certify(
+        &d,
+        d.grid.controller.solver.certificate_samples,
+        d.grid.controller.solver.max_iterations,
         &|done, total| progress("iteration cap (host solves)", done, total),
-    );
+    )?;
     Ok(Designed { design: d, cap })
 }
 
@@ -480,6 +467,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         source_hash: emit::fnv1a64(grid_text.as_bytes()),
         case_name: d.grid.name.clone(),
         scalar: options.scalar,
+        preamble_notes: cap::preamble_notes(cap),
         items,
         dims: vec![
             ("NG".into(), nx / 2, " NG: machines.".into()),
@@ -509,7 +497,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         ],
         counts: vec![
             ("MAX_LOST_SAMPLES".into(), spec.delay.max_lost_samples as u32, " K: samples without a usable measurement (or QP) before the command falls back to u_ss.".into()),
-            ("MAX_ITERATIONS".into(), cap.cap, format!(" Iteration cap of the QP solver: {} × the worst case seen on the host ({}) + {}.", cap::CAP_FACTOR, cap.worst_seen.map(|w| w.to_string()).unwrap_or_else(|| "not measured".into()), cap::CAP_MARGIN)),
+            ("MAX_ITERATIONS".into(), cap.cap, cap::cap_doc(cap)),
         ],
         solver_tolerances: (tp, td, tz, NO_BOUND),
     }
