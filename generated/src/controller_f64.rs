@@ -1490,7 +1490,7 @@ pub static DELAY_FRAC_B: [[[Real; NU]; NX]; NS] = [
         ],
     ],
 ];
-/// H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (not used online; its factor is). Stage: condense.rs.
+/// H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (the solver uses its factor; `step` evaluates the objective with it only when the iteration cap is reached). Stage: condense.rs.
 pub static HESSIAN: [[Real; NZ]; NZ] = [
     [
         0.2669879999110389,
@@ -3704,7 +3704,7 @@ pub static LINEAR_TERM_CONSTANT: [Real; NZ] = [
     0.0,
     47080.050363732196,
 ];
-/// G (NC × NZ): constraint rows, N_EQ equalities first (not used online; M is). Stage: condense.rs.
+/// G (NC × NZ): constraint rows, N_EQ equalities first (the solver uses M; `step` uses G only when the iteration cap is reached, for the slacks). Stage: condense.rs.
 pub static CONSTRAINT_MATRIX: [[Real; NZ]; NC] = [
     [
         0.00020237014573499599,
@@ -13408,6 +13408,8 @@ pub static DATA: ControllerData<'static, Real, NX, NU, NZ, NC, NP, NS> = Control
     s: &CONSTRAINT_FROM_STATE,
     z_lower: &Z_LOWER,
     z_upper: &Z_UPPER,
+    h: &HESSIAN,
+    g: &CONSTRAINT_MATRIX,
     qp: QpData {
         r_inv: &HESSIAN_CHOL_INV,
         m: &CONSTRAINT_MATRIX_SCALED,

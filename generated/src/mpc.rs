@@ -29,8 +29,10 @@
 //! 3. **Control delay c.** The QP parameter is `p = x̃(t_{k+c})`, predicted with the c
 //!    commands already sent; the command computed now takes effect at t_{k+c}.
 //! 4. **Solve** `min ½zᵀHz + (Fp + f₀)ᵀz s.t. z_lo ≤ z ≤ z_hi, G z ≤ w₀ + S p`, warm-started.
-//! 5. **Command.** Solved: ũ₀ clipped to the input box. Iteration cap reached: the solver's
-//!    last candidate, clipped to the box, if it is finite. Otherwise the previous plan,
+//! 5. **Command.** Solved: ũ₀ clipped to the input box. Iteration cap reached: of the
+//!    solver's last iterate and the previous plan shifted, both clipped to the box with the
+//!    slacks the soft rows need, the one with the lower QP objective
+//!    ([`crate::cap_reached`]); it becomes the plan. Otherwise the previous plan,
 //!    shifted by one sample and clipped, for up to `max_lost_samples` samples; after that,
 //!    or with no state estimate at all, the steady-state input u_ss. The command is always
 //!    finite and inside the box.
@@ -103,6 +105,11 @@ pub struct ControllerData<
     pub z_lower: &'a [T; NZ],
     /// z_hi, NZ.
     pub z_upper: &'a [T; NZ],
+    /// H (NZ × NZ): the QP's Hessian, for the objective of the cap-reached candidates
+    /// ([`crate::cap_reached`]).
+    pub h: &'a [[T; NZ]; NZ],
+    /// G (NC × NZ): the constraint rows, for the slacks of the cap-reached candidates.
+    pub g: &'a [[T; NZ]; NC],
     /// The solver's constant data (R⁻¹, M = G R⁻¹, n_eq).
     pub qp: QpData<'a, T, NZ, NC>,
     /// Solver settings (tolerances and the iteration cap).
@@ -153,8 +160,9 @@ pub enum Status {
     /// The QP was solved on a state predicted from the last usable sample (this sample was
     /// lost, stale, invalid or out of order; see [`SampleStatus`]).
     Predicted = 1,
-    /// The iteration cap was reached; the command is the solver's last candidate clipped to
-    /// the input box.
+    /// The iteration cap was reached; the command is the first input of the better (lower
+    /// QP objective) of the solver's last iterate and the previous plan shifted, both
+    /// clipped to the box with the slacks the soft rows need ([`crate::cap_reached`]).
     IterationLimit = 2,
     /// The QP failed (infeasible or numerical error) or gave a non-finite result; the
     /// command is the previous plan shifted by one sample, clipped to the box.
@@ -254,6 +262,12 @@ impl<T: Real, const NX: usize, const NU: usize, const NZ: usize, const NC: usize
         } else {
             None
         }
+    }
+
+    /// The current plan z = (ũ_0 … ũ_{N−1}, s): the last solved one, or the one chosen when
+    /// the iteration cap was reached.
+    pub fn plan(&self) -> &[T; NZ] {
+        &self.plan
     }
 
     /// Write a NaN into the solver's warm start and the plan (tests of the poisoning guard).
@@ -564,7 +578,27 @@ pub fn step<
                 };
                 solved_plan = true;
             }
-            qp::Status::MaxIterations if finite => {
+            qp::Status::MaxIterations => {
+                // The better of the iterate and the shifted plan, both made feasible.
+                let best = crate::cap_reached::best_plan(
+                    data.h,
+                    data.g,
+                    &f,
+                    &w,
+                    data.z_lower,
+                    data.z_upper,
+                    data.qp.n_eq,
+                    NU,
+                    data.horizon,
+                    z,
+                    &ctrl.plan,
+                    ctrl.plan_age.saturating_add(1),
+                );
+                for (d, zi) in du.iter_mut().zip(best.plan.iter()) {
+                    *d = *zi;
+                }
+                ctrl.plan = best.plan;
+                ctrl.plan_age = 0;
                 out.status = Status::IterationLimit;
             }
             _ => {
@@ -576,11 +610,9 @@ pub fn step<
             ctrl.plan_age = 0;
         }
     }
-    if !solved_plan {
+    if !solved_plan && out.status != Status::IterationLimit {
         ctrl.plan_age = ctrl.plan_age.saturating_add(1);
-        if out.status != Status::IterationLimit {
-            ctrl.workspace.reset();
-        }
+        ctrl.workspace.reset();
     }
     if out.status.is_optimal() || out.status == Status::IterationLimit {
         ctrl.failed_in_row = if out.status.is_optimal() {

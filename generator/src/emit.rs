@@ -385,6 +385,8 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             s: &CONSTRAINT_FROM_STATE,
             z_lower: &Z_LOWER,
             z_upper: &Z_UPPER,
+            h: &HESSIAN,
+            g: &CONSTRAINT_MATRIX,
             qp: QpData {
                 r_inv: &HESSIAN_CHOL_INV,
                 m: &CONSTRAINT_MATRIX_SCALED,

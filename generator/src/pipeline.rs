@@ -94,7 +94,7 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 20] = [
+pub const USED_ONLINE: [&str; 22] = [
     "X_SS",
     "U_SS",
     "U_MIN",
@@ -115,6 +115,8 @@ pub const USED_ONLINE: [&str; 20] = [
     "Z_UPPER",
     "HESSIAN_CHOL_INV",
     "CONSTRAINT_MATRIX_SCALED",
+    "HESSIAN",
+    "CONSTRAINT_MATRIX",
 ];
 
 /// The solver tolerances (primal, dual, zero pivot) emitted for a scalar type: those of
@@ -364,7 +366,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         Item::matrix(
             "HESSIAN",
             &format!(
-                " H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (not used online; its factor is).{}",
+                " H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (the solver uses its factor; `step` evaluates the objective with it only when the iteration cap is reached).{}",
                 stage("condense.rs")
             ),
             "NZ",
@@ -393,7 +395,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         Item::matrix(
             "CONSTRAINT_MATRIX",
             &format!(
-                " G (NC × NZ): constraint rows, N_EQ equalities first (not used online; M is).{}",
+                " G (NC × NZ): constraint rows, N_EQ equalities first (the solver uses M; `step` uses G only when the iteration cap is reached, for the slacks).{}",
                 stage("condense.rs")
             ),
             "NC",

@@ -164,6 +164,8 @@ pub fn build_sized<
         s: matrix::<T, NC, NX>(&qp.s, "S")?,
         z_lower: leak(vector::<T, NZ>(&qp.z_lower, "z_lower")?),
         z_upper: leak(vector::<T, NZ>(&qp.z_upper, "z_upper")?),
+        h: matrix::<T, NZ, NZ>(&qp.h, "H")?,
+        g: matrix::<T, NC, NZ>(&qp.g, "G")?,
         qp: QpData {
             r_inv: matrix::<T, NZ, NZ>(&qp.r_inv, "R^-1")?,
             m: matrix::<T, NC, NZ>(&qp.m, "M")?,
@@ -190,6 +192,7 @@ pub const fn constant_bytes(scalar_bytes: usize, nz: usize, nc: usize, np: usize
         + nz * NX + nz // F, f0
         + nc + nc * NX // w0, S
         + 2 * nz // Z_LOWER, Z_UPPER
-        + nz * nz + nc * nz; // R^-1, M
+        + nz * nz + nc * nz // R^-1, M
+        + nz * nz + nc * nz; // H, G (the cap-reached command)
     entries * scalar_bytes
 }
