@@ -121,8 +121,7 @@ fn certificate_samples_out_of_range_is_an_error_naming_it() {
         let mut v: serde_json::Value = serde_json::from_str(SHIPPED).expect("json");
         v["controller"]["solver"]["certificate_samples"] = serde_json::json!(bad);
         let err = generator::pipeline::design(&v.to_string())
-            .err()
-            .expect("rejected")
+            .expect_err("rejected")
             .to_string();
         for needle in ["controller.solver", "certificate_samples", &bad.to_string()] {
             assert!(err.contains(needle), "{bad}: {err}");
@@ -133,8 +132,7 @@ fn certificate_samples_out_of_range_is_an_error_naming_it() {
     v["controller"]["solver"]["certificate_samples"] = serde_json::json!(10_000_000);
     let start = std::time::Instant::now();
     let err = generator::pipeline::design(&v.to_string())
-        .err()
-        .expect("rejected")
+        .expect_err("rejected")
         .to_string();
     assert!(
         err.contains("certificate_samples") && err.contains("too long"),
