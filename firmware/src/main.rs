@@ -39,7 +39,32 @@ mod data {
 }
 
 /// The controller state: in `.bss`, owned by the control loop in `main` only.
+#[cfg(feature = "cost-model")]
+mod hard {
+    include!("../data/hard_states.rs");
+}
+
 static mut CONTROLLER: ctrl::Controller = ctrl::Controller::new();
+
+/// The cost-model run: one cold step per hard state (age 0, arrived), bracketed by the
+/// markers, with its iterations and final working-set size printed.
+#[cfg(feature = "cost-model")]
+fn cost_model(controller: &mut ctrl::Controller, line: &mut Line) {
+    for (k, x) in hard::STATES.iter().enumerate() {
+        controller.reset();
+        let k = fw_step_begin(k as u32) as usize;
+        let out = ctrl::step(controller, x, 0.0, true);
+        fw_step_end(out.iterations);
+        let _ = writeln!(
+            line,
+            "fw: cost {k} iterations={} working_set={} status={}",
+            out.iterations,
+            controller.working_set_len(),
+            out.status as u8
+        );
+        line.flush();
+    }
+}
 
 /// Written (volatile) by the markers, so that they have side effects and different bodies
 /// (identical bodies could be merged by the linker; side-effect-free calls removed).
@@ -195,7 +220,16 @@ fn main() -> ! {
     // The markers' own cost (region 0 of the insncount plugin).
     fw_step_end(fw_step_begin(u32::MAX));
 
-    for (k, (x, age, arrived)) in data::INPUTS.iter().enumerate() {
+    #[cfg(feature = "cost-model")]
+    cost_model(controller, &mut line);
+    // The cost-model run replays its hard states only.
+    let inputs: &[([f32; 8], f32, bool)] = if cfg!(feature = "cost-model") {
+        &[]
+    } else {
+        &data::INPUTS
+    };
+
+    for (k, (x, age, arrived)) in inputs.iter().enumerate() {
         #[cfg(not(feature = "f64"))]
         let (x, age) = (*x, *age);
         #[cfg(feature = "f64")]

@@ -270,6 +270,11 @@ impl<T: Real, const NX: usize, const NU: usize, const NZ: usize, const NC: usize
         &self.plan
     }
 
+    /// |W|: the size of the solver's working set after the last solve (the warm start).
+    pub fn working_set_len(&self) -> usize {
+        self.workspace.active_len()
+    }
+
     /// Write a NaN into the solver's warm start and the plan (tests of the poisoning guard).
     #[doc(hidden)]
     pub fn poison_for_test(&mut self) {
