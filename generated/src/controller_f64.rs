@@ -6,6 +6,8 @@
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
 //!
 //! Iteration cap `MAX_ITERATIONS` = 226: sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
+//!
+//! Certified worst case on the Cortex-M4F (f32): 226 iterations with |W| ≤ 41: 7.931e6 instructions (a + b·it + c·it·|W|, a = 112472, b = 18873, c = 383.4; `generator/data/m4f_cost.json`) ≈ 7.931e6 cycles at 1 cycle/instruction = 47.21 ms at 168 MHz, 2.36 × the budget 20.00 ms, 47.2 × 1 ms.
 use crate::mpc::{self, ControllerData, Output};
 use crate::qp::{QpData, Settings};
 /// The scalar type of this controller.

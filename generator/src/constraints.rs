@@ -171,6 +171,24 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
     )?;
     range(
         "controller.solver",
+        "cpu_hz",
+        s.cpu_hz,
+        limits::CPU_HZ.0,
+        limits::CPU_HZ.1,
+        "Hz: the target CPU's clock",
+    )?;
+    if let Some(b) = s.budget_fraction {
+        range(
+            "controller.solver",
+            "budget_fraction",
+            b,
+            limits::BUDGET_FRACTION.0,
+            limits::BUDGET_FRACTION.1,
+            "of T: the step's time budget",
+        )?;
+    }
+    range(
+        "controller.solver",
         "region_speed_rad_s",
         s.region_speed_rad_s,
         limits::MIN_REGION_SPEED_RAD_S,

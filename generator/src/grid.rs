@@ -615,6 +615,12 @@ pub struct SolverSpec {
     /// n: QPs solved on the host for the iteration cap's sampling certificate
     /// (`cap.rs`; default 100,000).
     pub certificate_samples: usize,
+    /// Clock of the target CPU, Hz, for the certified worst-case time (`cost.rs`; default
+    /// 168e6, the Cortex-M4F of the cost model).
+    pub cpu_hz: f64,
+    /// The step's time budget as a fraction of T. `null` (default): the worst case is
+    /// reported against 1.0·T; a number makes a worst case above it an error.
+    pub budget_fraction: Option<f64>,
 }
 
 impl Default for SolverSpec {
@@ -624,6 +630,8 @@ impl Default for SolverSpec {
             region_speed_rad_s: 1.0,
             region_samples: 300,
             certificate_samples: 100_000,
+            cpu_hz: 168e6,
+            budget_fraction: None,
         }
     }
 }
@@ -699,6 +707,10 @@ pub mod limits {
     pub const MAX_ITERATIONS: usize = 100_000;
     /// `controller.solver.region_samples`.
     pub const REGION_SAMPLES: (usize, usize) = (20, 5000);
+    /// `controller.solver.cpu_hz`, Hz.
+    pub const CPU_HZ: (f64, f64) = (1e6, 1e10);
+    /// `controller.solver.budget_fraction` (of T).
+    pub const BUDGET_FRACTION: (f64, f64) = (1e-3, 100.0);
     /// `controller.solver.certificate_samples`.
     pub const CERTIFICATE_SAMPLES: (usize, usize) = (100, 10_000_000);
     /// `controller.solver.region_speed_rad_s`, rad/s (upper end: [`SPEED_PLAUSIBLE_PU`] · ω_s).

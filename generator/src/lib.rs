@@ -9,6 +9,7 @@
 pub mod cap;
 pub mod condense;
 pub mod constraints;
+pub mod cost;
 pub mod dc;
 pub mod dense_qp;
 pub mod design;

@@ -222,6 +222,20 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
             );
         }
     }
+    let solver = &d.grid.controller.solver;
+    match generator::cost::worst_case(
+        cap,
+        d.qp.nz,
+        d.qp.nc(),
+        d.discrete.dt_s,
+        solver.cpu_hz,
+        solver.budget_fraction.unwrap_or(1.0),
+    ) {
+        Some(w) => println!("Solver: {}", w.summary(solver.cpu_hz)),
+        None => println!(
+            "Solver: no certified M4F time: generator/data/m4f_cost.json was measured for another size (re-run `bash firmware/cost-model.sh` on this design's controller)"
+        ),
+    }
     let mut stale = false;
     let mut outputs = Vec::new();
     for scalar in scalars {

@@ -6,6 +6,7 @@
 use nalgebra::DMatrix;
 
 use crate::cap::{self, IterationCap};
+use crate::cost;
 use crate::design::{self, Design};
 use crate::emit::{self, EmitInput, Item};
 use crate::error::GenError;
@@ -169,6 +170,20 @@ pub fn design_with_progress(
         d.grid.controller.solver.max_iterations,
         &|done, total| progress("iteration cap (host solves)", done, total),
     )?;
+    let solver = &d.grid.controller.solver;
+    if let Some(fraction) = solver.budget_fraction
+        && let Some(w) = cost::worst_case(
+            &cap,
+            d.qp.nz,
+            d.qp.nc(),
+            d.discrete.dt_s,
+            solver.cpu_hz,
+            fraction,
+        )
+        && w.time_s > w.budget_s
+    {
+        return Err(cost::over_budget(&w, d.qp.horizon, fraction));
+    }
     Ok(Designed { design: d, cap })
 }
 
@@ -469,7 +484,21 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         source_hash: emit::fnv1a64(grid_text.as_bytes()),
         case_name: d.grid.name.clone(),
         scalar: options.scalar,
-        preamble_notes: cap::preamble_notes(cap),
+        preamble_notes: {
+            let mut notes = cap::preamble_notes(cap);
+            let solver = &spec.solver;
+            if let Some(w) = cost::worst_case(
+                cap,
+                qp.nz,
+                qp.nc(),
+                disc.dt_s,
+                solver.cpu_hz,
+                solver.budget_fraction.unwrap_or(1.0),
+            ) {
+                notes.push(format!("{}.", w.summary(solver.cpu_hz)));
+            }
+            notes
+        },
         items,
         dims: vec![
             ("NG".into(), nx / 2, " NG: machines.".into()),
