@@ -91,16 +91,38 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     let op = operating_point::compute(&grid)?;
     let model = linearise::linearise(&op);
     let rep = report::model_report(&grid, &op, &model)?;
-    let design = if grid.hvdc.is_empty() {
-        None
+    let (design, certificate) = if grid.hvdc.is_empty() {
+        (None, None)
     } else {
         let bar = Bar::new();
-        let d = design::design_with_progress(grid, &|s, d, t| bar.update(s, d, t));
+        let d = design::design_with_progress(grid, &|s, d, t| bar.update(s, d, t))?;
+        let solver = &d.grid.controller.solver;
+        let cap = generator::cap::certify(
+            &d,
+            solver.certificate_samples,
+            solver.max_iterations,
+            &|done, total| bar.update("iteration cap (host solves)", done, total),
+        )?;
         bar.finish();
-        Some(report::design_report(&d?)?)
+        let worst = generator::cost::worst_case(
+            &cap,
+            d.qp.nz,
+            d.qp.nc(),
+            d.discrete.dt_s,
+            solver.cpu_hz,
+            solver.budget_fraction.unwrap_or(1.0),
+        );
+        (
+            Some(report::design_report(&d)?),
+            Some(certificate_report(&cap, worst.as_ref(), solver.cpu_hz)),
+        )
     };
     if json {
-        let value = serde_json::json!({ "model": rep, "design": design });
+        let value = serde_json::json!({
+            "model": rep,
+            "design": design,
+            "certificate": certificate.as_ref().map(|c| &c.0),
+        });
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         print!("{}", rep.to_text());
@@ -108,8 +130,58 @@ fn inspect(path: &str, json: bool) -> Result<()> {
             Some(d) => print!("{}", d.to_text()),
             None => println!("No VSC-HVDC link: modal analysis only, no controller."),
         }
+        if let Some((_, text)) = &certificate {
+            print!("{text}");
+        }
     }
     Ok(())
+}
+
+/// The iteration cap's certificate and the certified M4F time, as JSON and as text.
+fn certificate_report(
+    cap: &generator::cap::IterationCap,
+    worst: Option<&generator::cost::WorstCase>,
+    cpu_hz: f64,
+) -> (serde_json::Value, String) {
+    let mut text = format!("Iteration cap {}\n", cap.cap);
+    let cert = cap.certificate.as_ref();
+    if let (Some(c), Some(w)) = (cert, cap.worst_seen) {
+        text.push_str(&format!("  {}\n", c.summary(w)));
+        for f in &c.families {
+            text.push_str(&format!(
+                "  {:<20} {:>7} QPs, worst {:>4}, median {:>3}\n",
+                f.family.name(),
+                f.solves,
+                f.worst,
+                f.median
+            ));
+        }
+    }
+    if let Some(w) = worst {
+        text.push_str(&format!("  {}\n", w.summary(cpu_hz)));
+    }
+    let value = serde_json::json!({
+        "cap": cap.cap,
+        "worst_seen": cap.worst_seen,
+        "samples": cert.map(|c| c.samples),
+        "independent_samples": cert.map(|c| c.independent_samples),
+        "epsilon": cert.map(|c| c.epsilon),
+        "epsilon_independent": cert.map(|c| c.epsilon_independent),
+        "confidence": cert.map(|c| c.confidence),
+        "families": cert.map(|c| c.families.iter().map(|f| serde_json::json!({
+            "family": f.family.name(),
+            "solves": f.solves,
+            "worst": f.worst,
+            "median": f.median,
+        })).collect::<Vec<_>>()),
+        "m4f_worst_case": worst.map(|w| serde_json::json!({
+            "instructions": w.instructions,
+            "cycles": w.cycles,
+            "time_s": w.time_s,
+            "budget_s": w.budget_s,
+        })),
+    });
+    (value, text)
 }
 
 struct GenerateArgs {
