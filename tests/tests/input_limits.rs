@@ -123,7 +123,9 @@ fn bounded_iterations_end_on_data_that_cannot_converge() {
     assert!(generator::linalg::spectral_radius(&a).is_nan());
     // And the shipped design's discrete A, with the input weight the issue reported
     // (r = 1e-300, which validation now rejects), ends with an error or a result.
-    let d = pipeline::design(SHIPPED).expect("shipped design").design;
+    // (The design stages only: the iteration cap's 100,000-solve certificate is not needed.)
+    let grid = Grid::from_json(SHIPPED).expect("shipped grid");
+    let d = generator::design::design(grid).expect("shipped design");
     let r = nalgebra::DMatrix::identity(d.qp.nu, d.qp.nu) * 1e-300;
     let _ = generator::linalg::dare(&d.discrete.a, &d.discrete.b, &d.problem.q, &r);
     assert!(start.elapsed() < CASE_LIMIT);
@@ -371,14 +373,16 @@ fn every_numeric_field_is_accepted_or_names_itself() {
     // one at a time, set to 0, −1, 1e-300, 1e300 and f64::MAX: either the whole pipeline
     // (design, f64 and f32 emission) succeeds, or the error names the element and the
     // field; and no case takes long. The horizon (N = 6 > d_max = 5) and the sampled
-    // region (20 states, wide enough to reach the angle bound) are reduced so that the
-    // accepted cases stay quick.
+    // region (20 states, wide enough to reach the angle bound) and the certificate (100 QPs)
+    // are reduced so that the accepted cases stay quick.
     let mut base = shipped();
     base["controller"]["horizon"] = json!(6);
     let solver = &mut base["controller"]["solver"];
     solver["region_samples"] = json!(20);
     solver["region_speed_rad_s"] = json!(3.0);
     solver["max_iterations"] = json!(300);
+    // The iteration cap's certificate at its smallest n (100 QPs instead of 100,000).
+    solver["certificate_samples"] = json!(100);
     base["controller"]["constraints"]["angle_penalty"] = json!(1e5);
     let mut pointers = Vec::new();
     numeric_pointers(&base, String::new(), &mut pointers);
