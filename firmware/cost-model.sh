@@ -82,8 +82,12 @@ A = np.column_stack([np.ones_like(it), it, it * w])
 coef, *_ = np.linalg.lstsq(A, y, rcond=None)
 pred = A @ coef
 rel = np.abs(pred - y) / y
+ctrl = open("generated/src/controller_f32.rs").read()
+dim = lambda name: int(re.search(rf"pub const {name}: usize = (\d+);", ctrl).group(1))
 model = {
     "format": "m4f-cost/1",
+    "nz": dim("NZ"),
+    "nc": dim("NC"),
     "what": "instructions of one f32 mpc::step on the emulated Cortex-M4F (QEMU mps2-an386, insncount plugin, markers excluded), cold, as a + b·iterations + c·iterations·|W| (|W| the final working-set size)",
     "a": round(float(coef[0]), 1),
     "b": round(float(coef[1]), 3),
