@@ -32,6 +32,10 @@ pub const PIPELINE_MAX_TEXT_BYTES: usize = 16_384;
 pub const PIPELINE_MAX_HORIZON: u64 = 6;
 /// Largest `solver.region_samples` the `pipeline` target designs (it must be given).
 pub const PIPELINE_MAX_REGION_SAMPLES: u64 = 50;
+/// `solver.certificate_samples` the `pipeline` target designs with when the input leaves
+/// it at its default (100,000 host solves of the iteration cap's certificate: seconds per
+/// design); larger given values are skipped.
+pub const PIPELINE_CERTIFICATE_SAMPLES: u64 = 200;
 /// Largest number of elements of any array (buses, lines, …) in a `pipeline` input.
 pub const PIPELINE_MAX_ELEMENTS: usize = 16;
 /// Largest count fields (facets, sub-samples, delays, …) of a `pipeline` input.
@@ -247,6 +251,10 @@ pub fn small_base(text: &str) -> Option<Value> {
     let s = solver.as_object_mut()?;
     s.insert("region_samples".into(), Value::from(20));
     s.insert("region_speed_rad_s".into(), Value::from(3.0));
+    s.insert(
+        "certificate_samples".into(),
+        Value::from(PIPELINE_CERTIFICATE_SAMPLES),
+    );
     Some(v)
 }
 
@@ -319,7 +327,7 @@ pub fn pipeline_outcome(data: &[u8]) -> PipelineOutcome {
     if data.len() > PIPELINE_MAX_TEXT_BYTES {
         return PipelineOutcome::Skipped;
     }
-    let value = if data.first() == Some(&b'{') {
+    let mut value = if data.first() == Some(&b'{') {
         match serde_json::from_slice::<Value>(data) {
             Ok(v) => v,
             Err(_) => return PipelineOutcome::Skipped,
@@ -335,6 +343,33 @@ pub fn pipeline_outcome(data: &[u8]) -> PipelineOutcome {
     };
     if !within_pipeline_limits(&value) {
         return PipelineOutcome::Skipped;
+    }
+    match value.pointer("/controller/solver/certificate_samples") {
+        None | Some(Value::Null) => {
+            if let Some(s) = value
+                .pointer_mut("/controller/solver")
+                .and_then(Value::as_object_mut)
+            {
+                s.insert(
+                    "certificate_samples".into(),
+                    Value::from(PIPELINE_CERTIFICATE_SAMPLES),
+                );
+            } else if let Some(c) = value
+                .pointer_mut("/controller")
+                .and_then(Value::as_object_mut)
+            {
+                let mut s = serde_json::Map::new();
+                s.insert(
+                    "certificate_samples".into(),
+                    Value::from(PIPELINE_CERTIFICATE_SAMPLES),
+                );
+                c.insert("solver".into(), Value::Object(s));
+            }
+        }
+        Some(n) if n.as_u64().is_some_and(|n| n > PIPELINE_CERTIFICATE_SAMPLES) => {
+            return PipelineOutcome::Skipped;
+        }
+        Some(_) => {}
     }
     let text = value.to_string();
     let designed = match pipeline::design(&text) {
