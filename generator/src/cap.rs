@@ -527,10 +527,11 @@ impl<const N: usize, const M: usize> Padded<N, M> {
     }
 }
 
-/// Largest estimated work of the sampling certificate, [`certificate_work`]: about a
-/// minute on one core (the shipped design, n = 100,000, NZ = 41, NC = 80: 6.0e10, 10.6 s of
-/// CPU measured on a loaded 2-core machine).
-pub const MAX_CERTIFICATE_WORK: f64 = 3e11;
+/// Largest estimated work of the sampling certificate, [`certificate_work`]: about six
+/// minutes on one core (the shipped design, n = 100,000, NZ = 41, NC = 80: 6.0e10, 10.6 s of
+/// CPU measured on a loaded 2-core machine); it admits N = 20 (4.7e11) and N = 30 (1.6e12)
+/// at the default n.
+pub const MAX_CERTIFICATE_WORK: f64 = 2e12;
 
 /// The estimated work of the certificate: `certificate_samples · NZ · (NZ + NC)²` (one
 /// solve of O(NZ + NC) iterations of O(NZ · (NZ + NC)) each per sample).
@@ -557,7 +558,7 @@ pub fn certify(
             "certificate_samples",
             samples,
             format!(
-                "the iteration cap's sampling certificate would take too long: certificate_samples · NZ · (NZ + NC)² = {work:.2e} (NZ = {}, NC = {}) exceeds the limit {MAX_CERTIFICATE_WORK:e} (about a minute); use fewer `certificate_samples` (at least 100), a shorter `horizon` or fewer polygon facets",
+                "the iteration cap's sampling certificate would take too long: certificate_samples · NZ · (NZ + NC)² = {work:.2e} (NZ = {}, NC = {}) exceeds the limit {MAX_CERTIFICATE_WORK:e} (about six minutes); use fewer `certificate_samples` (at least 100), a shorter `horizon` or fewer polygon facets",
                 qp_data.nz,
                 qp_data.nc()
             ),

@@ -127,7 +127,7 @@ fn certificate_samples_out_of_range_is_an_error_naming_it() {
             assert!(err.contains(needle), "{bad}: {err}");
         }
     }
-    // In range but too much work for the size (6e12 > 3e11): refused before it runs.
+    // In range but too much work for the size (6e12 > 2e12): refused before it runs.
     let mut v: serde_json::Value = serde_json::from_str(SHIPPED).expect("json");
     v["controller"]["solver"]["certificate_samples"] = serde_json::json!(10_000_000);
     let start = std::time::Instant::now();
