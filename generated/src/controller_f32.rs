@@ -4,6 +4,10 @@
 //!
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f32`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
+//!
+//! Iteration cap `MAX_ITERATIONS` = 226: sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
+//!
+//! Certified worst case on the Cortex-M4F (f32): 226 iterations with |W| ≤ 41: 7.931e6 instructions (a + b·it + c·it·|W|, a = 112472, b = 18873, c = 383.4; `generator/data/m4f_cost.json`) ≈ 7.931e6 cycles at 1 cycle/instruction = 47.21 ms at 168 MHz, 2.36 × the budget 20.00 ms, 47.2 × 1 ms.
 use crate::fast::FastLaw;
 use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
@@ -70,8 +74,8 @@ pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
 pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
-/// Iteration cap of the QP solver: 2 × the worst case seen on the host (140) + 10.
-pub const MAX_ITERATIONS: u32 = 290;
+/// Iteration cap of the QP solver: the worst case seen on the host, no margin; sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone).
+pub const MAX_ITERATIONS: u32 = 226;
 /// T in µs: the grid of the PMU time stamps the estimator accepts.
 pub const DT_US: u32 = 20000;
 /// Samples a time stamp waits for missing frames before the estimator uses the ones it has.
@@ -1114,7 +1118,7 @@ pub static DELAY_FRAC_B: [[[Real; NU]; NX]; NS] = [
         [0.0052921386, 0.022670433, 0.003179491, 0.006505147],
     ],
 ];
-/// H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (not used online; its factor is). Stage: condense.rs.
+/// H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (the solver uses its factor; `step` evaluates the objective with it only when the iteration cap is reached). Stage: condense.rs.
 pub static HESSIAN: [[Real; NZ]; NZ] = [
     [
         0.266988,
@@ -3328,7 +3332,7 @@ pub static LINEAR_TERM_CONSTANT: [Real; NZ] = [
     0.0,
     47080.05,
 ];
-/// G (NC × NZ): constraint rows, N_EQ equalities first (not used online; M is). Stage: condense.rs.
+/// G (NC × NZ): constraint rows, N_EQ equalities first (the solver uses M; `step` uses G only when the iteration cap is reached, for the slacks). Stage: condense.rs.
 pub static CONSTRAINT_MATRIX: [[Real; NZ]; NC] = [
     [
         0.00020237015,
@@ -14549,6 +14553,8 @@ pub static DATA: ControllerData<'static, Real, NX, NU, NZ, NC, NP, NS> = Control
     s: &CONSTRAINT_FROM_STATE,
     z_lower: &Z_LOWER,
     z_upper: &Z_UPPER,
+    h: &HESSIAN,
+    g: &CONSTRAINT_MATRIX,
     qp: QpData {
         r_inv: &HESSIAN_CHOL_INV,
         m: &CONSTRAINT_MATRIX_SCALED,

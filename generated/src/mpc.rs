@@ -33,8 +33,10 @@
 //!    the fast path ([`crate::fast`]: z = K p + k and every margin, affine in p; no
 //!    iteration when nothing is violated), otherwise the solver, warm-started from the
 //!    previous working set and its kept factor.
-//! 5. **Command.** Solved: ũ₀ clipped to the input box. Iteration cap reached: the solver's
-//!    last candidate, clipped to the box, if it is finite. Otherwise the previous plan,
+//! 5. **Command.** Solved: ũ₀ clipped to the input box. Iteration cap reached: of the
+//!    solver's last iterate and the previous plan shifted, both clipped to the box with the
+//!    slacks the soft rows need, the one with the lower QP objective
+//!    ([`crate::cap_reached`]); it becomes the plan. Otherwise the previous plan,
 //!    shifted by one sample and clipped, for up to `max_lost_samples` samples; after that,
 //!    or with no state estimate at all, the steady-state input u_ss. The command is always
 //!    finite and inside the box.
@@ -108,6 +110,11 @@ pub struct ControllerData<
     pub z_lower: &'a [T; NZ],
     /// z_hi, NZ.
     pub z_upper: &'a [T; NZ],
+    /// H (NZ × NZ): the QP's Hessian, for the objective of the cap-reached candidates
+    /// ([`crate::cap_reached`]).
+    pub h: &'a [[T; NZ]; NZ],
+    /// G (NC × NZ): the constraint rows, for the slacks of the cap-reached candidates.
+    pub g: &'a [[T; NZ]; NC],
     /// The solver's constant data (R⁻¹, M = G R⁻¹, n_eq).
     pub qp: QpData<'a, T, NZ, NC>,
     /// The fast common path: the solution and margins on the base working set, affine
@@ -161,8 +168,9 @@ pub enum Status {
     /// The QP was solved on a state predicted from the last usable sample (this sample was
     /// lost, stale, invalid or out of order; see [`SampleStatus`]).
     Predicted = 1,
-    /// The iteration cap was reached; the command is the solver's last candidate clipped to
-    /// the input box.
+    /// The iteration cap was reached; the command is the first input of the better (lower
+    /// QP objective) of the solver's last iterate and the previous plan shifted, both
+    /// clipped to the box with the slacks the soft rows need ([`crate::cap_reached`]).
     IterationLimit = 2,
     /// The QP failed (infeasible or numerical error) or gave a non-finite result; the
     /// command is the previous plan shifted by one sample, clipped to the box.
@@ -264,6 +272,17 @@ impl<T: Real, const NX: usize, const NU: usize, const NZ: usize, const NC: usize
         }
     }
 
+    /// The current plan z = (ũ_0 … ũ_{N−1}, s): the last solved one, or the one chosen when
+    /// the iteration cap was reached.
+    pub fn plan(&self) -> &[T; NZ] {
+        &self.plan
+    }
+
+    /// |W|: the size of the solver's working set after the last solve (the warm start).
+    pub fn working_set_len(&self) -> usize {
+        self.workspace.active_len()
+    }
+
     /// Write a NaN into the solver's warm start and the plan (tests of the poisoning guard).
     #[doc(hidden)]
     pub fn poison_for_test(&mut self) {
@@ -347,10 +366,7 @@ pub fn solve_qp<
             };
         }
     }
-    let mut f = mat_vec(data.f, p);
-    add_assign(&mut f, data.f0);
-    let mut w = mat_vec(data.s, p);
-    add_assign(&mut w, data.w0);
+    let (f, w) = qp_vectors(data, p);
     qp::solve(
         &data.qp,
         &f,
@@ -360,6 +376,26 @@ pub fn solve_qp<
         &data.settings,
         ws,
     )
+}
+
+/// The QP's parameter-dependent vectors at p: f = F p + f₀ (NZ) and w = w₀ + S p (NC).
+fn qp_vectors<
+    T: Real,
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+>(
+    data: &ControllerData<'_, T, NX, NU, NZ, NC, NP, NS>,
+    p: &[T; NX],
+) -> ([T; NZ], [T; NC]) {
+    let mut f = mat_vec(data.f, p);
+    add_assign(&mut f, data.f0);
+    let mut w = mat_vec(data.s, p);
+    add_assign(&mut w, data.w0);
+    (f, w)
 }
 
 /// Clip ũ into the box, replacing anything non-finite by 0 (u_ss).
@@ -597,8 +633,7 @@ pub fn step<
                 p = mat_vec(ac, &ctrl.estimate);
             }
             for j in 0..c {
-                // Interval k+c−1−j uses the command issued j+1 samples ago... shifted by c:
-                // the command issued at k−1−j is applied during interval k−1−j+c.
+                // The command issued at k−1−j (record[j]) acts during interval k+c−1−j.
                 if let (Some(ajb), Some(u)) = (data.a_pow_b.get(j), ctrl.record.get(j)) {
                     add_assign(&mut p, &mat_vec(ajb, u));
                 }
@@ -622,7 +657,29 @@ pub fn step<
                 };
                 solved_plan = true;
             }
-            qp::Status::MaxIterations if finite => {
+            qp::Status::MaxIterations => {
+                // The better of the iterate and the shifted plan, both made feasible
+                // (f and w formed again: this path is rare and the fast path skips them).
+                let (f, w) = qp_vectors(data, &p);
+                let best = crate::cap_reached::best_plan(
+                    data.h,
+                    data.g,
+                    &f,
+                    &w,
+                    data.z_lower,
+                    data.z_upper,
+                    data.qp.n_eq,
+                    NU,
+                    data.horizon,
+                    z,
+                    &ctrl.plan,
+                    ctrl.plan_age.saturating_add(1),
+                );
+                for (d, zi) in du.iter_mut().zip(best.plan.iter()) {
+                    *d = *zi;
+                }
+                ctrl.plan = best.plan;
+                ctrl.plan_age = 0;
                 out.status = Status::IterationLimit;
             }
             _ => {
@@ -634,11 +691,9 @@ pub fn step<
             ctrl.plan_age = 0;
         }
     }
-    if !solved_plan {
+    if !solved_plan && out.status != Status::IterationLimit {
         ctrl.plan_age = ctrl.plan_age.saturating_add(1);
-        if out.status != Status::IterationLimit {
-            ctrl.workspace.reset();
-        }
+        ctrl.workspace.reset();
     }
     if out.status.is_optimal() || out.status == Status::IterationLimit {
         ctrl.failed_in_row = if out.status.is_optimal() {

@@ -160,6 +160,33 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
         hi,
         "the number of sampled states (enough to establish the exact penalty, few enough to stay fast)",
     )?;
+    let (lo, hi) = limits::CERTIFICATE_SAMPLES;
+    count(
+        "controller.solver",
+        "certificate_samples",
+        s.certificate_samples,
+        lo,
+        hi,
+        "the number of QPs of the iteration cap's sampling certificate",
+    )?;
+    range(
+        "controller.solver",
+        "cpu_hz",
+        s.cpu_hz,
+        limits::CPU_HZ.0,
+        limits::CPU_HZ.1,
+        "Hz: the target CPU's clock",
+    )?;
+    if let Some(b) = s.budget_fraction {
+        range(
+            "controller.solver",
+            "budget_fraction",
+            b,
+            limits::BUDGET_FRACTION.0,
+            limits::BUDGET_FRACTION.1,
+            "of T: the step's time budget",
+        )?;
+    }
     range(
         "controller.solver",
         "region_speed_rad_s",

@@ -53,6 +53,11 @@ pub const CORE_SOURCES: &[CoreSource] = &[
         origin: "mpc-core/src/estimator.rs",
         text: include_str!("../../mpc-core/src/estimator.rs"),
     },
+    CoreSource {
+        module: "cap_reached",
+        origin: "mpc-core/src/cap_reached.rs",
+        text: include_str!("../../mpc-core/src/cap_reached.rs"),
+    },
 ];
 
 /// Top-level entries of a crate folder that [`compare_crate`] tolerates besides the emitted

@@ -43,6 +43,8 @@ pub struct EmitInput {
     pub solver_tolerances: (f64, f64, f64, f64),
     /// Index arrays `[usize; DIM]` (name, dimension name, values, doc).
     pub index_arrays: Vec<(String, String, Vec<usize>, String)>,
+    /// Paragraphs appended to the preamble (e.g. the iteration cap's certificate).
+    pub preamble_notes: Vec<String>,
 }
 
 /// The shape of an emitted array.
@@ -270,6 +272,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         " Checked by `tests/tests/generated_is_fresh.rs`; regenerate with the command above."
             .to_string();
     let pre3 = format!(" Case: {}. Scalar type: `{scalar_name}`.", input.case_name);
+    let notes = input.preamble_notes.iter().map(|n| format!(" {n}"));
     let pre4 = " All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.".to_string();
     let dims = input
         .dims
@@ -341,6 +344,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #![doc = ""]
         #![doc = #pre3]
         #![doc = #pre4]
+        #(#![doc = ""] #![doc = #notes])*
 
         use crate::fast::FastLaw;
         use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
@@ -396,6 +400,8 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             s: &CONSTRAINT_FROM_STATE,
             z_lower: &Z_LOWER,
             z_upper: &Z_UPPER,
+            h: &HESSIAN,
+            g: &CONSTRAINT_MATRIX,
             qp: QpData {
                 r_inv: &HESSIAN_CHOL_INV,
                 m: &CONSTRAINT_MATRIX_SCALED,

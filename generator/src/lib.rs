@@ -10,6 +10,7 @@ pub mod cap;
 pub mod condense;
 pub mod constraints;
 pub mod crate_out;
+pub mod cost;
 pub mod dc;
 pub mod dense_qp;
 pub mod design;

@@ -6,6 +6,7 @@
 use nalgebra::DMatrix;
 
 use crate::cap::{self, IterationCap};
+use crate::cost;
 use crate::design::{self, Design};
 use crate::emit::{self, EmitInput, Item};
 use crate::error::GenError;
@@ -97,7 +98,7 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 26] = [
+pub const USED_ONLINE: [&str; 28] = [
     "X_SS",
     "U_SS",
     "U_MIN",
@@ -124,6 +125,8 @@ pub const USED_ONLINE: [&str; 26] = [
     "FAST_ROW_MARGIN_OFFSET",
     "FAST_DUAL_GAIN",
     "FAST_DUAL_OFFSET",
+    "HESSIAN",
+    "CONSTRAINT_MATRIX",
 ];
 
 /// The solver tolerances (primal, dual, zero pivot) emitted for a scalar type: those of
@@ -171,25 +174,26 @@ pub fn design_with_progress(
     let grid = Grid::from_json(grid_text)?;
     let d = design::design_with_progress(grid, progress)?;
     let estimator = crate::estimator::design(&d)?;
-    let qp = &d.qp;
-    let spec = &d.grid.controller;
-    // The cap is measured on a region enlarged by CAP_REGION_FACTOR, and on twice as many
-    // states, so that states somewhat beyond the design region stay within the cap.
-    let samples: Vec<_> =
-        design::sample_region(&d.grid, qp.nx, 2 * spec.solver.region_samples, 0x5EED_0003)
-            .into_iter()
-            .map(|p| p * cap::CAP_REGION_FACTOR)
-            .collect();
-    let angle_bound = spec.constraints.angle_max_rad.unwrap_or(0.5);
-    let cap = cap::choose_cap(
-        qp,
-        &samples,
-        &d.discrete.a,
-        &d.discrete.b,
-        angle_bound,
-        spec.solver.max_iterations,
+    let cap = cap::certify(
+        &d,
+        d.grid.controller.solver.certificate_samples,
+        d.grid.controller.solver.max_iterations,
         &|done, total| progress("iteration cap (host solves)", done, total),
-    );
+    )?;
+    let solver = &d.grid.controller.solver;
+    if let Some(fraction) = solver.budget_fraction
+        && let Some(w) = cost::worst_case(
+            &cap,
+            d.qp.nz,
+            d.qp.nc(),
+            d.discrete.dt_s,
+            solver.cpu_hz,
+            fraction,
+        )
+        && w.time_s > w.budget_s
+    {
+        return Err(cost::over_budget(&w, d.qp.horizon, fraction));
+    }
     Ok(Designed {
         design: d,
         cap,
@@ -398,7 +402,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         Item::matrix(
             "HESSIAN",
             &format!(
-                " H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (not used online; its factor is).{}",
+                " H (NZ × NZ) = blkdiag(2(ΓᵀQ̄Γ + R̄), 2γ): symmetric positive definite (the solver uses its factor; `step` evaluates the objective with it only when the iteration cap is reached).{}",
                 stage("condense.rs")
             ),
             "NZ",
@@ -427,7 +431,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         Item::matrix(
             "CONSTRAINT_MATRIX",
             &format!(
-                " G (NC × NZ): constraint rows, N_EQ equalities first (not used online; M is).{}",
+                " G (NC × NZ): constraint rows, N_EQ equalities first (the solver uses M; `step` uses G only when the iteration cap is reached, for the slacks).{}",
                 stage("condense.rs")
             ),
             "NC",
@@ -501,6 +505,21 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         source_hash: emit::fnv1a64(grid_text.as_bytes()),
         case_name: d.grid.name.clone(),
         scalar: options.scalar,
+        preamble_notes: {
+            let mut notes = cap::preamble_notes(cap);
+            let solver = &spec.solver;
+            if let Some(w) = cost::worst_case(
+                cap,
+                qp.nz,
+                qp.nc(),
+                disc.dt_s,
+                solver.cpu_hz,
+                solver.budget_fraction.unwrap_or(1.0),
+            ) {
+                notes.push(format!("{}.", w.summary(solver.cpu_hz)));
+            }
+            notes
+        },
         items,
         dims: vec![
             ("NG".into(), nx / 2, " NG: machines.".into()),
@@ -530,7 +549,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         ],
         counts: vec![
             ("MAX_LOST_SAMPLES".into(), spec.delay.max_lost_samples as u32, " K: samples without a usable measurement (or QP) before the command falls back to u_ss.".into()),
-            ("MAX_ITERATIONS".into(), cap.cap, format!(" Iteration cap of the QP solver: {} × the worst case seen on the host ({}) + {}.", cap::CAP_FACTOR, cap.worst_seen.map(|w| w.to_string()).unwrap_or_else(|| "not measured".into()), cap::CAP_MARGIN)),
+            ("MAX_ITERATIONS".into(), cap.cap, cap::cap_doc(cap)),
         ],
         solver_tolerances: (tp, td, tz, NO_BOUND),
         index_arrays: Vec::new(),

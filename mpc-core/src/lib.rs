@@ -27,6 +27,7 @@ extern crate std;
 
 pub mod fast;
 pub mod estimator;
+pub mod cap_reached;
 pub mod mpc;
 pub mod qp;
 
