@@ -58,6 +58,9 @@ pub struct Design {
     pub problem: MpcProblem,
     /// How each soft penalty was chosen.
     pub penalties: Vec<PenaltyChoice>,
+    /// The centre-of-inertia angle weight added to Q̄ for an unobserved rigid rotation
+    /// ([`state_weight`]), 1/rad²; `None` when Q̄ is the grid's diagonal.
+    pub coi_angle_weight: Option<f64>,
     /// The condensed QP.
     pub qp: CondensedQp,
     /// Each link's DC circuit (the runtime's plant integrates it).
@@ -116,7 +119,6 @@ pub fn design_with_progress(grid: Grid, progress: Progress) -> Result<Design, Ge
     let op = operating_point::compute(&grid)?;
     let dc = crate::dc::dc_links(&grid, &op);
     let continuous = linearise::linearise(&op);
-    let nx = continuous.a.nrows();
     let nu = continuous.b.ncols();
     if nu == 0 {
         return Err(GenError::invalid(
@@ -134,13 +136,7 @@ pub fn design_with_progress(grid: Grid, progress: Progress) -> Result<Design, Ge
         Discretisation::Euler => Discretisation::Zoh,
     };
     let (oa, ob) = discretise::discretise_pair(&continuous, spec.dt_s, other_method)?;
-    let q = DMatrix::from_diagonal(&DVector::from_fn(nx, |i, _| {
-        if i < nx / 2 {
-            spec.q_angle
-        } else {
-            spec.q_speed
-        }
-    }));
+    let (q, coi_angle_weight) = state_weight(&grid, &op, &continuous);
     let r = DMatrix::identity(nu, nu) * spec.r_input;
     let terminal = lqr::terminal_weight(&discrete.a, &discrete.b, &q, &r)?;
     let placeholder =
@@ -173,7 +169,69 @@ pub fn design_with_progress(grid: Grid, progress: Progress) -> Result<Design, Ge
         penalties: choices,
         qp,
         dc,
+        coi_angle_weight,
     })
+}
+
+/// Below this, ‖Â·r‖∞ / ‖Â‖∞ for the rigid rotation r = (1, …, 1, 0, …, 0) of all machine
+/// angles counts as zero: r is then an eigenvector of Â with eigenvalue 0 (the network
+/// sees only angle differences, as with zero converter current at the operating point).
+pub const RIGID_MODE_TOL: f64 = 1e-6;
+
+/// The centre-of-inertia angle weight added to Q̄ for a rigid rotation that Q̄ does not
+/// see, as a multiple of `q_speed` (1/rad² per s²/rad²).
+pub const COI_ANGLE_WEIGHT_PER_Q_SPEED: f64 = 1e-3;
+
+/// ‖Â·r‖∞ / ‖Â‖∞ for the rigid rotation r of all machine angles (0 when the common
+/// rotation of the angles leaves the model unchanged).
+pub fn rigid_rotation_residual(a: &DMatrix<f64>) -> f64 {
+    let ng = a.nrows() / 2;
+    let r = DVector::from_fn(a.nrows(), |i, _| if i < ng { 1.0 } else { 0.0 });
+    let a_norm = a.abs().column_sum().max();
+    if a_norm > 0.0 {
+        (a * r).amax() / a_norm
+    } else {
+        0.0
+    }
+}
+
+/// Q̄ (NX × NX, diagonal blocks q_angle·I on the angles in 1/rad², q_speed·I on the speeds
+/// in s²/rad²) and the centre-of-inertia weight added to it, if any.
+///
+/// With a `power_flow` operating point and zero scheduled transfer on every link the
+/// converter currents at the operating point are zero, so the rigid rotation of all
+/// machine angles is an eigenvector of Â at 0 (discrete: at 1). With `q_angle = 0` (the
+/// default) Q̄ does not see it and the DARE has no stabilising solution. When the rigid
+/// rotation is such an eigenvector ([`rigid_rotation_residual`] ≤ [`RIGID_MODE_TOL`]) and
+/// Q̄ does not weight angles, the weight w·c cᵀ on the centre-of-inertia angle
+/// θ_coi = cᵀθ, c_i = M_i / ΣM, is added to the angle block, with
+/// w = [`COI_ANGLE_WEIGHT_PER_Q_SPEED`] · q_speed (`docs/design.md`, rigid mode).
+pub fn state_weight(
+    grid: &Grid,
+    op: &OperatingPoint,
+    continuous: &ContinuousModel,
+) -> (DMatrix<f64>, Option<f64>) {
+    let spec = &grid.controller;
+    let nx = continuous.a.nrows();
+    let ng = nx / 2;
+    let mut q = DMatrix::from_diagonal(&DVector::from_fn(nx, |i, _| {
+        if i < ng { spec.q_angle } else { spec.q_speed }
+    }));
+    if spec.q_angle != 0.0 || rigid_rotation_residual(&continuous.a) > RIGID_MODE_TOL {
+        return (q, None);
+    }
+    let m = &op.plant.inertia_pu_s2;
+    let total: f64 = m.iter().sum();
+    let w = COI_ANGLE_WEIGHT_PER_Q_SPEED * spec.q_speed;
+    if total <= 0.0 || !total.is_finite() || m.len() != ng || w <= 0.0 {
+        return (q, None);
+    }
+    for i in 0..ng {
+        for j in 0..ng {
+            q[(i, j)] += w * (m[i] / total) * (m[j] / total);
+        }
+    }
+    (q, Some(w))
 }
 
 /// Largest estimated design work [`design_work`] accepted: about 30 s of the exact-penalty

@@ -637,8 +637,10 @@ pub mod limits {
     pub const F_HZ: (f64, f64) = (1.0, 1000.0);
     /// `buses[].base_kv`, kV.
     pub const BASE_KV: (f64, f64) = (1e-3, 2000.0);
-    /// Most buses: the power flow (dense Newton–Raphson) and the Kron reduction are O(n³).
-    pub const MAX_BUSES: usize = 1000;
+    /// Most buses. Above [`crate::sparse::DENSE_MAX_BUSES`] the power flow and the Kron
+    /// reduction are sparse (faer's LU), so their cost grows about linearly with the
+    /// buses; the dense model of the machines (2NG states) then bounds the rest.
+    pub const MAX_BUSES: usize = 20_000;
     /// Resistances and reactances of lines, transformers and machines, pu (reactances at
     /// least [`super::MIN_REACTANCE_PU`]).
     pub const IMPEDANCE_PU: (f64, f64) = (0.0, 100.0);
@@ -798,7 +800,7 @@ impl Grid {
                 "buses",
                 format!("{} buses", self.buses.len()),
                 format!(
-                    "at most {} buses (the power flow and the Kron reduction are dense, O(n³))",
+                    "at most {} buses (the bound of the sparse power flow and Kron reduction)",
                     limits::MAX_BUSES
                 ),
             ));

@@ -32,5 +32,6 @@ pub mod powerflow;
 pub mod qp;
 pub mod reference;
 pub mod report;
+pub mod sparse;
 
 pub use error::GenError;

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use generator::grid::{Grid, Scalar};
-use generator::{design, export, linearise, operating_point, pipeline, report};
+use generator::{export, pipeline, report};
 
 const USAGE: &str =
     "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]";
@@ -88,26 +88,18 @@ fn write_atomic(path: &Path, text: &str) -> Result<()> {
 
 fn inspect(path: &str, json: bool) -> Result<()> {
     let grid = load(path)?;
-    let op = operating_point::compute(&grid)?;
-    let model = linearise::linearise(&op);
-    let rep = report::model_report(&grid, &op, &model)?;
-    let design = if grid.hvdc.is_empty() {
-        None
-    } else {
-        let bar = Bar::new();
-        let d = design::design_with_progress(grid, &|s, d, t| bar.update(s, d, t));
-        bar.finish();
-        Some(report::design_report(&d?)?)
-    };
+    let bar = Bar::new();
+    let inspection = report::inspect(grid, &|s, d, t| bar.update(s, d, t));
+    bar.finish();
+    let inspection = inspection?;
     if json {
-        let value = serde_json::json!({ "model": rep, "design": design });
-        println!("{}", serde_json::to_string_pretty(&value)?);
+        println!("{}", serde_json::to_string_pretty(&inspection.to_json())?);
     } else {
-        print!("{}", rep.to_text());
-        match &design {
-            Some(d) => print!("{}", d.to_text()),
-            None => println!("No VSC-HVDC link: modal analysis only, no controller."),
-        }
+        print!("{}", inspection.to_text());
+    }
+    // The model and its modes are printed even when the design fails: they explain it.
+    if let Err(e) = &inspection.design {
+        bail!("the design failed (the model report above is complete): {e}");
     }
     Ok(())
 }

@@ -31,14 +31,26 @@ pub struct Topology {
 /// transformers (off-nominal tap) and fixed shunts. Loads and machines are not in it.
 pub fn bus_admittance(grid: &Grid, topology: &Topology) -> DMatrix<C64> {
     let nb = grid.buses.len();
-    let index = grid.bus_index();
     let mut y = DMatrix::<C64>::zeros(nb, nb);
-    let base = grid.system.base_mva;
-    let mut add = |i: usize, j: usize, v: C64| {
+    admittance_entries(grid, topology, &mut |i, j, v| {
         if let Some(e) = y.get_mut((i, j)) {
             *e += v;
         }
-    };
+    });
+    y
+}
+
+/// Every contribution `(row, column, admittance pu)` to Y_bus, in a fixed order (lines,
+/// transformers, shunts, extra shunts; indices into `grid.buses`). Entries at one position
+/// add up. [`bus_admittance`] and the sparse assembly
+/// ([`crate::sparse::bus_admittance`]) both sum these.
+pub fn admittance_entries(
+    grid: &Grid,
+    topology: &Topology,
+    add: &mut dyn FnMut(usize, usize, C64),
+) {
+    let index = grid.bus_index();
+    let base = grid.system.base_mva;
     for (k, l) in grid.lines.iter().enumerate() {
         if topology.tripped_lines.contains(&k) {
             continue;
@@ -76,7 +88,6 @@ pub fn bus_admittance(grid: &Grid, topology: &Topology) -> DMatrix<C64> {
             add(i, i, *ysh);
         }
     }
-    y
 }
 
 /// The Kron-reduced network seen by the machines' EMF nodes and the converter buses.

@@ -20,6 +20,7 @@ use crate::grid::{Grid, OperatingPointSpec};
 use crate::model::PlantModel;
 use crate::network::{self, C64, Topology};
 use crate::powerflow::{self, PowerFlow};
+use crate::sparse::{self, SparseY};
 
 /// ‖f(x_ss, u_ss)‖∞ above this (rad/s or rad/s²) is an error.
 pub const EQUILIBRIUM_TOLERANCE: f64 = 1e-8;
@@ -33,8 +34,8 @@ pub struct OperatingPoint {
     pub frame_rotation_rad: f64,
     /// Load admittance per bus, pu (P − jQ)/|V|², in `grid.buses` order.
     pub load_admittance_pu: Vec<C64>,
-    /// Bus admittance matrix including the load admittances (nb × nb, pu).
-    pub y_net: DMatrix<C64>,
+    /// Bus admittance matrix including the load admittances (nb × nb, pu), sparse.
+    pub y_net: SparseY,
     /// The nonlinear model with Pm set for equilibrium.
     pub plant: PlantModel,
     /// x_ss = (θ_ss, θ̇_ss), rad and rad/s.
@@ -79,10 +80,24 @@ pub fn plant_for(
     e_mag_pu: Vec<f64>,
     pm_pu: Vec<f64>,
 ) -> Result<PlantModel, GenError> {
-    let network = network::reduce(grid, y_net)?;
+    Ok(plant_with_network(
+        grid,
+        network::reduce(grid, y_net)?,
+        e_mag_pu,
+        pm_pu,
+    ))
+}
+
+/// Build the nonlinear model around a reduced network.
+pub fn plant_with_network(
+    grid: &Grid,
+    network: network::ReducedNetwork,
+    e_mag_pu: Vec<f64>,
+    pm_pu: Vec<f64>,
+) -> PlantModel {
     let base = grid.system.base_mva;
     let ws = grid.omega_s();
-    Ok(PlantModel {
+    PlantModel {
         network,
         e_mag_pu,
         pm_pu,
@@ -96,7 +111,7 @@ pub fn plant_for(
             .iter()
             .map(|g| g.d_pu * g.s_mva / (base * ws))
             .collect(),
-    })
+    }
 }
 
 /// The network matrix with loads, for a topology (the runtime passes faults and trips here).
@@ -110,12 +125,45 @@ pub fn network_with_loads(grid: &Grid, load_y: &[C64], topology: &Topology) -> D
     y
 }
 
+/// Which linear algebra the power flow and the Kron reduction use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Path {
+    /// Sparse above [`sparse::DENSE_MAX_BUSES`] buses, dense otherwise.
+    Auto,
+    /// Dense matrices (LU of the full Jacobian, inverse of Y_rr).
+    Dense,
+    /// Sparse matrices (faer's sparse LU, [`crate::sparse`]).
+    Sparse,
+}
+
 /// Compute the operating point from the grid's `operating_point` section.
 pub fn compute(grid: &Grid) -> Result<OperatingPoint, GenError> {
-    let ybus = network::bus_admittance(grid, &Topology::default());
-    let pf = powerflow::solve(grid, &ybus)?;
+    compute_with(grid, Path::Auto)
+}
+
+/// [`compute`] with the dense or the sparse linear algebra ([`Path`]).
+pub fn compute_with(grid: &Grid, path: Path) -> Result<OperatingPoint, GenError> {
+    let use_sparse = match path {
+        Path::Auto => grid.buses.len() > sparse::DENSE_MAX_BUSES,
+        Path::Dense => false,
+        Path::Sparse => true,
+    };
+    let ybus = sparse::bus_admittance(grid, &Topology::default())?;
+    let pf = if use_sparse {
+        powerflow::solve_with(grid, &ybus)?
+    } else {
+        powerflow::solve(grid, &network::bus_admittance(grid, &Topology::default()))?
+    };
     let load_y = load_admittances(grid, &pf);
-    let y_net = network_with_loads(grid, &load_y, &Topology::default());
+    let y_net = ybus.with_diagonal(&load_y)?;
+    let network = if use_sparse {
+        sparse::reduce(grid, &y_net)?
+    } else {
+        network::reduce(
+            grid,
+            &network_with_loads(grid, &load_y, &Topology::default()),
+        )?
+    };
     let index = grid.bus_index();
     let ng = grid.generators.len();
     let nh = grid.n_converters();
@@ -159,7 +207,7 @@ pub fn compute(grid: &Grid) -> Result<OperatingPoint, GenError> {
         }
     };
     let x_ss = DVector::from_iterator(2 * ng, theta.iter().chain(theta_dot.iter()).copied());
-    let mut plant = plant_for(grid, &y_net, e_mag, vec![0.0; ng])?;
+    let mut plant = plant_with_network(grid, network, e_mag, vec![0.0; ng]);
     plant.pm_pu = plant.electrical_power(&x_ss, &u).iter().copied().collect();
     let fx = plant.f(&x_ss, &u);
     let (worst_k, residual) = fx.iter().enumerate().fold((0, 0.0f64), |(wk, w), (k, v)| {

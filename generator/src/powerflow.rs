@@ -55,8 +55,87 @@ pub fn scheduled_converter_power(grid: &Grid) -> Vec<C64> {
         .collect()
 }
 
-/// Solve the base-case power flow.
+/// The linear algebra of the Newton–Raphson iteration: I = Y V and the Newton step. The
+/// dense Y ([`DMatrix`], this module) and the sparse Y ([`crate::sparse::SparseY`]) give
+/// the same iteration.
+pub trait NewtonAlgebra {
+    /// I_bus = Y_bus V, pu (nb).
+    fn current(&self, v: &DVector<C64>) -> DVector<C64>;
+    /// Solve J dx = f for the polar Jacobian J (MATPOWER's dSbus_dV) at V: rows and
+    /// columns are ∂P/∂θ of the buses `pvpq` then ∂Q/∂|V| of the buses `pq`. `None` when
+    /// J is singular.
+    fn newton_step(
+        &self,
+        v: &DVector<C64>,
+        i_bus: &DVector<C64>,
+        pvpq: &[usize],
+        pq: &[usize],
+        f: &DVector<f64>,
+    ) -> Option<DVector<f64>>;
+}
+
+impl NewtonAlgebra for DMatrix<C64> {
+    fn current(&self, v: &DVector<C64>) -> DVector<C64> {
+        self * v
+    }
+
+    fn newton_step(
+        &self,
+        v: &DVector<C64>,
+        i_bus: &DVector<C64>,
+        pvpq: &[usize],
+        pq: &[usize],
+        f: &DVector<f64>,
+    ) -> Option<DVector<f64>> {
+        let ybus = self;
+        let nb = v.len();
+        let n_ang = pvpq.len();
+        let n_unknown = n_ang + pq.len();
+        // MATPOWER's dSbus_dV in polar form.
+        let v_norm: Vec<C64> = (0..nb).map(|i| v[i] / v[i].norm()).collect();
+        let mut ds_dva = DMatrix::<C64>::zeros(nb, nb);
+        let mut ds_dvm = DMatrix::<C64>::zeros(nb, nb);
+        for i in 0..nb {
+            for k in 0..nb {
+                let yik = ybus[(i, k)];
+                let diag_i = if i == k { i_bus[i] } else { C64::new(0.0, 0.0) };
+                ds_dva[(i, k)] = C64::new(0.0, 1.0) * v[i] * (diag_i - yik * v[k]).conj();
+                let mut dm = v[i] * (yik * v_norm[k]).conj();
+                if i == k {
+                    dm += i_bus[i].conj() * v_norm[i];
+                }
+                ds_dvm[(i, k)] = dm;
+            }
+        }
+        let mut jac = DMatrix::<f64>::zeros(n_unknown, n_unknown);
+        for (r, &i) in pvpq.iter().enumerate() {
+            for (c, &k) in pvpq.iter().enumerate() {
+                jac[(r, c)] = ds_dva[(i, k)].re;
+            }
+            for (c, &k) in pq.iter().enumerate() {
+                jac[(r, n_ang + c)] = ds_dvm[(i, k)].re;
+            }
+        }
+        for (r, &i) in pq.iter().enumerate() {
+            for (c, &k) in pvpq.iter().enumerate() {
+                jac[(n_ang + r, c)] = ds_dva[(i, k)].im;
+            }
+            for (c, &k) in pq.iter().enumerate() {
+                jac[(n_ang + r, n_ang + c)] = ds_dvm[(i, k)].im;
+            }
+        }
+        jac.lu().solve(f)
+    }
+}
+
+/// Solve the base-case power flow with a dense Y_bus.
 pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
+    solve_with(grid, ybus)
+}
+
+/// Solve the base-case power flow with the Newton linear algebra of `ybus` (dense or
+/// sparse, [`NewtonAlgebra`]).
+pub fn solve_with(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenError> {
     let nb = grid.buses.len();
     let base = grid.system.base_mva;
     let index = grid.bus_index();
@@ -107,7 +186,7 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
     let mut worst: (f64, usize);
     loop {
         let v = voltages(&v_mag, &v_ang);
-        let i_bus = ybus * &v;
+        let i_bus = ybus.current(&v);
         let s_calc: Vec<C64> = (0..nb).map(|i| v[i] * i_bus[i].conj()).collect();
         let mut f = DVector::<f64>::zeros(n_unknown);
         for (r, &i) in pvpq.iter().enumerate() {
@@ -146,40 +225,7 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
                 bus,
             });
         }
-        // MATPOWER's dSbus_dV in polar form.
-        let v_norm: Vec<C64> = (0..nb).map(|i| v[i] / v[i].norm()).collect();
-        let mut ds_dva = DMatrix::<C64>::zeros(nb, nb);
-        let mut ds_dvm = DMatrix::<C64>::zeros(nb, nb);
-        for i in 0..nb {
-            for k in 0..nb {
-                let yik = ybus[(i, k)];
-                let diag_i = if i == k { i_bus[i] } else { C64::new(0.0, 0.0) };
-                ds_dva[(i, k)] = C64::new(0.0, 1.0) * v[i] * (diag_i - yik * v[k]).conj();
-                let mut dm = v[i] * (yik * v_norm[k]).conj();
-                if i == k {
-                    dm += i_bus[i].conj() * v_norm[i];
-                }
-                ds_dvm[(i, k)] = dm;
-            }
-        }
-        let mut jac = DMatrix::<f64>::zeros(n_unknown, n_unknown);
-        for (r, &i) in pvpq.iter().enumerate() {
-            for (c, &k) in pvpq.iter().enumerate() {
-                jac[(r, c)] = ds_dva[(i, k)].re;
-            }
-            for (c, &k) in pq.iter().enumerate() {
-                jac[(r, n_ang + c)] = ds_dvm[(i, k)].re;
-            }
-        }
-        for (r, &i) in pq.iter().enumerate() {
-            for (c, &k) in pvpq.iter().enumerate() {
-                jac[(n_ang + r, c)] = ds_dva[(i, k)].im;
-            }
-            for (c, &k) in pq.iter().enumerate() {
-                jac[(n_ang + r, n_ang + c)] = ds_dvm[(i, k)].im;
-            }
-        }
-        let Some(dx) = jac.lu().solve(&f) else {
+        let Some(dx) = ybus.newton_step(&v, &i_bus, &pvpq, &pq, &f) else {
             let bus = pvpq
                 .first()
                 .and_then(|&i| grid.buses.get(i))
@@ -200,7 +246,7 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
         iterations += 1;
     }
     let v = voltages(&v_mag, &v_ang);
-    let i_bus = ybus * &v;
+    let i_bus = ybus.current(&v);
     let mut gen_p_pu = Vec::with_capacity(grid.generators.len());
     let mut gen_q_pu = Vec::with_capacity(grid.generators.len());
     for g in &grid.generators {

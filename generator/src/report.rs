@@ -277,6 +277,9 @@ pub struct DesignReport {
     pub discrete_eigenvalue_magnitudes_euler: Vec<f64>,
     /// ρ(A − BK) of the LQR terminal controller.
     pub lqr_closed_loop_spectral_radius: f64,
+    /// The centre-of-inertia angle weight added to Q̄ for the rigid rotation of all
+    /// angles that Q̄ would not see (`design::state_weight`), 1/rad²; null when none.
+    pub coi_angle_weight: Option<f64>,
     /// Relative Riccati residual.
     pub dare_residual: f64,
     /// NZ, decision variables.
@@ -383,6 +386,7 @@ pub fn design_report(d: &crate::design::Design) -> Result<DesignReport, GenError
         discrete_eigenvalue_magnitudes_zoh: magnitudes(zoh)?,
         discrete_eigenvalue_magnitudes_euler: magnitudes(euler)?,
         lqr_closed_loop_spectral_radius: d.terminal.closed_loop_spectral_radius,
+        coi_angle_weight: d.coi_angle_weight,
         dare_residual: d.terminal.residual,
         qp_variables: qp.nz,
         qp_inequality_rows: qp.nc() - qp.n_eq,
@@ -456,6 +460,11 @@ impl DesignReport {
             "  LQR closed-loop spectral radius {:.6} (DARE residual {:.1e})\n",
             self.lqr_closed_loop_spectral_radius, self.dare_residual
         ));
+        if let Some(w) = self.coi_angle_weight {
+            s.push_str(&format!(
+                "  Q: + {w:e} on the centre-of-inertia angle (the rigid rotation of all angles is a mode at 0 that q_angle = 0 does not see)\n"
+            ));
+        }
         s.push_str(&format!(
             "  QP: {} variables ({} slacks), {} inequality rows, {} equality rows, {} simple bounds, cond(H) = {:.3e}\n",
             self.qp_variables,
@@ -502,5 +511,63 @@ impl DesignReport {
             }
         }
         s
+    }
+}
+
+/// What `generator inspect` reports: the model (always, once the model stages ran) and the
+/// design, or why the design failed. The modes explain most design failures (e.g. an
+/// undamped mode at 0 that Q̄ does not see), so they are never withheld.
+#[derive(Debug)]
+pub struct Inspection {
+    /// The model report.
+    pub model: ModelReport,
+    /// The design report; `Ok(None)` for a grid without VSC-HVDC links.
+    pub design: Result<Option<DesignReport>, GenError>,
+}
+
+/// Run the model stages and, for a grid with links, the design.
+///
+/// Errors: only the model stages' (operating point, modal analysis); a failing design is
+/// in [`Inspection::design`].
+pub fn inspect(grid: Grid, progress: crate::design::Progress) -> Result<Inspection, GenError> {
+    let op = crate::operating_point::compute(&grid)?;
+    let model = linearise::linearise(&op);
+    let report = model_report(&grid, &op, &model)?;
+    let design = if grid.hvdc.is_empty() {
+        Ok(None)
+    } else {
+        crate::design::design_with_progress(grid, progress)
+            .and_then(|d| design_report(&d))
+            .map(Some)
+    };
+    Ok(Inspection {
+        model: report,
+        design,
+    })
+}
+
+impl Inspection {
+    /// The text form: the model report, then the design report or the design's error.
+    pub fn to_text(&self) -> String {
+        let mut out = self.model.to_text();
+        match &self.design {
+            Ok(Some(d)) => out.push_str(&d.to_text()),
+            Ok(None) => out.push_str("No VSC-HVDC link: modal analysis only, no controller.\n"),
+            Err(e) => out.push_str(&format!("Design failed: {e}\n")),
+        }
+        out
+    }
+
+    /// The JSON form (`docs/inspect-json.md`): `model`, `design` (null without links or
+    /// when the design failed) and, on failure, `design_error`.
+    pub fn to_json(&self) -> serde_json::Value {
+        match &self.design {
+            Ok(d) => serde_json::json!({ "model": self.model, "design": d }),
+            Err(e) => serde_json::json!({
+                "model": self.model,
+                "design": null,
+                "design_error": e.to_string(),
+            }),
+        }
     }
 }

@@ -1,9 +1,13 @@
 #!/usr/bin/env python3
-"""Convert the neutral IEEE 39-bus case (hvdc-mpc-grid/0) to the project's grid.json, with
-two VSC-HVDC links added across the grid.
+"""Convert a neutral test grid (hvdc-mpc-grid/0: IEEE 39, IEEE 68, NPCC 140, ACTIVSg2000, ...)
+to the project's grid.json, with VSC-HVDC links added.
 
-Reproducible: `python3 scenarios/ieee39_2links/convert.py SHARED/grids/ieee39.json
-scenarios/ieee39_2links/grid.json` (standard library only; output is deterministic).
+Reproducible (standard library only; output is deterministic):
+- `python3 scenarios/ieee39_2links/convert.py SHARED/grids/ieee39.json
+  scenarios/ieee39_2links/grid.json` (no `--link`: the two links below, this folder's case);
+- `python3 scenarios/ieee39_2links/convert.py SRC.json OUT.json [--name NAME]
+  [--region-samples N] [--link ID:FROM-TO:P_MW ...]`: any neutral grid, with the links given (`--link none`
+  for none), e.g. `scenarios/ieee68_3links/grid.json`.
 
 Mapping (see docs/grid-json.md and the neutral format's README):
 - branches with tap == 1 become `lines` (r, x, total charging b on the system base);
@@ -14,6 +18,19 @@ Mapping (see docs/grid-json.md and the neutral format's README):
   angle reference of the model); the machine at the REF bus is the slack, with its angle;
   machine data (H, X'd, Ra, D on `mbase_mva`) map one to one;
 - loads map one to one; the case has no shunts.
+
+For the other grids (not needed by IEEE 39, so its output is unchanged):
+- a tapped branch with line charging b becomes a transformer plus two shunts that carry its
+  charging exactly (jb/2/tap² at the from bus, jb/2 at the to bus, MATPOWER's model);
+- out-of-service branches and generators are dropped;
+- units without machine data (`dyn: null`) become negative loads at their P, Q (constant
+  power in the power flow, constant impedance in the dynamics, as the neutral README says);
+- several machines on one bus (grid.json has one per bus) are merged into one equivalent
+  classical machine: ratings, P, H·S and D·S add, the impedances Ra + jX'd combine in
+  parallel (on the system base). This is an approximation: the intra-plant modes between
+  them are lost. The conversion prints what it merged and dropped;
+- phase shifters, series capacitors (x < 0) and negative shunt conductance are refused
+  (the format has none yet).
 
 The two links (from -> to, scheduled transfer from `from_bus` to `to_bus`) run in parallel
 with the AC corridors between the case's weakly coupled areas: the New-York equivalent area
@@ -62,32 +79,71 @@ CONTROLLER = {
 }
 
 
-def convert(src):
+def merge_machines(gens, base_mva):
+    """One equivalent classical machine for the machines in `gens` (all at one bus)."""
+    if len(gens) == 1:
+        return gens[0]
+    s = sum(g["s_mva"] for g in gens)
+    y = 0j
+    for g in gens:
+        y += 1.0 / (complex(g["ra_pu"], g["xd_prime_pu"]) * (base_mva / g["s_mva"]))
+    z = (1.0 / y) * (s / base_mva)
+    eq = {"id": "+".join(g["id"] for g in gens), "bus": gens[0]["bus"], "s_mva": s,
+          "h_s": sum(g["h_s"] * g["s_mva"] for g in gens) / s,
+          "d_pu": sum(g["d_pu"] * g["s_mva"] for g in gens) / s,
+          "xd_prime_pu": z.imag, "ra_pu": max(z.real, 0.0),
+          "p_mw": sum(g["p_mw"] for g in gens), "v_set_pu": gens[0]["v_set_pu"]}
+    for g in gens:
+        if g.get("slack"):
+            eq["slack"] = True
+            eq["angle_deg"] = g["angle_deg"]
+    return eq
+
+
+def convert(src, links=None, name=None, region_samples=None):
     if src.get("format") != "hvdc-mpc-grid/0":
         raise SystemExit(f"not a hvdc-mpc-grid/0 file: format = {src.get('format')!r}")
     buses = [{"id": b["id"], "name": b["name"], "base_kv": b["base_kv"]} for b in src["buses"]]
     bus_type = {b["id"]: b["type"] for b in src["buses"]}
     bus_angle = {b["id"]: b["va_deg"] for b in src["buses"]}
-    lines, transformers = [], []
+    lines, transformers, extra_shunts = [], [], []
+    dropped = []
     for k, br in enumerate(src["branches"]):
         if br["status"] != 1:
+            dropped.append(f"branch {br['from']}-{br['to']} (out of service)")
             continue
         if br["shift_deg"] != 0.0:
             raise SystemExit(f"branches[{k}]: phase shift {br['shift_deg']} not supported")
+        if br["x"] <= 0.0:
+            raise SystemExit(f"branches[{k}]: series capacitor x = {br['x']} not supported")
         if br["tap"] == 1.0:
             lines.append({"from": br["from"], "to": br["to"], "r_pu": br["r"], "x_pu": br["x"],
                           "b_pu": br["b"], "circuits": 1})
         else:
             if br["b"] != 0.0:
-                raise SystemExit(f"branches[{k}]: charging on a tapped branch not supported")
+                half = br["b"] / 2.0 * src["base_mva"]
+                extra_shunts.append({"bus": br["from"], "q_mvar": half / br["tap"] ** 2,
+                                     "p_mw": 0.0})
+                extra_shunts.append({"bus": br["to"], "q_mvar": half, "p_mw": 0.0})
             transformers.append({"from": br["from"], "to": br["to"], "r_pu": br["r"],
                                  "x_pu": br["x"], "s_mva": src["base_mva"], "tap_pu": br["tap"]})
     loads = [{"bus": l["bus"], "p_mw": l["p_mw"], "q_mvar": l["q_mvar"]} for l in src["loads"]]
     shunts = [{"bus": s["bus"], "q_mvar": s["b_mvar"], "p_mw": s["g_mw"]} for s in src["shunts"]]
+    for s in shunts:
+        if s["p_mw"] < 0.0:
+            raise SystemExit(f"shunt at bus {s['bus']}: negative conductance not supported")
+    shunts += extra_shunts
     generators = []
     for g in src["generators"]:
-        if g["status"] != 1 or g["dyn"] is None or g["dyn"]["model"] != "classical":
-            raise SystemExit(f"generator {g['id']}: not an in-service classical machine")
+        if g["status"] != 1:
+            dropped.append(f"generator {g['id']} (out of service)")
+            continue
+        if g["dyn"] is None:
+            loads.append({"bus": g["bus"], "p_mw": -g["p_mw"], "q_mvar": -g["q_mvar"]})
+            dropped.append(f"generator {g['id']} (no machine data: negative load)")
+            continue
+        if g["dyn"]["model"] != "classical":
+            raise SystemExit(f"generator {g['id']}: not a classical machine")
         d = g["dyn"]
         gen = {"id": f"G{g['id']}", "bus": g["bus"], "s_mva": g["mbase_mva"], "h_s": d["h_s"],
                "d_pu": d["d_pu"], "xd_prime_pu": d["xd_prime"], "ra_pu": d["ra"],
@@ -96,12 +152,32 @@ def convert(src):
             gen["slack"] = True
             gen["angle_deg"] = bus_angle[g["bus"]]
         generators.append(gen)
+    by_bus = {}
+    for gen in generators:
+        by_bus.setdefault(gen["bus"], []).append(gen)
+    merged = []
+    for gen in generators:
+        group = by_bus[gen["bus"]]
+        if group[0] is gen:
+            merged.append(merge_machines(group, src["base_mva"]))
+            if len(group) > 1:
+                dropped.append(f"generators {[g['id'] for g in group]} at bus {gen['bus']} "
+                               "merged into one equivalent machine")
+    generators = merged
+    for line in dropped:
+        print(f"convert: {line}", file=sys.stderr)
+    links = LINKS if links is None else links
+    controller = json.loads(json.dumps(CONTROLLER))
+    if region_samples is not None:
+        controller["solver"]["region_samples"] = region_samples
     hvdc = [{"id": l["id"], "from_bus": l["from_bus"], "to_bus": l["to_bus"],
              "i_ac_max_pu": 4.2, "u_dc_pu": 1.4, "i_dc_max_pu": 4.0, "z_r_pu": 0.0,
              "z_x_pu": 0.05, "p_mw": l["p_mw"], "q_from_mvar": 0.0, "q_to_mvar": 0.0}
-            for l in LINKS]
+            for l in links]
+    if name is None:
+        name = "IEEE 39-bus New England (converted from the neutral ieee39.json) with two VSC-HVDC links 8-16 and 2-26"
     return {
-        "name": "IEEE 39-bus New England (converted from the neutral ieee39.json) with two VSC-HVDC links 8-16 and 2-26",
+        "name": name,
         "system": {"base_mva": src["base_mva"], "f_hz": src["f_hz"]},
         "buses": buses,
         "lines": lines,
@@ -111,17 +187,46 @@ def convert(src):
         "generators": generators,
         "hvdc": hvdc,
         "operating_point": {"kind": "power_flow"},
-        "controller": CONTROLLER,
+        "controller": controller,
     }
 
 
+def parse_link(text):
+    """`ID:FROM-TO:P_MW` -> a link."""
+    try:
+        ident, ends, p_mw = text.split(":")
+        from_bus, to_bus = ends.split("-")
+        return {"id": ident, "from_bus": int(from_bus), "to_bus": int(to_bus),
+                "p_mw": float(p_mw)}
+    except ValueError:
+        raise SystemExit(f"--link {text!r}: expected ID:FROM-TO:P_MW, e.g. HVDC1:8-16:200")
+
+
 def main():
-    if len(sys.argv) != 3:
-        raise SystemExit("usage: convert.py IEEE39_NEUTRAL.json OUT_GRID.json")
-    with open(sys.argv[1], encoding="utf-8") as f:
+    args = sys.argv[1:]
+    usage = "usage: convert.py NEUTRAL.json OUT_GRID.json [--name NAME] [--region-samples N] [--link ID:FROM-TO:P_MW ...|--link none]"
+    links, name, region_samples, files = None, None, None, []
+    while args:
+        a = args.pop(0)
+        if a == "--link" and args:
+            text = args.pop(0)
+            links = links or []
+            if text != "none":
+                links.append(parse_link(text))
+        elif a == "--name" and args:
+            name = args.pop(0)
+        elif a == "--region-samples" and args:
+            region_samples = int(args.pop(0))
+        elif a.startswith("-"):
+            raise SystemExit(usage)
+        else:
+            files.append(a)
+    if len(files) != 2:
+        raise SystemExit(usage)
+    with open(files[0], encoding="utf-8") as f:
         src = json.load(f)
-    out = json.dumps(convert(src), indent=2) + "\n"
-    with open(sys.argv[2], "w", encoding="utf-8") as f:
+    out = json.dumps(convert(src, links, name, region_samples), indent=2) + "\n"
+    with open(files[1], "w", encoding="utf-8") as f:
         f.write(out)
 
 

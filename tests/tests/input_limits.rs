@@ -150,8 +150,9 @@ fn inputs_that_ran_without_bound_are_limited() {
 
 #[test]
 fn a_grid_with_too_many_buses_is_rejected_at_input() {
-    // Defect 1: a 5,000-bus grid ran past 60 s in the dense power flow.
-    let n = 5000;
+    // Defect 1: a 5,000-bus grid ran past 60 s in the dense power flow; the sparse path
+    // lifted the limit to 20,000 buses.
+    let n = 20_001;
     let buses: Vec<Value> = (1..=n).map(|i| json!({"id": i})).collect();
     let lines: Vec<Value> = (1..n)
         .map(|i| json!({"from": i, "to": i + 1, "r_pu": 0.0, "x_pu": 0.01}))
@@ -170,7 +171,7 @@ fn a_grid_with_too_many_buses_is_rejected_at_input() {
     assert!(start.elapsed() < CASE_LIMIT);
     let msg = e.to_string();
     assert!(
-        msg.contains("`buses`") && msg.contains("5000 buses") && msg.contains("1000"),
+        msg.contains("`buses`") && msg.contains("20001 buses") && msg.contains("20000"),
         "{msg}"
     );
 }

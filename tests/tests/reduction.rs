@@ -176,7 +176,7 @@ fn network_with_loads_matches_independent_assembly() {
     {
         mine[(k, k)] += y;
     }
-    assert!(max_abs(&(&op.y_net - &mine)) < 1e-12 * max_abs(&mine));
+    assert!(max_abs(&(&op.y_net.to_dense() - &mine)) < 1e-12 * max_abs(&mine));
 }
 
 #[test]
