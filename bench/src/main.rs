@@ -11,6 +11,8 @@
 //! - `bench --batch FILE --grid GRID [--reps R]`: time the generated QP solver on an
 //!   exported `peers-qp-batch/1` file (JSON on stdout, for `bench/peers/run_peers.py`).
 //! - `bench --generator-cost`: wall time and peak RSS of `target/release/generator`.
+//! - `bench --scale GRID… [--no-dense]`: wall time per generator stage and peak RSS on
+//!   (large) grids, the sparse path next to the dense one (`scale.rs`).
 //!
 //! Not a test: nothing here asserts a timing.
 
@@ -18,6 +20,7 @@ mod batch;
 mod callgrind;
 mod gencost;
 mod peers;
+mod scale;
 mod timing;
 
 use std::process::ExitCode;
@@ -105,6 +108,21 @@ fn run(args: &Args) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
+    let raw: Vec<String> = std::env::args().skip(1).collect();
+    let scale = match raw.first().map(String::as_str) {
+        Some("--scale") => Some(scale::run(raw.get(1..).unwrap_or(&[]))),
+        Some("--scale-child") => Some(scale::child(raw.get(1..).unwrap_or(&[]))),
+        _ => None,
+    };
+    if let Some(result) = scale {
+        return match result {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("bench: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     let args = match parse() {
         Ok(a) => a,
         Err(e) => {
