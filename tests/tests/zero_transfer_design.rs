@@ -18,8 +18,8 @@ fn repo_json(rel: &str) -> Value {
     serde_json::from_str(&text).expect("JSON")
 }
 
-/// The grid with zero transfer on every link at the power-flow point, and few samples
-/// (the sampled stages are not what is tested).
+/// The grid with zero transfer on every link at the power-flow point; everything else
+/// (the controller section, `region_samples` included) as shipped.
 fn zero_transfer(mut v: Value) -> Value {
     for h in v["hvdc"].as_array_mut().expect("links") {
         h["p_mw"] = json!(0.0);
@@ -27,7 +27,6 @@ fn zero_transfer(mut v: Value) -> Value {
         h["q_to_mvar"] = json!(0.0);
     }
     v["operating_point"] = json!({"kind": "power_flow"});
-    v["controller"]["solver"]["region_samples"] = json!(40);
     v
 }
 
