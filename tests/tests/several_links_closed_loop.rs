@@ -29,20 +29,30 @@ fn two_links_on_ieee39_design_and_damp_a_fault() {
     let text = grid_text();
     let (designed, _) = runtime::design_for(&text, &Default::default()).expect("design");
     let d = &designed.design;
-    assert_eq!(d.qp.nu, 4, "two links, two converter ends each, Re and Im");
+    assert_eq!(d.qp.nu, 8, "two links: four converter ends, Re and Im each");
     // The generated controller is emitted for this grid.
     let g = generator::pipeline::emit(&designed, &text, &Default::default()).expect("emit");
-    assert!(g.text.contains("pub const NU: usize = 4"));
-    let run = |c: &str| {
-        let (t, m) = runtime::run_designed(&text, &designed, false, &scenario(c)).expect("run");
+    assert!(g.text.contains("pub const NU: usize = 8"));
+    let show = |c: &str, m: &runtime::metrics::Metrics| {
         eprintln!(
             "{c}: max angle deviation {:.3} rad, final state error {:.4}, statuses {:?}",
             m.max_angle_deviation_rad, m.final_state_error, m.status_counts
         );
-        (t, m)
     };
-    let (t_mpc, m_mpc) = run("mpc");
-    let (_, m_open) = run("open_loop");
+    // The generated MPC (`generated::mpc::step`) on this design's constants, at the size
+    // the runtime instantiates for this grid (`runtime::sweep::SIZES`).
+    let data = runtime::data::build_sized::<f64, 20, 8, 81, 220, 6, 4>(
+        &designed,
+        generator::grid::Scalar::F64,
+    )
+    .expect("the runtime's instance for this grid's size");
+    let mut mpc = runtime::controllers::SizedMpc::new(data, false);
+    let t_mpc = runtime::sim::simulate(d, &scenario("mpc"), &mut mpc).expect("closed loop");
+    let m_mpc = runtime::metrics::metrics(&t_mpc);
+    show("mpc", &m_mpc);
+    let (_, m_open) =
+        runtime::run_designed(&text, &designed, false, &scenario("open_loop")).expect("open loop");
+    show("open loop", &m_open);
     assert!(t_mpc.x_final.iter().all(|v| v.is_finite()));
     assert!(m_mpc.input_box_violation_pu <= 1e-9);
     assert!(
