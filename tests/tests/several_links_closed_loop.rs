@@ -16,9 +16,9 @@ fn scenario(controller: &str) -> Scenario {
         "name": format!("ieee39_2links_fault_{controller}"),
         "duration_s": 6.0,
         "controller": controller,
-        "measurement": { "delay_s": 0.04 },
+        "measurement": { "delay_s": 0.02 },
         "faults": [
-            { "kind": "bus_fault", "bus": 16, "start_s": 0.2, "duration_s": 0.08, "r_pu": 0.0, "x_pu": 0.001 }
+            { "kind": "bus_fault", "bus": 4, "start_s": 0.2, "duration_s": 0.05, "r_pu": 0.0, "x_pu": 0.001 }
         ]
     });
     serde_json::from_value(s).expect("scenario")
