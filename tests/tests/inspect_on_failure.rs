@@ -2,6 +2,8 @@
 //! (`generator::report::inspect`, which the binary prints): the modes are what explains a
 //! failing design.
 
+#![cfg(test)]
+
 use generator::grid::Grid;
 use generator::report;
 use serde_json::{Value, json};

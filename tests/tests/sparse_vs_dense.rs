@@ -3,6 +3,8 @@
 //! inverse of Y_rr) give the same power flow and reduced network, on the shipped grid,
 //! IEEE 39 with two links and IEEE 68 with three links (both checked in under scenarios/).
 
+#![cfg(test)]
+
 mod common;
 
 use generator::grid::Grid;

@@ -4,6 +4,8 @@
 //! (`generator::design::state_weight`) and succeeds, on the shipped grid and on IEEE 39
 //! with two links; without that weight the same DARE fails.
 
+#![cfg(test)]
+
 use generator::design::{self, COI_ANGLE_WEIGHT_PER_Q_SPEED, RIGID_MODE_TOL};
 use generator::grid::Grid;
 use generator::{discretise, linearise, lqr, operating_point};
