@@ -38,5 +38,6 @@ pub mod powerflow_limits;
 pub use mpc_core::qp;
 pub mod reference;
 pub mod report;
+pub mod sparse;
 
 pub use error::GenError;

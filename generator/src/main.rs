@@ -23,7 +23,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use generator::crate_out::{self, CrateOptions};
 use generator::grid::{Grid, Scalar};
-use generator::{design, export, linearise, operating_point, pipeline, report};
+use generator::{export, pipeline, report};
 
 /// A progress bar on stderr for the long, sampled stages, drawn only when stderr is a
 /// terminal (so tests, pipes and CI logs stay clean).
@@ -108,51 +108,53 @@ fn write_atomic(path: &Path, text: &str) -> Result<()> {
 
 fn inspect(path: &str, json: bool) -> Result<()> {
     let grid = load(path)?;
-    let op = operating_point::compute(&grid)?;
-    let model = linearise::linearise(&op);
-    let rep = report::model_report(&grid, &op, &model)?;
-    let (design, certificate) = if grid.hvdc.is_empty() {
-        (None, None)
-    } else {
-        let bar = Bar::new();
-        let d = design::design_with_progress(grid, &|s, d, t| bar.update(s, d, t))?;
-        let solver = &d.grid.controller.solver;
-        let cap = generator::cap::certify(
-            &d,
-            solver.certificate_samples,
-            solver.max_iterations,
-            &|done, total| bar.update("iteration cap (host solves)", done, total),
-        )?;
-        bar.finish();
-        let worst = generator::cost::worst_case(
-            &cap,
-            d.qp.nz,
-            d.qp.nc(),
-            d.discrete.dt_s,
-            solver.cpu_hz,
-            solver.budget_fraction.unwrap_or(1.0),
-        );
-        (
-            Some(report::design_report(&d)?),
-            Some(certificate_report(&cap, worst.as_ref(), solver.cpu_hz)),
-        )
+    let bar = Bar::new();
+    let inspection = report::inspect(grid, &|s, d, t| bar.update(s, d, t));
+    let certificate = match &inspection {
+        Ok(report::Inspection {
+            designed: Some(d), ..
+        }) => {
+            let solver = &d.grid.controller.solver;
+            let cap = generator::cap::certify(
+                d,
+                solver.certificate_samples,
+                solver.max_iterations,
+                &|done, total| bar.update("iteration cap (host solves)", done, total),
+            );
+            let worst = cap.as_ref().ok().and_then(|cap| {
+                generator::cost::worst_case(
+                    cap,
+                    d.qp.nz,
+                    d.qp.nc(),
+                    d.discrete.dt_s,
+                    solver.cpu_hz,
+                    solver.budget_fraction.unwrap_or(1.0),
+                )
+            });
+            Some(cap.map(|cap| certificate_report(&cap, worst.as_ref(), solver.cpu_hz)))
+        }
+        _ => None,
     };
+    bar.finish();
+    let inspection = inspection?;
     if json {
-        let value = serde_json::json!({
-            "model": rep,
-            "design": design,
-            "certificate": certificate.as_ref().map(|c| &c.0),
-        });
+        let mut value = inspection.to_json();
+        if let Some(Ok((c, _))) = &certificate {
+            value["certificate"] = c.clone();
+        }
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
-        print!("{}", rep.to_text());
-        match &design {
-            Some(d) => print!("{}", d.to_text()),
-            None => println!("No VSC-HVDC link: modal analysis only, no controller."),
-        }
-        if let Some((_, text)) = &certificate {
+        print!("{}", inspection.to_text());
+        if let Some(Ok((_, text))) = &certificate {
             print!("{text}");
         }
+    }
+    // The model and its modes are printed even when the design fails: they explain it.
+    if let Err(e) = &inspection.design {
+        bail!("the design failed (the model report above is complete): {e}");
+    }
+    if let Some(Err(e)) = certificate {
+        bail!("the iteration cap's certification failed (the reports above are complete): {e}");
     }
     Ok(())
 }

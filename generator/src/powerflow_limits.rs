@@ -10,13 +10,12 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use nalgebra::DMatrix;
 use serde::Serialize;
 
 use crate::error::GenError;
 use crate::grid::{Grid, StaticGenerator};
 use crate::network::C64;
-use crate::powerflow::{self, PowerFlow};
+use crate::powerflow::{self, NewtonAlgebra, PowerFlow};
 
 /// A reactive output beyond its limit by more than this, pu on the system base, switches
 /// the bus (MATPOWER's default `opf.violation` is 5e-6).
@@ -127,7 +126,7 @@ fn with_switched(grid: &Grid, switched: &BTreeMap<u32, QLimit>) -> Grid {
 /// The power flow with PV reactive limits enforced (see the module documentation).
 ///
 /// Errors: the inner power flow diverging ([`GenError::PowerFlowDiverged`]).
-pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
+pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenError> {
     let base = grid.system.base_mva;
     let index = grid.bus_index();
     let units = regulating_units(grid);
@@ -153,7 +152,7 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
     // Every outer iteration switches at least one bus, so this bounds the loop.
     for iteration in 1..=limits.len() + 1 {
         let g2 = with_switched(grid, &switched);
-        let pf = powerflow::solve(&g2, ybus)?;
+        let pf = powerflow::solve_with(&g2, ybus)?;
         // Reactive output of the still-regulating units per bus (pu).
         let mut q_bus: BTreeMap<u32, f64> = BTreeMap::new();
         for (g, s) in g2.generators.iter().zip(&pf.gen_s_pu()) {
