@@ -21,6 +21,7 @@ extern crate alloc;
 #[cfg(feature = "negative-control-std")]
 extern crate std;
 
+pub mod explicit;
 pub mod mpc;
 pub mod qp;
 

@@ -184,6 +184,21 @@ pub struct Output<T, const NU: usize> {
     pub qp_status: qp::Status,
     /// Working-set changes in this solve.
     pub iterations: u32,
+    /// Which law gave the command (the explicit table, or the online solver).
+    pub law: LawUsed,
+}
+
+/// Which law computed the command (see `explicit.rs`).
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LawUsed {
+    /// The online QP solver (an online controller, or no QP this sample).
+    Online = 0,
+    /// The explicit law: a table lookup, no iterations (`qp_status` is `Solved`).
+    Explicit = 1,
+    /// An explicit controller whose parameter lay outside every stored region (outside
+    /// the design region): the online solver computed the command.
+    OutsideRegion = 2,
 }
 
 /// The controller's state: the solver workspace (warm start), the state estimate, the
@@ -397,6 +412,30 @@ pub fn step<
     age_s: T,
     arrived: bool,
 ) -> Output<T, NU> {
+    step_with_law(data, ctrl, measurement, age_s, arrived, None)
+}
+
+/// An explicit law: ũ₀ of the QP at the parameter p, or `None` outside its stored regions.
+pub type ExplicitLookup<'l, T, const NX: usize, const NU: usize> =
+    &'l dyn Fn(&[T; NX]) -> Option<[T; NU]>;
+
+/// [`step`] with an optional explicit law tried before the online solver (`explicit.rs`).
+pub fn step_with_law<
+    T: Real,
+    const NX: usize,
+    const NU: usize,
+    const NZ: usize,
+    const NC: usize,
+    const NP: usize,
+    const NS: usize,
+>(
+    data: &ControllerData<'_, T, NX, NU, NZ, NC, NP, NS>,
+    ctrl: &mut Controller<T, NX, NU, NZ, NC, NP>,
+    measurement: &[T; NX],
+    age_s: T,
+    arrived: bool,
+    explicit: Option<ExplicitLookup<'_, T, NX, NU>>,
+) -> Output<T, NU> {
     // A poisoned internal state (NaN left behind) is cleared, not propagated.
     let sane = all_finite(&ctrl.estimate)
         && all_finite(&ctrl.plan)
@@ -517,6 +556,7 @@ pub fn step<
         sample,
         qp_status: qp::Status::InvalidInput,
         iterations: 0,
+        law: LawUsed::Online,
     };
     let mut du = [T::ZERO; NU];
     let mut solved_plan = false;
@@ -535,46 +575,68 @@ pub fn step<
                 }
             }
         }
-        // 4. The QP data of this parameter.
-        let mut f = mat_vec(data.f, &p);
-        add_assign(&mut f, data.f0);
-        let mut w = mat_vec(data.s, &p);
-        add_assign(&mut w, data.w0);
-        let info = qp::solve(
-            &data.qp,
-            &f,
-            &w,
-            data.z_lower,
-            data.z_upper,
-            &data.settings,
-            &mut ctrl.workspace,
-        );
-        out.qp_status = info.status;
-        out.iterations = info.iterations;
-        let z = ctrl.workspace.z();
-        for (d, zi) in du.iter_mut().zip(z.iter()) {
-            *d = *zi;
+        // 4. The explicit law where it has a region for p (ũ₀ only: the stored plan is
+        // ũ₀ then u_ss), otherwise the QP data of this parameter, solved online.
+        let looked_up = explicit.and_then(|law| law(&p));
+        if explicit.is_some() {
+            out.law = LawUsed::OutsideRegion;
         }
-        let finite = all_finite(&du);
-        match info.status {
-            qp::Status::Solved if finite => {
-                out.status = if sample.is_used() {
-                    Status::Solved
-                } else {
-                    Status::Predicted
-                };
-                solved_plan = true;
+        if let Some(u0) = looked_up.filter(|u| all_finite(u)) {
+            out.law = LawUsed::Explicit;
+            out.qp_status = qp::Status::Solved;
+            du = u0;
+            out.status = if sample.is_used() {
+                Status::Solved
+            } else {
+                Status::Predicted
+            };
+            solved_plan = true;
+            ctrl.plan = [T::ZERO; NZ];
+            for (pl, d) in ctrl.plan.iter_mut().zip(du.iter()) {
+                *pl = *d;
             }
-            qp::Status::MaxIterations if finite => {
-                out.status = Status::IterationLimit;
-            }
-            _ => {
-                out.status = Status::FallbackPlan;
-            }
-        }
-        if solved_plan {
-            ctrl.plan = *z;
             ctrl.plan_age = 0;
+        } else {
+            let mut f = mat_vec(data.f, &p);
+            add_assign(&mut f, data.f0);
+            let mut w = mat_vec(data.s, &p);
+            add_assign(&mut w, data.w0);
+            let info = qp::solve(
+                &data.qp,
+                &f,
+                &w,
+                data.z_lower,
+                data.z_upper,
+                &data.settings,
+                &mut ctrl.workspace,
+            );
+            out.qp_status = info.status;
+            out.iterations = info.iterations;
+            let z = ctrl.workspace.z();
+            for (d, zi) in du.iter_mut().zip(z.iter()) {
+                *d = *zi;
+            }
+            let finite = all_finite(&du);
+            match info.status {
+                qp::Status::Solved if finite => {
+                    out.status = if sample.is_used() {
+                        Status::Solved
+                    } else {
+                        Status::Predicted
+                    };
+                    solved_plan = true;
+                }
+                qp::Status::MaxIterations if finite => {
+                    out.status = Status::IterationLimit;
+                }
+                _ => {
+                    out.status = Status::FallbackPlan;
+                }
+            }
+            if solved_plan {
+                ctrl.plan = *z;
+                ctrl.plan_age = 0;
+            }
         }
     }
     if !solved_plan {

@@ -140,6 +140,7 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
         limits::MAX_LOST_SAMPLES,
         "K (samples)",
     )?;
+    spec.explicit.validate()?;
     let s = &spec.solver;
     if let Some(m) = s.max_iterations {
         count(

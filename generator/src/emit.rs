@@ -41,6 +41,9 @@ pub struct EmitInput {
     pub counts: Vec<(String, u32, String)>,
     /// Solver tolerances (primal, dual, zero) and the no-bound sentinel.
     pub solver_tolerances: (f64, f64, f64, f64),
+    /// The explicit law's tables, when `controller.law = "explicit"` (then `step` looks
+    /// the command up in them and solves online only outside the design region).
+    pub explicit: Option<crate::explicit_emit::ExplicitTables>,
 }
 
 /// The shape of an emitted array.
@@ -322,6 +325,21 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
     let tz = float_tokens(tz, scalar, "zero_tol", 0, 0)?;
     let tinf = float_tokens(tinf, scalar, "inf_bound", 0, 0)?;
     let hash = Literal::u64_unsuffixed(input.source_hash);
+    let step = match &input.explicit {
+        Some(tables) => crate::explicit_emit::tokens(tables, scalar)?,
+        None => quote! {
+            #[doc = " The controller state the firmware owns (warm start, state estimate, input record, last plan)."]
+            #[doc = " `Controller::new()` is a `const fn`: `static mut`-free firmware can keep it in a `static` cell or on the stack of the control task."]
+            pub type Controller = mpc::Controller<Real, NX, NU, NZ, NC, NP>;
+
+            #[doc = " One sample: `measurement` = (θ rad, θ̇ rad/s) measured `age_s` seconds ago (in the frame of `X_SS`);"]
+            #[doc = " `arrived = false` for a lost sample. Returns the command (Re I_h…, Im I_h… in pu), always finite and inside"]
+            #[doc = " `[U_MIN, U_MAX]`, with its status."]
+            pub fn step(controller: &mut Controller, measurement: &[Real; NX], age_s: Real, arrived: bool) -> Output<Real, NU> {
+                mpc::step(&DATA, controller, measurement, age_s, arrived)
+            }
+        },
+    };
     let file = quote! {
         #![doc = #pre1]
         #![doc = ""]
@@ -389,16 +407,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             settings: SETTINGS,
         };
 
-        #[doc = " The controller state the firmware owns (warm start, state estimate, input record, last plan)."]
-        #[doc = " `Controller::new()` is a `const fn`: `static mut`-free firmware can keep it in a `static` cell or on the stack of the control task."]
-        pub type Controller = mpc::Controller<Real, NX, NU, NZ, NC, NP>;
-
-        #[doc = " One sample: `measurement` = (θ rad, θ̇ rad/s) measured `age_s` seconds ago (in the frame of `X_SS`);"]
-        #[doc = " `arrived = false` for a lost sample. Returns the command (Re I_h…, Im I_h… in pu), always finite and inside"]
-        #[doc = " `[U_MIN, U_MAX]`, with its status."]
-        pub fn step(controller: &mut Controller, measurement: &[Real; NX], age_s: Real, arrived: bool) -> Output<Real, NU> {
-            mpc::step(&DATA, controller, measurement, age_s, arrived)
-        }
+        #step
     };
     let parsed: syn::File = syn::parse2(file).map_err(|e| GenError::Numerical {
         stage: "emit",

@@ -11,6 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde::Deserialize;
 
 use crate::error::GenError;
+pub use crate::explicit_spec::{ExplicitSpec, LawKind};
 
 /// The whole grid description.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -521,6 +522,10 @@ pub struct ControllerSpec {
     pub constraints: ConstraintSpec,
     /// Solver options of the generated controller.
     pub solver: SolverSpec,
+    /// `online` (default) or `explicit` (see [`crate::explicit_spec`]).
+    pub law: LawKind,
+    /// Limits of the explicit law.
+    pub explicit: ExplicitSpec,
 }
 
 impl Default for ControllerSpec {
@@ -535,6 +540,8 @@ impl Default for ControllerSpec {
             delay: DelaySpec::default(),
             constraints: ConstraintSpec::default(),
             solver: SolverSpec::default(),
+            law: LawKind::Online,
+            explicit: ExplicitSpec::default(),
         }
     }
 }

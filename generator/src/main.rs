@@ -13,11 +13,10 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
-use generator::grid::{Grid, Scalar};
+use generator::grid::{Grid, LawKind, Scalar};
 use generator::{design, export, linearise, operating_point, pipeline, report};
 
-const USAGE: &str =
-    "usage: generator GRID.json [--export-qp PATH]\n       generator inspect GRID.json [--json]";
+const USAGE: &str = "usage: generator GRID.json [--law online|explicit] [--export-qp PATH]\n       generator inspect GRID.json [--json]";
 
 /// A progress bar on stderr for the long, sampled stages, drawn only when stderr is a
 /// terminal (so tests, pipes and CI logs stay clean).
@@ -118,6 +117,7 @@ struct GenerateArgs {
     out: Option<String>,
     check: bool,
     export_qp: Option<String>,
+    law: Option<LawKind>,
 }
 
 fn parse_generate(args: &[String]) -> Result<GenerateArgs> {
@@ -127,6 +127,7 @@ fn parse_generate(args: &[String]) -> Result<GenerateArgs> {
         out: None,
         check: false,
         export_qp: None,
+        law: None,
     };
     let mut grid = None;
     let mut it = args.iter();
@@ -137,6 +138,13 @@ fn parse_generate(args: &[String]) -> Result<GenerateArgs> {
             }
             "--out" => g.out = Some(it.next().context("--out needs a PATH")?.clone()),
             "--check" => g.check = true,
+            "--law" => {
+                g.law = Some(match it.next().map(String::as_str) {
+                    Some("online") => LawKind::Online,
+                    Some("explicit") => LawKind::Explicit,
+                    other => bail!("--law takes online or explicit, not {other:?}"),
+                })
+            }
             "--scalar" => {
                 g.scalar = Some(match it.next().map(String::as_str) {
                     Some("f64") => Scalar::F64,
@@ -166,6 +174,30 @@ fn scalar_name(s: Scalar) -> &'static str {
     }
 }
 
+/// The explicit law's figures, or why the online law is kept.
+fn report_explicit(designed: &pipeline::Designed) {
+    match &designed.explicit {
+        None => {}
+        Some(Ok(law)) => println!(
+            "Explicit law: {} critical regions, {} distinct laws of u0, tree {} nodes, depth {}, \
+             worst case {} hyperplane tests (list leaves included), flash {} bytes (f64) / {} bytes (f32), \
+             enumerated in {:.2} s ({} LPs, {} neighbours by QP solve, {} facets unresolved)",
+            law.regions.len(),
+            law.laws.len(),
+            law.tree.nodes.len(),
+            law.tree.depth,
+            law.tree.worst_tests,
+            law.flash_bytes(8),
+            law.flash_bytes(4),
+            law.enumeration_s,
+            law.lps,
+            law.fallback_neighbours,
+            law.unresolved_facets
+        ),
+        Some(Err(e)) => eprintln!("warning: {e}"),
+    }
+}
+
 fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.grid)
         .with_context(|| format!("cannot read {}", args.grid))?;
@@ -173,6 +205,15 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let designed = pipeline::design_with_progress(&text, &|s, d, t| bar.update(s, d, t));
     bar.finish();
     let designed = designed.with_context(|| format!("{} is not a usable grid", args.grid))?;
+    let designed = match args.law {
+        Some(LawKind::Explicit) if designed.explicit.is_none() => pipeline::with_explicit(designed),
+        Some(LawKind::Online) => pipeline::Designed {
+            explicit: None,
+            ..designed
+        },
+        _ => designed,
+    };
+    report_explicit(&designed);
     let d = &designed.design;
     print!("{}", report::design_report(d)?.to_text());
     // The preamble names the input as given, but never an absolute path.
@@ -191,6 +232,12 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let mut command = format!("cargo run -p generator -- {source_name}");
     if let Some(s) = args.scalar {
         command.push_str(&format!(" --scalar {}", scalar_name(s)));
+    }
+    if let Some(law) = args.law {
+        command.push_str(match law {
+            LawKind::Online => " --law online",
+            LawKind::Explicit => " --law explicit",
+        });
     }
     if let Some(out) = &args.out {
         command.push_str(&format!(" --out {out}"));

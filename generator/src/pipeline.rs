@@ -9,6 +9,7 @@ use crate::cap::{self, IterationCap};
 use crate::design::{self, Design};
 use crate::emit::{self, EmitInput, Item};
 use crate::error::GenError;
+use crate::explicit::{ExplicitError, ExplicitLaw};
 use crate::grid::{Grid, Scalar};
 use crate::mpc::NO_BOUND;
 
@@ -47,6 +48,28 @@ pub struct Designed {
     pub design: Design,
     /// The iteration cap and its evidence.
     pub cap: IterationCap,
+    /// The explicit law (`controller.law = "explicit"` or [`with_explicit`]), or why the
+    /// online law is kept; `None` for the online law.
+    pub explicit: Option<Result<ExplicitLaw, ExplicitError>>,
+}
+
+/// Enumerate the explicit law of a design (the limits of `controller.explicit`).
+pub fn with_explicit(mut designed: Designed) -> Designed {
+    let d = &designed.design;
+    let spec = &d.grid.controller;
+    let half_width = crate::explicit::design_box(
+        d.qp.nx,
+        spec.constraints.angle_max_rad,
+        spec.solver.region_speed_rad_s,
+    );
+    designed.explicit = Some(crate::explicit::enumerate(
+        &d.qp,
+        half_width,
+        &spec.explicit.limits(),
+        spec.explicit.coverage_samples,
+        8,
+    ));
+    designed
 }
 
 /// One emitted module.
@@ -180,7 +203,17 @@ pub fn design_with_progress(
         spec.solver.max_iterations,
         &|done, total| progress("iteration cap (host solves)", done, total),
     );
-    Ok(Designed { design: d, cap })
+    let explicit = d.grid.controller.law == crate::grid::LawKind::Explicit;
+    let designed = Designed {
+        design: d,
+        cap,
+        explicit: None,
+    };
+    Ok(if explicit {
+        with_explicit(designed)
+    } else {
+        designed
+    })
 }
 
 /// Emit the controller module of a design for `options.scalar`.
@@ -189,7 +222,11 @@ pub fn emit(
     grid_text: &str,
     options: &Options,
 ) -> Result<Generated, GenError> {
-    let emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    let mut emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
+    emitted.explicit = match &designed.explicit {
+        Some(Ok(law)) => Some(crate::explicit_emit::ExplicitTables::new(law)),
+        _ => None,
+    };
     let text = emit::emit(&emitted)?;
     Ok(Generated { text, emitted })
 }
@@ -512,5 +549,6 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
             ("MAX_ITERATIONS".into(), cap.cap, format!(" Iteration cap of the QP solver: {} × the worst case seen on the host ({}) + {}.", cap::CAP_FACTOR, cap.worst_seen.map(|w| w.to_string()).unwrap_or_else(|| "not measured".into()), cap::CAP_MARGIN)),
         ],
         solver_tolerances: (tp, td, tz, NO_BOUND),
+        explicit: None,
     }
 }
