@@ -28,10 +28,19 @@ use core::ptr::{addr_of, addr_of_mut};
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hio};
 
-#[cfg(not(feature = "f64"))]
+#[cfg(not(any(feature = "f64", feature = "explicit")))]
 use generated::controller_f32 as ctrl;
 #[cfg(feature = "f64")]
 use generated::controller_f64 as ctrl;
+// Feature `explicit`: the explicit-law fixture (tests/fixtures/explicit_n1, f32), whose
+// emitted module refers to `crate::{explicit, mpc, qp}`.
+#[cfg(feature = "explicit")]
+use generated::{explicit, mpc, qp};
+#[cfg(feature = "explicit")]
+#[path = "../../tests/fixtures/explicit_n1/controller_f32.rs"]
+#[rustfmt::skip]
+#[allow(dead_code, clippy::approx_constant)]
+mod ctrl;
 
 #[allow(dead_code)]
 mod data {
@@ -198,6 +207,9 @@ fn main() -> ! {
     for (k, (x, age, arrived)) in data::INPUTS.iter().enumerate() {
         #[cfg(not(feature = "f64"))]
         let (x, age) = (*x, *age);
+        // The fixture has d_max = 0: the recorded states are replayed as fresh samples.
+        #[cfg(feature = "explicit")]
+        let age = black_box(0.0 * age);
         #[cfg(feature = "f64")]
         let (x, age) = (x.map(f64::from), f64::from(*age));
         #[cfg(feature = "negative-control-panic")]
@@ -211,7 +223,11 @@ fn main() -> ! {
 
         #[cfg(not(feature = "profile-qp"))]
         let k = fw_step_begin(k as u32) as usize;
+        #[cfg(not(feature = "explicit-online"))]
         let out = ctrl::step(controller, &x, age, *arrived);
+        // The same fixture's QP solved online (the explicit law's comparison).
+        #[cfg(feature = "explicit-online")]
+        let out = mpc::step(&ctrl::DATA, controller, &x, age, *arrived);
         #[cfg(not(feature = "profile-qp"))]
         fw_step_end(out.iterations);
         #[cfg(feature = "profile-qp")]
@@ -235,6 +251,8 @@ fn main() -> ! {
             " {} {} {} {}",
             out.status as u8, out.sample as u8, out.qp_status as u8, out.iterations
         );
+        #[cfg(feature = "explicit")]
+        let _ = writeln!(line, "law {}", out.law as u8);
         line.flush();
     }
 

@@ -254,3 +254,50 @@ fn f32_tables_agree_with_f64() {
     println!("f32 vs f64 explicit law: {worst:e} pu");
     assert!(worst <= 1e-4, "f32 tables off by {worst:e}");
 }
+
+#[allow(dead_code)]
+mod sequence {
+    include!("../../firmware/data/sequence.rs");
+}
+
+/// The host's replay of the firmware's recorded sequence through the f32 fixture, in the
+/// firmware's output format (feature `explicit` of `firmware/`): the commands' bits, the
+/// statuses, then `law L`. The states are replayed with age 0 (the fixture has d_max = 0).
+fn host_replay() -> String {
+    use std::fmt::Write;
+    let mut c = fixture_f32::Controller::new();
+    let mut text = String::new();
+    for (k, (x, _age, arrived)) in sequence::INPUTS.iter().enumerate() {
+        let out = fixture_f32::step(&mut c, x, 0.0, *arrived);
+        let _ = write!(text, "{k}");
+        for v in out.command {
+            let _ = write!(text, " {:08x}", v.to_bits());
+        }
+        let _ = writeln!(
+            text,
+            " {} {} {} {}",
+            out.status as u8, out.sample as u8, out.qp_status as u8, out.iterations
+        );
+        let _ = writeln!(text, "law {}", out.law as u8);
+    }
+    text
+}
+
+/// `firmware/data/expected_explicit_f32.txt` is the host's replay (the emulated target's
+/// output is diffed against it: `firmware/README.md`). `UPDATE_GENERATED=1` rewrites it.
+#[test]
+fn firmware_expected_output_is_the_host_replay() {
+    let text = host_replay();
+    let path = root().join("firmware/data/expected_explicit_f32.txt");
+    if std::env::var_os("UPDATE_GENERATED").is_some() && std::env::var_os("CI").is_none() {
+        std::fs::write(&path, &text).expect("write the expected output");
+    }
+    let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        on_disk == text,
+        "{} is stale: rerun this test with UPDATE_GENERATED=1",
+        path.display()
+    );
+    // The recorded states stay inside the design box: every step is a lookup.
+    assert!(text.contains("law 1"), "no explicit step in the replay");
+}
