@@ -242,6 +242,35 @@ if [ -n "${WORST[f32]:-}" ]; then
 fi
 
 # ---------------------------------------------------------------------------------------
+# 5b. The explicit-law fixture (tests/fixtures/explicit_n1): bit-identical to the host's
+#     replay (firmware/data/expected_explicit_f32.txt, with the `law` lines), and its
+#     instruction counts beside the same QP solved online (feature explicit-online).
+for v in explicit explicit-online; do
+    if ! build "$v" "$v"; then
+        fail "$v: the build failed (log $OUT/build-$v.log)"
+        continue
+    fi
+    set +e
+    boot "$v"
+    rc=$?
+    set -e
+    if [ "$rc" != 0 ]; then
+        fail "$v: the guest failed (exit status $rc)"
+        continue
+    fi
+    read -r med worst _ _ < <(stats "$v")
+    if [ "$v" = explicit ]; then
+        if grep -E '^([0-9]|law)' "$OUT/$v.out" | diff "$DATA/expected_explicit_f32.txt" - >"$OUT/$v.diff"; then
+            pass "explicit law: bit-identical to the host ($(grep -c '^law 1' "$OUT/$v.out") table lookups); instructions per step median $med, worst $worst"
+        else
+            fail "explicit law: differs from the host (diff $OUT/$v.diff)"
+        fi
+    else
+        echo "INFO: the explicit fixture's QP solved online: instructions per step median $med, worst $worst"
+    fi
+done
+
+# ---------------------------------------------------------------------------------------
 # 6. Negative controls: each planted fault must be caught by the check above.
 # nc_run NAME FEATURE: builds and boots; prints "rc" (or "build" if the build failed).
 nc_run() {
