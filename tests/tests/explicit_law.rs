@@ -7,7 +7,7 @@
 //! solver and says so.
 //!
 //! The full coverage run (200,000 states) is ignored in CI:
-//! `cargo test --release -p e2e --test explicit_law -- --ignored`.
+//! `cargo test -p e2e --test explicit_law -- --ignored`.
 
 #![cfg(test)]
 
@@ -137,7 +137,7 @@ fn explicit_matches_online_solver_on_coverage_samples() {
 }
 
 #[test]
-#[ignore = "200,000 samples: run with --release -- --ignored"]
+#[ignore = "200,000 samples: run with -- --ignored"]
 fn explicit_matches_online_solver_on_200k_samples() {
     coverage(200_000);
 }
@@ -300,4 +300,52 @@ fn firmware_expected_output_is_the_host_replay() {
     );
     // The recorded states stay inside the design box: every step is a lookup.
     assert!(text.contains("law 1"), "no explicit step in the replay");
+}
+
+/// The shipped constraints (soft angle bound) at N = 1, d_max = 0: 100,000 states of the
+/// design box through the tree against the exact solution. Prints the mismatches (the
+/// enumeration reports unresolved facets there; this measures what they cost).
+/// `cargo test -p e2e --test explicit_law -- --ignored shipped_n1` (the test profile is optimised)
+#[test]
+#[ignore = "enumerates the N = 1 shipped design (about a minute) and checks 100,000 states"]
+fn shipped_n1_coverage() {
+    let mut g: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("grid.json")).expect("grid.json"),
+    )
+    .expect("json");
+    g["controller"]["horizon"] = 1.into();
+    g["controller"]["delay"]["max_measurement_delay_samples"] = 0.into();
+    g["controller"]["law"] = "explicit".into();
+    g["controller"]["explicit"] = serde_json::json!({ "max_flash_bytes": 1u64 << 30 });
+    let d = pipeline::design(&g.to_string()).expect("design");
+    let law = match &d.explicit {
+        Some(Ok(law)) => law,
+        other => panic!("no explicit law: {other:?}"),
+    };
+    let mut rng = SplitMix(0x5A1D_0001);
+    let points: Vec<nalgebra::DVector<f64>> = (0..100_000)
+        .map(|_| nalgebra::DVector::from_fn(8, |i, _| rng.symmetric() * law.half_width[i]))
+        .collect();
+    let exact = generator::cap::exact_solutions(&d.design.qp, &points).expect("exact");
+    let (mut off, mut uncovered, mut worst) = (0, 0, 0.0f64);
+    for (p, z) in points.iter().zip(exact.iter()) {
+        if !law.regions.iter().any(|r| r.violation(p) <= 1e-9) {
+            uncovered += 1;
+        }
+        let u = law.evaluate(p).expect("inside the box");
+        let e = (0..4).map(|i| (u[i] - z[i]).abs()).fold(0.0, f64::max);
+        worst = worst.max(e);
+        if e > 1e-9 {
+            off += 1;
+        }
+    }
+    println!(
+        "N = 1 shipped: {} regions, {} unresolved facets; of 100,000 states {uncovered} in no region, {off} with |u0 − exact| > 1e-9 (worst {worst:e})",
+        law.regions.len(),
+        law.unresolved_facets
+    );
+    assert_eq!(
+        off, 0,
+        "{off} states off by more than 1e-9 (worst {worst:e})"
+    );
 }
