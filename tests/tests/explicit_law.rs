@@ -349,3 +349,41 @@ fn shipped_n1_coverage() {
         "{off} states off by more than 1e-9 (worst {worst:e})"
     );
 }
+
+/// A region or flash limit exceeded: the generator keeps the online law and the error
+/// names the field and the value; an out-of-range limit is a grid error.
+#[test]
+fn limits_refuse_and_keep_the_online_law() {
+    let base: serde_json::Value = serde_json::from_str(&grid_text()).expect("json");
+    for (field, value, needle) in [
+        ("max_regions", 3u64, "`max_regions` = 3"),
+        ("max_flash_bytes", 1024, "`max_flash_bytes` = 1024"),
+    ] {
+        let mut g = base.clone();
+        g["controller"]["explicit"] = serde_json::json!({ field: value });
+        let text = g.to_string();
+        let d = pipeline::design(&text).expect("design");
+        let err = match &d.explicit {
+            Some(Err(e)) => e.to_string(),
+            other => panic!("{field} = {value}: expected a refusal, got {other:?}"),
+        };
+        assert!(
+            err.contains(needle) && err.contains("online law is kept"),
+            "{err}"
+        );
+        let emitted = pipeline::emit(&d, &text, &options(Scalar::F64)).expect("emit");
+        assert!(emitted.emitted.explicit.is_none());
+        assert!(emitted.text.contains("mpc::step(&DATA, controller"));
+        assert!(!emitted.text.contains("EXPLICIT_NODES"));
+    }
+    let mut g = base;
+    g["controller"]["explicit"] = serde_json::json!({ "max_regions": 0 });
+    let err = generator::grid::Grid::from_json(&g.to_string())
+        .map(|_| ())
+        .and_then(|_| pipeline::design(&g.to_string()).map(|_| ()));
+    let msg = err.expect_err("max_regions = 0 is accepted").to_string();
+    assert!(
+        msg.contains("controller.explicit") && msg.contains("`max_regions` = 0"),
+        "{msg}"
+    );
+}
