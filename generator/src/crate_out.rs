@@ -58,6 +58,11 @@ pub const CORE_SOURCES: &[CoreSource] = &[
         origin: "mpc-core/src/cap_reached.rs",
         text: include_str!("../../mpc-core/src/cap_reached.rs"),
     },
+    CoreSource {
+        module: "explicit",
+        origin: "mpc-core/src/explicit.rs",
+        text: include_str!("../../mpc-core/src/explicit.rs"),
+    },
 ];
 
 /// Top-level entries of a crate folder that [`compare_crate`] tolerates besides the emitted

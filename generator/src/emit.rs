@@ -45,6 +45,9 @@ pub struct EmitInput {
     pub index_arrays: Vec<(String, String, Vec<usize>, String)>,
     /// Paragraphs appended to the preamble (e.g. the iteration cap's certificate).
     pub preamble_notes: Vec<String>,
+    /// The explicit law's tables, when `controller.law = "explicit"` (then `step` looks
+    /// the command up in them and solves online only outside the design region).
+    pub explicit: Option<crate::explicit_emit::ExplicitTables>,
 }
 
 /// The shape of an emitted array.
@@ -337,6 +340,21 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
     let tz = float_tokens(tz, scalar, "zero_tol", 0, 0)?;
     let tinf = float_tokens(tinf, scalar, "inf_bound", 0, 0)?;
     let hash = Literal::u64_unsuffixed(input.source_hash);
+    let step = match &input.explicit {
+        Some(tables) => crate::explicit_emit::tokens(tables, scalar)?,
+        None => quote! {
+            #[doc = " The controller state the firmware owns (warm start, state estimate, input record, last plan)."]
+            #[doc = " `Controller::new()` is a `const fn`: `static mut`-free firmware can keep it in a `static` cell or on the stack of the control task."]
+            pub type Controller = mpc::Controller<Real, NX, NU, NZ, NC, NP>;
+
+            #[doc = " One sample: `measurement` = (θ rad, θ̇ rad/s) measured `age_s` seconds ago (in the frame of `X_SS`);"]
+            #[doc = " `arrived = false` for a lost sample. Returns the command (Re I_h…, Im I_h… in pu), always finite and inside"]
+            #[doc = " `[U_MIN, U_MAX]`, with its status."]
+            pub fn step(controller: &mut Controller, measurement: &[Real; NX], age_s: Real, arrived: bool) -> Output<Real, NU> {
+                mpc::step(&DATA, controller, measurement, age_s, arrived)
+            }
+        },
+    };
     let file = quote! {
         #![doc = #pre1]
         #![doc = ""]
@@ -419,16 +437,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             settings: SETTINGS,
         };
 
-        #[doc = " The controller state the firmware owns (warm start, state estimate, input record, last plan)."]
-        #[doc = " `Controller::new()` is a `const fn`: `static mut`-free firmware can keep it in a `static` cell or on the stack of the control task."]
-        pub type Controller = mpc::Controller<Real, NX, NU, NZ, NC, NP>;
-
-        #[doc = " One sample: `measurement` = (θ rad, θ̇ rad/s) measured `age_s` seconds ago (in the frame of `X_SS`);"]
-        #[doc = " `arrived = false` for a lost sample. Returns the command (Re I_h…, Im I_h… in pu), always finite and inside"]
-        #[doc = " `[U_MIN, U_MAX]`, with its status."]
-        pub fn step(controller: &mut Controller, measurement: &[Real; NX], age_s: Real, arrived: bool) -> Output<Real, NU> {
-            mpc::step(&DATA, controller, measurement, age_s, arrived)
-        }
+        #step
 
         #[doc = " The state estimator's constants, as the hand-written `estimator::estimate` takes them."]
         pub static ESTIMATOR_DATA: EstimatorData<'static, Real, NX, NU, NG, NH, N_PMU, NY> = EstimatorData {

@@ -15,6 +15,7 @@ pub use ext::StaticGenerator;
 
 use crate::error::GenError;
 pub use crate::grid_measurement::{MeasurementDesign, Pmu, PmuTarget};
+pub use crate::explicit_spec::{ExplicitSpec, LawKind};
 
 /// The whole grid description.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -596,6 +597,10 @@ pub struct ControllerSpec {
     pub constraints: ConstraintSpec,
     /// Solver options of the generated controller.
     pub solver: SolverSpec,
+    /// `online` (default) or `explicit` (see [`crate::explicit_spec`]).
+    pub law: LawKind,
+    /// Limits of the explicit law.
+    pub explicit: ExplicitSpec,
 }
 
 impl Default for ControllerSpec {
@@ -610,6 +615,8 @@ impl Default for ControllerSpec {
             delay: DelaySpec::default(),
             constraints: ConstraintSpec::default(),
             solver: SolverSpec::default(),
+            law: LawKind::Online,
+            explicit: ExplicitSpec::default(),
         }
     }
 }

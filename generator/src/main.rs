@@ -22,7 +22,7 @@ mod import_cmd;
 use anyhow::{Context, Result, bail};
 use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use generator::crate_out::{self, CrateOptions};
-use generator::grid::{Grid, Scalar};
+use generator::grid::{Grid, LawKind, Scalar};
 use generator::{export, pipeline, report};
 
 /// A progress bar on stderr for the long, sampled stages, drawn only when stderr is a
@@ -289,6 +289,28 @@ struct GenerateArgs {
     /// comparisons (see `tests/tests/export_qp.rs`).
     #[arg(long, value_name = "PATH")]
     export_qp: Option<String>,
+    /// The control law to emit, overriding `controller.law`: `online` (the QP solver) or
+    /// `explicit` (critical regions and a point-location tree, the solver as fallback).
+    #[arg(long, value_enum, value_name = "LAW")]
+    law: Option<LawArg>,
+}
+
+/// The control law of `--law`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum LawArg {
+    /// The online dual active-set QP solver.
+    Online,
+    /// The explicit law where it fits, the online solver outside its regions.
+    Explicit,
+}
+
+impl LawArg {
+    fn kind(self) -> LawKind {
+        match self {
+            LawArg::Online => LawKind::Online,
+            LawArg::Explicit => LawKind::Explicit,
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -351,6 +373,30 @@ fn check_default_target(grid: &str) -> Result<()> {
     }
 }
 
+/// The explicit law's figures, or why the online law is kept.
+fn report_explicit(designed: &pipeline::Designed) {
+    match &designed.explicit {
+        None => {}
+        Some(Ok(law)) => println!(
+            "Explicit law: {} critical regions, {} distinct laws of u0, tree {} nodes, depth {}, \
+             worst case {} hyperplane tests (list leaves included), flash {} bytes (f64) / {} bytes (f32), \
+             enumerated in {:.2} s ({} LPs, {} neighbours by QP solve, {} facets unresolved)",
+            law.regions.len(),
+            law.laws.len(),
+            law.tree.nodes.len(),
+            law.tree.depth,
+            law.tree.worst_tests,
+            law.flash_bytes(8),
+            law.flash_bytes(4),
+            law.enumeration_s,
+            law.lps,
+            law.fallback_neighbours,
+            law.unresolved_facets
+        ),
+        Some(Err(e)) => eprintln!("warning: {e}"),
+    }
+}
+
 fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let target = match (&args.out, args.scalar, &args.crate_dir) {
         (Some(path), Some(s), _) => Target::Module {
@@ -380,6 +426,15 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     let designed = pipeline::design_with_progress(&text, &|s, d, t| bar.update(s, d, t));
     bar.finish();
     let designed = designed.with_context(|| format!("{} is not a usable grid", args.grid))?;
+    let designed = match args.law.map(LawArg::kind) {
+        Some(LawKind::Explicit) if designed.explicit.is_none() => pipeline::with_explicit(designed),
+        Some(LawKind::Online) => pipeline::Designed {
+            explicit: None,
+            ..designed
+        },
+        _ => designed,
+    };
+    report_explicit(&designed);
     let d = &designed.design;
     print!("{}", report::design_report(d)?.to_text());
     // The preamble names the input as given, but never an absolute path.
@@ -397,6 +452,12 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
     }
     if let (Some(name), Target::Crate { .. }) = (&args.name, &target) {
         command.push_str(&format!(" --name {name}"));
+    }
+    if let Some(law) = args.law.map(LawArg::kind) {
+        command.push_str(match law {
+            LawKind::Online => " --law online",
+            LawKind::Explicit => " --law explicit",
+        });
     }
     let cap = &designed.cap;
     println!(

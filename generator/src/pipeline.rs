@@ -11,6 +11,7 @@ use crate::design::{self, Design};
 use crate::emit::{self, EmitInput, Item};
 use crate::error::GenError;
 use crate::estimator::EstimatorDesign;
+use crate::explicit::{ExplicitError, ExplicitLaw};
 use crate::grid::{Grid, Scalar};
 use crate::mpc::NO_BOUND;
 
@@ -51,6 +52,28 @@ pub struct Designed {
     pub cap: IterationCap,
     /// The PMU state estimator ([`crate::estimator`]).
     pub estimator: EstimatorDesign,
+    /// The explicit law (`controller.law = "explicit"` or [`with_explicit`]), or why the
+    /// online law is kept; `None` for the online law.
+    pub explicit: Option<Result<ExplicitLaw, ExplicitError>>,
+}
+
+/// Enumerate the explicit law of a design (the limits of `controller.explicit`).
+pub fn with_explicit(mut designed: Designed) -> Designed {
+    let d = &designed.design;
+    let spec = &d.grid.controller;
+    let half_width = crate::explicit::design_box(
+        d.qp.nx,
+        spec.constraints.angle_max_rad,
+        spec.solver.region_speed_rad_s,
+    );
+    designed.explicit = Some(crate::explicit::enumerate(
+        &d.qp,
+        half_width,
+        &spec.explicit.limits(),
+        spec.explicit.coverage_samples,
+        8,
+    ));
+    designed
 }
 
 /// One emitted module.
@@ -194,10 +217,17 @@ pub fn design_with_progress(
     {
         return Err(cost::over_budget(&w, d.qp.horizon, fraction));
     }
-    Ok(Designed {
+    let explicit = d.grid.controller.law == crate::grid::LawKind::Explicit;
+    let designed = Designed {
         design: d,
         cap,
         estimator,
+        explicit: None,
+    };
+    Ok(if explicit {
+        with_explicit(designed)
+    } else {
+        designed
     })
 }
 
@@ -215,6 +245,10 @@ pub fn emit(
         &designed.estimator,
         designed.design.discrete.dt_s,
     );
+    emitted.explicit = match &designed.explicit {
+        Some(Ok(law)) => Some(crate::explicit_emit::ExplicitTables::new(law)),
+        _ => None,
+    };
     let text = emit::emit(&emitted)?;
     Ok(Generated { text, emitted })
 }
@@ -553,6 +587,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         ],
         solver_tolerances: (tp, td, tz, NO_BOUND),
         index_arrays: Vec::new(),
+        explicit: None,
     }
 }
 

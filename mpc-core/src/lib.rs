@@ -28,6 +28,7 @@ extern crate std;
 pub mod fast;
 pub mod estimator;
 pub mod cap_reached;
+pub mod explicit;
 pub mod mpc;
 pub mod qp;
 
