@@ -33,9 +33,9 @@ use generated::controller_f32 as ctrl;
 #[cfg(feature = "f64")]
 use generated::controller_f64 as ctrl;
 // Feature `explicit`: the explicit-law fixture (tests/fixtures/explicit_n1, f32), whose
-// emitted module refers to `crate::{explicit, mpc, qp}`.
+// emitted module refers to `crate::{estimator, explicit, fast, mpc, qp}`.
 #[cfg(feature = "explicit")]
-use generated::{explicit, mpc, qp};
+use generated::{estimator, explicit, fast, mpc, qp};
 #[cfg(feature = "explicit")]
 #[path = "../../tests/fixtures/explicit_n1/controller_f32.rs"]
 #[rustfmt::skip]

@@ -1,3 +1,4 @@
+// Copied from mpc-core/src/explicit.rs by the generator; do not edit (edit that file and regenerate).
 //! The explicit control law: a lookup of ũ₀ in the multi-parametric solution of the
 //! condensed QP, emitted by the generator (`generator/src/explicit.rs`) when
 //! `controller.law = "explicit"`.

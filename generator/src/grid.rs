@@ -14,8 +14,8 @@ mod ext;
 pub use ext::StaticGenerator;
 
 use crate::error::GenError;
-pub use crate::grid_measurement::{MeasurementDesign, Pmu, PmuTarget};
 pub use crate::explicit_spec::{ExplicitSpec, LawKind};
+pub use crate::grid_measurement::{MeasurementDesign, Pmu, PmuTarget};
 
 /// The whole grid description.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]

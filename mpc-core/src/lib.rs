@@ -25,10 +25,10 @@ extern crate alloc;
 #[cfg(feature = "negative-control-std")]
 extern crate std;
 
-pub mod fast;
-pub mod estimator;
 pub mod cap_reached;
+pub mod estimator;
 pub mod explicit;
+pub mod fast;
 pub mod mpc;
 pub mod qp;
 

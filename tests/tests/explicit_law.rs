@@ -13,7 +13,7 @@
 
 use std::sync::OnceLock;
 
-use generated::{explicit, mpc, qp};
+use generated::{estimator, explicit, fast, mpc, qp};
 use generator::design::SplitMix;
 use generator::grid::Scalar;
 use generator::pipeline::{self, Designed};
