@@ -21,7 +21,8 @@ use generator::grid::Grid;
 use generator::network::{self, Topology};
 use generator::operating_point::{self, Path};
 use generator::{
-    condense, constraints, design, discretise, linearise, lqr, pipeline, powerflow, report, sparse,
+    condense, constraints, design, discretise, linearise, lqr, pipeline, powerflow_limits, report,
+    sparse,
 };
 use nalgebra::DMatrix;
 
@@ -83,9 +84,9 @@ pub fn child(args: &[String]) -> Result<(), String> {
     times.push(("Y (sparse)", t_y));
     let (pf, t_pf) = time(|| {
         if use_sparse && large {
-            powerflow::solve_with(&grid, &ybus)
+            powerflow_limits::solve(&grid, &ybus)
         } else {
-            powerflow::solve(&grid, &network::bus_admittance(&grid, &Topology::default()))
+            powerflow_limits::solve(&grid, &network::bus_admittance(&grid, &Topology::default()))
         }
     });
     let pf = pf.map_err(e)?;

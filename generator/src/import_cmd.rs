@@ -17,7 +17,8 @@ use generator::import::{self, ImportReport, LinkSpec, MachineTable, Settings, ma
 /// Arguments of `generator import`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ImportArgs {
-    /// The grid to import: a MATPOWER case file (`.m`, version 2).
+    /// The grid to import: a MATPOWER case file (`.m`, version 2) or a PSS/E RAW file
+    /// (`.raw`, versions 33–35).
     pub file: PathBuf,
     /// PSS/E DYR dynamic data for the units (GENCLS, GENROU, GENSAL → classical machines).
     #[arg(long, value_name = "FILE.dyr")]
@@ -115,7 +116,7 @@ pub fn run(args: &ImportArgs) -> Result<()> {
     println!("wrote {}", out.display());
     if grid.buses.len() > limits::MAX_BUSES {
         println!(
-            "note: {} buses; today's dense power flow and Kron reduction take at most {} (grid::limits::MAX_BUSES)",
+            "note: {} buses; the generator takes at most {} (grid::limits::MAX_BUSES)",
             grid.buses.len(),
             limits::MAX_BUSES
         );

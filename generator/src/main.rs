@@ -139,9 +139,11 @@ fn inspect(path: &str, json: bool) -> Result<()> {
     let inspection = inspection?;
     if json {
         let mut value = inspection.to_json();
-        if let Some(Ok((c, _))) = &certificate {
-            value["certificate"] = c.clone();
-        }
+        value["certificate"] = match &certificate {
+            Some(Ok((c, _))) => c.clone(),
+            Some(Err(e)) => serde_json::json!({ "error": e.to_string() }),
+            None => serde_json::Value::Null,
+        };
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         print!("{}", inspection.to_text());

@@ -446,7 +446,7 @@ fn a_failing_crate_run_leaves_the_folder_untouched() {
     let target = fake_generated(&dir, "grid.json");
     let before = tree(&target);
     let mut v = shipped();
-    v["lines"][2]["x_pu"] = serde_json::json!(-0.11);
+    v["lines"][2]["x_pu"] = serde_json::json!(-1e-7);
     let bad = dir.join("bad.json");
     write(&bad, &v.to_string());
     let r = bin()

@@ -8,8 +8,11 @@
 //!             gᵢ z ≤ wᵢ   (n_eq ≤ i < M)
 //! ```
 //!
-//! with a constant positive definite H = RᵀR (R⁻¹ and M = G R⁻¹ computed offline), and
-//! [`mpc`], the delay-compensated MPC step on generated constants.
+//! with a constant positive definite H = RᵀR (R⁻¹ and M = G R⁻¹ computed offline);
+//! [`mpc`], the delay-compensated MPC step on generated constants; [`fast`], the affine
+//! unconstrained law checked before the solver; [`cap_reached`], the command when the
+//! iteration cap is reached; [`explicit`], the point location of the explicit law; and
+//! [`estimator`], the PMU state estimator.
 //!
 //! `no_std`, no `alloc`, no dependencies. This crate is the one source of truth for these
 //! files and holds their unit tests; the generator embeds them (`include_str!`, table

@@ -28,7 +28,9 @@
 //!    estimate, for at most `max_lost_samples` samples in a row.
 //! 3. **Control delay c.** The QP parameter is `p = x̃(t_{k+c})`, predicted with the c
 //!    commands already sent; the command computed now takes effect at t_{k+c}.
-//! 4. **Solve** `min ½zᵀHz + (Fp + f₀)ᵀz s.t. z_lo ≤ z ≤ z_hi, G z ≤ w₀ + S p`: first
+//! 4. **Solve** `min ½zᵀHz + (Fp + f₀)ᵀz s.t. z_lo ≤ z ≤ z_hi, G z ≤ w₀ + S p`: with an
+//!    explicit law ([`step_with_law`], [`crate::explicit`]), its table lookup first (ũ₀ of
+//!    the critical region holding p, no iteration); otherwise, or outside its regions, first
 //!    the fast path ([`crate::fast`]: z = K p + k and every margin, affine in p; no
 //!    iteration when nothing is violated), otherwise the solver, warm-started from the
 //!    previous working set and its kept factor.

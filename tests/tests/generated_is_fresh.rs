@@ -96,7 +96,7 @@ fn the_freshness_check_catches_stale_missing_and_stray_files() {
     let text = std::fs::read_to_string(&qp).expect("read");
     std::fs::write(&qp, text.replacen("\n", "\n// edited by hand\n", 1)).expect("write");
     std::fs::remove_file(copy.join("src/controller_f32.rs")).expect("remove");
-    std::fs::write(copy.join("src/estimator.rs"), "// not emitted\n").expect("write");
+    std::fs::write(copy.join("src/not_emitted.rs"), "// not emitted\n").expect("write");
     let diffs = crate_out::compare_crate(&copy, &files).expect("reads");
     assert_eq!(
         diffs,
@@ -106,7 +106,7 @@ fn the_freshness_check_catches_stale_missing_and_stray_files() {
                 line: 2
             },
             Difference::Missing("src/controller_f32.rs".into()),
-            Difference::Stray("src/estimator.rs".into()),
+            Difference::Stray("src/not_emitted.rs".into()),
         ]
     );
     let _ = std::fs::remove_dir_all(&copy);

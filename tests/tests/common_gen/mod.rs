@@ -49,6 +49,10 @@ pub fn design_variant(horizon: usize, max_delay_samples: usize) -> Designed {
     let mut v: Value = serde_json::from_str(SHIPPED).expect("grid.json is JSON");
     v["controller"]["horizon"] = Value::from(horizon);
     v["controller"]["delay"]["max_measurement_delay_samples"] = Value::from(max_delay_samples);
+    // The variants are for comparing solutions (the design's cap is only reported); the
+    // 100,000-sample certificate is tested on the shipped grid (`certificate.rs`), so the
+    // variants certify on 2,000 samples to keep the suite fast.
+    v["controller"]["solver"]["certificate_samples"] = Value::from(2000);
     pipeline::design(&v.to_string()).expect("the variant designs")
 }
 
