@@ -89,21 +89,11 @@ fn load(path: &str) -> Result<Grid> {
     Grid::from_json(&text).with_context(|| format!("{path} is not a usable grid"))
 }
 
-/// Write `text` to `path` atomically (temporary file in the same folder, then rename).
+/// Write `text` to `path` atomically (the library's [`generator::import::write_atomic`]:
+/// a temporary file in the same folder, then a rename; removed again on failure).
 fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
-    if let Some(dir) = dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("cannot move {} into place", tmp.display()))?;
-    Ok(())
+    generator::import::write_atomic(path, text)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn inspect(path: &str, json: bool) -> Result<()> {
