@@ -546,7 +546,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     }
 
     /// Is the persistent state plausible (indices in range, no duplicates, everything
-    /// finite)?
+    /// finite)? Of L only the part that is ever read is checked: the strict lower
+    /// triangle of the first |W| rows (the rest is scratch, overwritten before use).
     fn is_sane(&self) -> bool {
         if self.n > N {
             return false;
@@ -568,7 +569,12 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             && fin(&self.v)
             && fin(&self.u)
             && fin(&self.z)
-            && self.l.iter().all(fin)
+            && self
+                .l
+                .iter()
+                .enumerate()
+                .take(n)
+                .all(|(k, row)| row.iter().take(k).all(|x| x.is_finite()))
     }
 
     fn mark(&mut self, idx: usize, on: bool) {
@@ -1048,15 +1054,16 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 
     /// The most violated constraint outside W at z: (index, upper side, violation).
     /// `Err` if some constraint value is not finite (bad data).
+    ///
+    /// The same candidates, order and comparisons as a scan through [`Problem::limits`]
+    /// (bounds first, upper side before lower, then the rows), written as tight loops:
+    /// a side is skipped by one comparison with `inf_bound` (inequality rows have no lower
+    /// side), and finiteness is one comparison per value.
     fn most_violated(&self, p: &Problem<'_, T, N, M>) -> Result<Option<(usize, bool, T)>, ()> {
-        let mut best: Option<(usize, bool, T)> = None;
+        let tol = p.set.primal_tol;
+        let inf = p.set.inf_bound;
+        let (mut best_idx, mut best_up, mut best) = (usize::MAX, false, tol);
         let mut finite = true;
-        let mut consider = |idx: usize, upper: bool, viol: T| {
-            finite &= viol.is_finite();
-            if viol > p.set.primal_tol && best.is_none_or(|(_, _, b)| viol > b) {
-                best = Some((idx, upper, viol));
-            }
-        };
         let mut y = [T::ZERO; N];
         for i in 0..N {
             y[i] = self.u[i] - self.v[i];
@@ -1065,31 +1072,53 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if self.in_b[i] {
                 continue;
             }
-            let Some(lim) = p.limits(i) else { continue };
             let zi = self.z[i];
-            if let Some(hi) = lim.hi {
-                consider(i, true, zi - hi);
+            let (lo, hi) = (p.lb[i], p.ub[i]);
+            if hi < inf {
+                let viol = zi - hi;
+                // |x| ≤ MAX is false for NaN and ±∞.
+                finite &= viol.abs() <= T::MAX;
+                if viol > best {
+                    (best_idx, best_up, best) = (i, true, viol);
+                }
             }
-            if let Some(lo) = lim.lo {
-                consider(i, false, lo - zi);
+            if lo > -inf {
+                let viol = lo - zi;
+                finite &= viol.abs() <= T::MAX;
+                if viol > best {
+                    (best_idx, best_up, best) = (i, false, viol);
+                }
             }
         }
-        for (i, (mi, marked)) in p.data.m.iter().zip(self.in_g.iter()).enumerate() {
-            if *marked {
+        let n_eq = p.data.n_eq.min(M);
+        for i in 0..M {
+            if self.in_g[i] {
                 continue;
             }
-            let idx = N + i;
-            let Some(lim) = p.limits(idx) else { continue };
-            let gz = dot(mi, &y);
-            if let Some(hi) = lim.hi {
-                consider(idx, true, gz - hi);
-            }
-            if let Some(lo) = lim.lo {
-                // Only equality rows have a lower side: −gᵢ z ≤ −wᵢ.
-                consider(idx, false, lo - gz);
+            let gz = dot(&p.data.m[i], &y);
+            let wi = p.w[i];
+            if i < n_eq {
+                // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one.
+                let (up, low) = (gz - wi, wi - gz);
+                finite &= up.abs() <= T::MAX && low.abs() <= T::MAX;
+                if up > best {
+                    (best_idx, best_up, best) = (N + i, true, up);
+                }
+                if low > best {
+                    (best_idx, best_up, best) = (N + i, false, low);
+                }
+            } else if wi < inf {
+                let viol = gz - wi;
+                finite &= viol.abs() <= T::MAX;
+                if viol > best {
+                    (best_idx, best_up, best) = (N + i, true, viol);
+                }
             }
         }
-        if finite { Ok(best) } else { Err(()) }
+        if !finite {
+            return Err(());
+        }
+        Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
     }
 }
 
