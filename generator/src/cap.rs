@@ -512,6 +512,7 @@ impl<const N: usize, const M: usize> Padded<N, M> {
             r_inv: &self.r_inv,
             m: &self.m,
             n_eq: self.n_eq,
+            gram: None,
         };
         let fv = qp_data.linear_term(p);
         let wv = qp_data.rhs(p);

@@ -185,6 +185,7 @@ pub fn build_sized<
             r_inv: matrix::<T, NZ, NZ>(&qp.r_inv, "R^-1")?,
             m: matrix::<T, NC, NZ>(&qp.m, "M")?,
             n_eq: qp.n_eq,
+            gram: None,
         },
         fast: FastLaw {
             gain: matrix::<T, NZ, NX>(&law.gain, "K")?,

@@ -617,6 +617,7 @@ fn qp_failures_fall_back_to_the_plan_then_to_steady_state() {
         r_inv: &c::HESSIAN_CHOL_INV,
         m,
         n_eq: 2,
+        gram: None,
     };
     data.w0 = w0;
     data.s = s;

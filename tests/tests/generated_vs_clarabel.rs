@@ -155,6 +155,7 @@ fn gen_solve<const NZ: usize, const NC: usize>(
         r_inv: &fixed.r_inv,
         m: &fixed.m,
         n_eq,
+        gram: None,
     };
     let info = qp::solve(
         &data,

@@ -338,6 +338,7 @@ fn run_padded<const N: usize, const M: usize>(mm: &Mm, mode: Mode) -> Outcome {
         r_inv: &r_inv,
         m: &m_rows,
         n_eq: mm.n_eq,
+        gram: None,
     };
     // primal_tol is absolute in the units of the constraints: scale the default 1e-9 by
     // the magnitude of the problem's finite bounds and right-hand sides.

@@ -196,6 +196,7 @@ pub fn daqp<const N: usize, const M: usize>(
         r_inv: &r_inv,
         m: &m,
         n_eq: qp.n_eq,
+        gram: None,
     };
     let settings = Settings {
         inf_bound: NO_BOUND,
