@@ -271,6 +271,69 @@ pub struct QpData<'a, T, const N: usize, const M: usize> {
     pub m: &'a [[T; N]; M],
     /// n_eq ≤ M: the first `n_eq` rows of G are equalities gᵢ z = wᵢ, the rest gᵢ z ≤ wᵢ.
     pub n_eq: usize,
+    /// Optional Gram table of all constraint rows in the transformed space,
+    /// G_all = A Aᵀ, A = [R⁻¹; M] ((N + M) × N: index k < N the bound rows, N + i the rows
+    /// of M), dimensionless like A, stored whole and row-major (entry (k, j) at
+    /// k(N + M) + j, so that the row of a working-set member is contiguous): length
+    /// (N + M)² ([`gram_len`]), (N + M)² · size_of::<T>() bytes of flash.
+    ///
+    /// With it, the scan for the most violated constraint at each iteration costs
+    /// (N + M)·|W| multiply-adds (the constraint values are affine in the multipliers:
+    /// A(u − v) = −G_all[:, W] σλ* − A v, with A v formed once per solve) instead of
+    /// M·N + N²/2, and a row entering W finds its products with W in the table. The
+    /// verification behind [`Status::Solved`] is unchanged: the final point is scanned
+    /// from the rows themselves. `None`: every product is formed from the rows. A table of
+    /// another length gives [`Status::InvalidInput`].
+    pub gram: Option<&'a [T]>,
+}
+
+/// Length of the [`QpData::gram`] table for `n` bounds and `m` rows: (n + m)²
+/// (saturating).
+pub const fn gram_len(n: usize, m: usize) -> usize {
+    let k = n.saturating_add(m);
+    k.saturating_mul(k)
+}
+
+/// Fill `out` with the Gram table of [`QpData::gram`] for the bound rows `r_inv`
+/// (upper triangular) and the rows `m`, formed in `T` arithmetic. `false` (and `out`
+/// untouched) unless `out.len()` is [`gram_len`]`(N, M)`. For hosts and tests; the
+/// generator emits the table it forms in f64 from the emitted (rounded) rows.
+pub fn gram_table<T: Real, const N: usize, const M: usize>(
+    r_inv: &[[T; N]; N],
+    m: &[[T; N]; M],
+    out: &mut [T],
+) -> bool {
+    if out.len() != gram_len(N, M) {
+        return false;
+    }
+    let row = |k: usize| {
+        if k < N {
+            r_inv.get(k).map(|r| (r, k))
+        } else {
+            m.get(k - N).map(|r| (r, 0))
+        }
+    };
+    let mut at = 0usize;
+    for k in 0..N.saturating_add(M) {
+        let Some((a, sa)) = row(k) else { return false };
+        for j in 0..N.saturating_add(M) {
+            let Some((b, sb)) = row(j) else { return false };
+            if let Some(o) = out.get_mut(at) {
+                *o = dot_from(a, b, sa.max(sb));
+            }
+            at += 1;
+        }
+    }
+    true
+}
+
+/// Entry (k, j) of the table (see [`QpData::gram`]) of N + M = `width` constraints; NaN
+/// (caught as a numerical error) if outside it.
+#[inline]
+fn gram_at<T: Real>(g: &[T], width: usize, k: usize, j: usize) -> T {
+    g.get(k.saturating_mul(width).saturating_add(j))
+        .copied()
+        .unwrap_or(T::NAN)
 }
 
 impl<'a, T: Real, const N: usize, const M: usize> QpData<'a, T, N, M> {
@@ -627,7 +690,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             Ok(piv) => piv,
             Err(outcome) => return outcome,
         };
-        let dk = sign::<T>(upper) * (bound + dot_from(a, &self.v, row_start::<N>(idx)));
+        let dk = sign::<T>(upper) * (bound + p.row_dot_v(idx, a, &self.v));
         if !dk.is_finite() {
             return AddOutcome::Numerical;
         }
@@ -650,17 +713,29 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let s = sign::<T>(upper);
         let n = self.active_len();
         let start = row_start::<N>(idx);
-        let nrm = dot_from(a, a, start);
-        // g = A_W a (signed), into t1.
-        for k in 0..N {
-            if k >= n {
-                break;
+        let nrm;
+        // g = A_W a (signed), into t1: from the Gram table if there is one.
+        if let Some(g) = data.gram {
+            let width = N.saturating_add(M);
+            nrm = gram_at(g, width, idx, idx);
+            for k in 0..N {
+                if k >= n {
+                    break;
+                }
+                self.t1[k] = sign::<T>(self.upper[k]) * s * gram_at(g, width, self.act[k], idx);
             }
-            let Some(ak) = data.row(self.act[k]) else {
-                return Err(AddOutcome::Numerical);
-            };
-            let from = start.max(row_start::<N>(self.act[k]));
-            self.t1[k] = sign::<T>(self.upper[k]) * s * dot_from(ak, a, from);
+        } else {
+            nrm = dot_from(a, a, start);
+            for k in 0..N {
+                if k >= n {
+                    break;
+                }
+                let Some(ak) = data.row(self.act[k]) else {
+                    return Err(AddOutcome::Numerical);
+                };
+                let from = start.max(row_start::<N>(self.act[k]));
+                self.t1[k] = sign::<T>(self.upper[k]) * s * dot_from(ak, a, from);
+            }
         }
         // Forward substitution L y = g (y in t1), l = D⁻¹ y (in t2), pivot.
         let mut piv = nrm;
@@ -749,7 +824,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             let Some(bound) = (if self.upper[k] { lim.hi } else { lim.lo }) else {
                 return false;
             };
-            let dk = sign::<T>(self.upper[k]) * (bound + dot_from(a, &self.v, row_start::<N>(idx)));
+            let dk = sign::<T>(self.upper[k]) * (bound + p.row_dot_v(idx, a, &self.v));
             if !dk.is_finite() {
                 return false;
             }
@@ -950,6 +1025,17 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         T::HALF * half_sq + lin
     }
 
+    /// The objective ½‖u − v‖² + fᵀz of [`Self::primal_z`] (bit for bit) for the z it
+    /// already formed at this u, without forming z again.
+    fn objective_at_z(&self, p: &Problem<'_, T, N, M>) -> T {
+        let (_, half_sq) = self.u_minus_v();
+        let mut lin = T::ZERO;
+        for i in 0..N {
+            lin += p.f[i] * self.z[i];
+        }
+        T::HALF * half_sq + lin
+    }
+
     /// [`Self::primal_z`] (bit for bit the same z and objective), also giving
     /// `mag[i]` = Σⱼ|(R⁻¹)ᵢⱼ yⱼ|, y = u − v, for the rounding bound of zᵢ.
     fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
@@ -1052,70 +1138,118 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         worst
     }
 
-    /// The most violated constraint outside W at z: (index, upper side, violation).
-    /// `Err` if some constraint value is not finite (bad data).
-    ///
-    /// The same candidates, order and comparisons as a scan through [`Problem::limits`]
-    /// (bounds first, upper side before lower, then the rows), written as tight loops:
-    /// a side is skipped by one comparison with `inf_bound` (inequality rows have no lower
-    /// side), and finiteness is one comparison per value.
+    /// The most violated constraint outside W at z: (index, upper side, violation), each
+    /// row's value formed from the row (M·(u − v), M·N multiply-adds). `Err` if some
+    /// constraint value is not finite (bad data).
     fn most_violated(&self, p: &Problem<'_, T, N, M>) -> Result<Option<(usize, bool, T)>, ()> {
-        let tol = p.set.primal_tol;
-        let inf = p.set.inf_bound;
-        let (mut best_idx, mut best_up, mut best) = (usize::MAX, false, tol);
-        let mut finite = true;
+        #[cfg(test)]
+        tests::DIRECT_SCANS.with(|c| c.set(c.get() + 1));
         let mut y = [T::ZERO; N];
         for i in 0..N {
             y[i] = self.u[i] - self.v[i];
         }
+        let mut gz = [T::ZERO; M];
+        for i in 0..M {
+            if !self.in_g[i] {
+                gz[i] = dot(&p.data.m[i], &y);
+            }
+        }
+        self.pick_violated(p, &self.z, &gz)
+    }
+
+    /// [`Self::most_violated`] from the Gram table `g` (see [`QpData::gram`]): the values
+    /// of all constraints at u = −A_Wᵀσλ* are −Σ_W σₖλ*ₖ G_all[:, Wₖ] − A v, (N + M)·|W|
+    /// multiply-adds. Only the choice of the constraint to add rests on it; a `None`
+    /// (nothing violated) is confirmed by [`Self::most_violated`].
+    fn most_violated_gram(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        g: &[T],
+    ) -> Result<Option<(usize, bool, T)>, ()> {
+        let mut zb = [T::ZERO; N];
+        let mut gz = [T::ZERO; M];
+        for k in 0..N {
+            zb[k] = -p.pv_b[k];
+        }
+        for i in 0..M {
+            gz[i] = -p.pv_g[i];
+        }
+        let n = self.active_len();
+        for w in 0..N {
+            if w >= n {
+                break;
+            }
+            let col = self.act[w];
+            let c = sign::<T>(self.upper[w]) * self.lam_star[w];
+            // Row `col` of G_all, contiguous: the bounds' entries, then the rows'.
+            let width = N.saturating_add(M);
+            let start = col.saturating_mul(width);
+            let Some(row) = g.get(start..start.saturating_add(width)) else {
+                return Err(());
+            };
+            let (row_b, row_g) = row.split_at(N.min(row.len()));
+            for (zk, gk) in zb.iter_mut().zip(row_b.iter()) {
+                *zk -= c * *gk;
+            }
+            for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
+                *gi -= c * *gk;
+            }
+        }
+        self.pick_violated(p, &zb, &gz)
+    }
+
+    /// The most violated constraint outside W given the bounds' values `zb` (z) and the
+    /// rows' values `gz` (G z): the candidates, order and comparisons of a scan through
+    /// [`Problem::limits`] (bounds first, upper side before lower, then the rows), written
+    /// as tight loops: a side is skipped by one comparison with `inf_bound` (inequality rows
+    /// have no lower side). `Err` if a value is not finite (one multiply-add per value:
+    /// x·0 is 0 for finite x and NaN otherwise) or the largest violation overflows.
+    fn pick_violated(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        zb: &[T; N],
+        gz: &[T; M],
+    ) -> Result<Option<(usize, bool, T)>, ()> {
+        let tol = p.set.primal_tol;
+        let inf = p.set.inf_bound;
+        let (mut best_idx, mut best_up, mut best) = (usize::MAX, false, tol);
+        let mut probe = T::ZERO;
         for i in 0..N {
+            let zi = zb[i];
+            probe += zi * T::ZERO;
             if self.in_b[i] {
                 continue;
             }
-            let zi = self.z[i];
             let (lo, hi) = (p.lb[i], p.ub[i]);
-            if hi < inf {
-                let viol = zi - hi;
-                // |x| ≤ MAX is false for NaN and ±∞.
-                finite &= viol.abs() <= T::MAX;
-                if viol > best {
-                    (best_idx, best_up, best) = (i, true, viol);
-                }
+            if hi < inf && zi - hi > best {
+                (best_idx, best_up, best) = (i, true, zi - hi);
             }
-            if lo > -inf {
-                let viol = lo - zi;
-                finite &= viol.abs() <= T::MAX;
-                if viol > best {
-                    (best_idx, best_up, best) = (i, false, viol);
-                }
+            if lo > -inf && lo - zi > best {
+                (best_idx, best_up, best) = (i, false, lo - zi);
             }
         }
         let n_eq = p.data.n_eq.min(M);
         for i in 0..M {
+            let gi = gz[i];
+            probe += gi * T::ZERO;
             if self.in_g[i] {
                 continue;
             }
-            let gz = dot(&p.data.m[i], &y);
             let wi = p.w[i];
             if i < n_eq {
                 // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one.
-                let (up, low) = (gz - wi, wi - gz);
-                finite &= up.abs() <= T::MAX && low.abs() <= T::MAX;
-                if up > best {
-                    (best_idx, best_up, best) = (N + i, true, up);
+                if gi - wi > best {
+                    (best_idx, best_up, best) = (N + i, true, gi - wi);
                 }
-                if low > best {
-                    (best_idx, best_up, best) = (N + i, false, low);
+                if wi - gi > best {
+                    (best_idx, best_up, best) = (N + i, false, wi - gi);
                 }
-            } else if wi < inf {
-                let viol = gz - wi;
-                finite &= viol.abs() <= T::MAX;
-                if viol > best {
-                    (best_idx, best_up, best) = (N + i, true, viol);
-                }
+            } else if wi < inf && gi - wi > best {
+                (best_idx, best_up, best) = (N + i, true, gi - wi);
             }
         }
-        if !finite {
+        // |x| ≤ MAX is false for NaN and ±∞.
+        if probe != T::ZERO || !(best.abs() <= T::MAX) {
             return Err(());
         }
         Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
@@ -1141,11 +1275,31 @@ struct Problem<'p, T, const N: usize, const M: usize> {
     lb: &'p [T; N],
     ub: &'p [T; N],
     set: &'p Settings<T>,
+    /// A v of every constraint row (bounds `pv_b`, rows `pv_g`), v = R⁻ᵀ f, when the data
+    /// has a Gram table (zeros otherwise).
+    pv_b: [T; N],
+    pv_g: [T; M],
 }
 
 impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
     fn row(&self, idx: usize) -> Option<&'p [T; N]> {
         self.data.row(idx)
+    }
+
+    /// aᵢ·v for constraint `idx` with row `a`: from `pv_b`/`pv_g` (the same dot product,
+    /// formed once per solve) when there is a Gram table.
+    fn row_dot_v(&self, idx: usize, a: &[T; N], v: &[T; N]) -> T {
+        if self.data.gram.is_some() {
+            let kept = if idx < N {
+                self.pv_b.get(idx)
+            } else {
+                self.pv_g.get(idx - N)
+            };
+            if let Some(x) = kept {
+                return *x;
+            }
+        }
+        dot_from(a, v, row_start::<N>(idx))
     }
 
     fn limits(&self, idx: usize) -> Option<Limits<T>> {
@@ -1179,6 +1333,9 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
     fn inputs_valid(&self) -> bool {
         let inf = self.set.inf_bound;
         if !self.set.is_valid() || self.data.n_eq > M {
+            return false;
+        }
+        if self.data.gram.is_some_and(|g| g.len() != gram_len(N, M)) {
             return false;
         }
         let fin = |x: &T| x.is_finite();
@@ -1246,13 +1403,15 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     settings: &Settings<T>,
     ws: &mut Workspace<T, N, M>,
 ) -> SolveInfo<T> {
-    let p = Problem {
+    let mut p = Problem {
         data,
         f,
         w,
         lb,
         ub,
         set: settings,
+        pv_b: [T::ZERO; N],
+        pv_g: [T::ZERO; M],
     };
     let mut info = SolveInfo {
         status: Status::InvalidInput,
@@ -1273,6 +1432,15 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         }
     }
     ws.v = v;
+    if data.gram.is_some() {
+        for (k, (pk, rk)) in p.pv_b.iter_mut().zip(data.r_inv.iter()).enumerate() {
+            *pk = dot_from(rk, &v, k);
+        }
+        for (pi, mi) in p.pv_g.iter_mut().zip(data.m.iter()) {
+            *pi = dot(mi, &v);
+        }
+    }
+    let p = p;
 
     let mut warm = ws.active_len() > 0;
     let mut budget = settings.max_iter;
@@ -1405,7 +1573,8 @@ fn checked_objective<T: Real, const N: usize, const M: usize>(
     moved: bool,
 ) -> Option<T> {
     if !moved {
-        let objective = ws.primal_z(p);
+        // z was formed at this very u before the final scan (u is unchanged since).
+        let objective = ws.objective_at_z(p);
         let ok = objective.is_finite() && ws.z.iter().all(|x| x.is_finite());
         return ok.then_some(objective);
     }
@@ -1471,6 +1640,8 @@ fn iterate<T: Real, const N: usize, const M: usize>(
     // A constraint waiting to enter W (after a dependent-row step), with its multiplier.
     let mut pending: Option<(usize, bool, T)> = None;
     let mut recent = RecentAdds::<T>::new();
+    // z lags u (the Gram scan does not need it): form it before returning at the cap.
+    let mut z_stale = false;
     ws.lam = [T::ZERO; N];
     // Every pass either terminates or is followed by one that changes W, so this bound
     // is never the binding one; it only makes termination evident.
@@ -1487,7 +1658,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 AddOutcome::Singular => {
                     if iter >= max_iter {
-                        return (Status::MaxIterations, iter, true);
+                        return capped(p, ws, iter, z_stale);
                     }
                     match singular_step(p, ws) {
                         Some(t) => {
@@ -1555,19 +1726,36 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             if !ws.primal_from_lam_star(p) {
                 return (Status::NumericalError, iter, true);
             }
-            let _ = ws.primal_z(p);
-            if !ws.z.iter().all(|x| x.is_finite()) {
-                return (Status::NumericalError, iter, true);
-            }
-            match ws.most_violated(p) {
-                Err(()) => return (Status::NumericalError, iter, true),
-                Ok(None) => {
-                    let moved = refine(p, ws);
-                    return (Status::Solved, iter, moved);
+            // With a Gram table the candidate comes from it (z is formed only when needed);
+            // "nothing violated" is always decided by the scan from the rows at z.
+            let mut candidate = None;
+            if let Some(g) = p.data.gram {
+                match ws.most_violated_gram(p, g) {
+                    Err(()) => return (Status::NumericalError, iter, true),
+                    Ok(c) => candidate = c,
                 }
-                Ok(Some((idx, up, _))) => {
+                z_stale = candidate.is_some();
+            }
+            if candidate.is_none() {
+                z_stale = false;
+                let _ = ws.primal_z(p);
+                if !ws.z.iter().all(|x| x.is_finite()) {
+                    return (Status::NumericalError, iter, true);
+                }
+                match ws.most_violated(p) {
+                    Err(()) => return (Status::NumericalError, iter, true),
+                    Ok(None) => {
+                        let moved = refine(p, ws);
+                        return (Status::Solved, iter, moved);
+                    }
+                    Ok(c) => candidate = c,
+                }
+            }
+            match candidate {
+                None => return (Status::NumericalError, iter, true),
+                Some((idx, up, _)) => {
                     if iter >= max_iter {
-                        return (Status::MaxIterations, iter, true);
+                        return capped(p, ws, iter, z_stale);
                     }
                     if recent.stalled(idx, up, ws.half_norm_sq_u()) {
                         return (Status::NumericalError, iter, true);
@@ -1579,7 +1767,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         } else {
             // Step from λ towards λ* until the first inequality multiplier reaches zero.
             if iter >= max_iter {
-                return (Status::MaxIterations, iter, true);
+                return capped(p, ws, iter, z_stale);
             }
             let mut best: Option<(usize, T, T)> = None; // (pos, alpha, λ*)
             for k in 0..N {
@@ -1612,6 +1800,20 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             ws.remove(j);
             iter += 1;
         }
+    }
+    capped(p, ws, iter, z_stale)
+}
+
+/// The return at the iteration cap: z is the primal point of the last dual-feasible
+/// iterate (formed now if the Gram scan skipped it), as without a Gram table.
+fn capped<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+    iter: u32,
+    z_stale: bool,
+) -> (Status, u32, bool) {
+    if z_stale {
+        let _ = ws.primal_z(p);
     }
     (Status::MaxIterations, iter, true)
 }
@@ -1951,8 +2153,60 @@ mod tests {
             r_inv: &pre.r_inv,
             m: &pre.m,
             n_eq: p.n_eq,
+            gram: None,
         };
-        solve(&data, &p.f, &p.w, &p.lb, &p.ub, settings, ws)
+        // The same solve with the Gram table, from the same warm start: same status, and
+        // on `Solved` the same z (to 1e-9) and objective.
+        let table = gram_vec(&pre);
+        let with = QpData {
+            gram: Some(&table),
+            ..data
+        };
+        let mut ws_gram = ws.clone();
+        DIRECT_SCANS.with(|c| c.set(0));
+        let info_gram = solve(&with, &p.f, &p.w, &p.lb, &p.ub, settings, &mut ws_gram);
+        let scans = DIRECT_SCANS.with(|c| c.get());
+        let info = solve(&data, &p.f, &p.w, &p.lb, &p.ub, settings, ws);
+        assert_eq!(
+            info.status, info_gram.status,
+            "{info:?} vs Gram {info_gram:?}"
+        );
+        // The Gram table chooses the constraints to add; the rows are scanned only to
+        // confirm "nothing violated" (once per pass of `run`, up to 4 in a solve: a
+        // warm retry and a refactorisation; more only where the two scans disagree).
+        SCANS.with(|c| {
+            let (n, s, it) = c.get();
+            c.set((n + 1, s + scans, it + info_gram.iterations));
+        });
+        assert!(
+            scans <= 4 + info_gram.iterations / 4,
+            "{scans} scans, {info_gram:?}"
+        );
+        if info.status == Status::Solved {
+            assert!(
+                close(ws.z(), ws_gram.z(), 1e-9),
+                "z {:?} vs Gram {:?}",
+                ws.z(),
+                ws_gram.z()
+            );
+            let tol = 1e-9 * (1.0 + info.objective.abs());
+            assert!((info.objective - info_gram.objective).abs() <= tol);
+        }
+        info
+    }
+
+    std::thread_local! {
+        /// Scans from the rows (`most_violated`) in this test thread.
+        pub(super) static DIRECT_SCANS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
+        /// (solves, row scans, iterations) of the Gram solves in this test thread.
+        static SCANS: core::cell::Cell<(u32, u32, u32)> = const { core::cell::Cell::new((0, 0, 0)) };
+    }
+
+    /// The Gram table of a precomputed problem.
+    fn gram_vec<T: Real, const N: usize, const M: usize>(pre: &Pre<T, N, M>) -> std::vec::Vec<T> {
+        let mut table = std::vec![T::ZERO; gram_len(N, M)];
+        assert!(gram_table(&pre.r_inv, &pre.m, &mut table));
+        table
     }
 
     fn cold<const N: usize, const M: usize>(p: &Prob<N, M>) -> (SolveInfo<f64>, [f64; N]) {
@@ -2571,6 +2825,38 @@ mod tests {
     }
 
     #[test]
+    fn gram_table_of_the_wrong_length_is_invalid_input() {
+        let p = two_d([[1.0, 1.0]], [1.0], 0);
+        let pre = precompute::<f64, 2, 1>(&p.h, &p.g);
+        let table = gram_vec(&pre);
+        assert_eq!(table.len(), 9);
+        // (k, j) at 3k + j: the bound rows' Gram is H⁻¹ = R⁻¹R⁻ᵀ (here I), their
+        // products with the row R⁻¹Gᵀ = (1, 1), the row's norm ‖g R⁻¹‖² = g H⁻¹ gᵀ = 2.
+        let expected = [1.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 2.0];
+        assert!(close(&table, &expected, 1e-15), "{table:?}");
+        for len in [8, 10] {
+            let short = std::vec![0.0; len];
+            let data = QpData {
+                r_inv: &pre.r_inv,
+                m: &pre.m,
+                n_eq: 0,
+                gram: Some(&short),
+            };
+            let mut ws = Workspace::new();
+            let info = solve(
+                &data,
+                &p.f,
+                &p.w,
+                &p.lb,
+                &p.ub,
+                &Settings::default(),
+                &mut ws,
+            );
+            assert_eq!(info.status, Status::InvalidInput);
+        }
+    }
+
+    #[test]
     fn poisoned_workspace_is_cleared() {
         let p = two_d([[1.0, 1.0]], [1.0], 0);
         for hook in [0, 1] {
@@ -2601,6 +2887,7 @@ mod tests {
             r_inv: &pre.r_inv,
             m: &m,
             n_eq: 0,
+            gram: None,
         };
         let mut ws = Workspace::new();
         let info = solve(
@@ -2669,11 +2956,14 @@ mod tests {
                     if lam_max > 100.0 {
                         continue;
                     }
+                    // f32 through the Gram table (the path of the generated controllers).
                     let pre = precompute::<f32, N, M>(&p.h, &p.g);
+                    let table = gram_vec(&pre);
                     let data = QpData {
                         r_inv: &pre.r_inv,
                         m: &pre.m,
                         n_eq: p.n_eq,
+                        gram: Some(&table),
                     };
                     let c = |a: &[f64; N]| a.map(|x| x.clamp(-1e35, 1e35) as f32);
                     let mut ws32 = Workspace::<f32, N, M>::new();
@@ -2715,6 +3005,13 @@ mod tests {
         add(random_suite::<4, 5>(0xfeed_f00d, 100));
         std::eprintln!("solved {}, infeasible {}", totals.0, totals.1);
         assert!(totals.0 > 450 && totals.1 > 10, "{totals:?}");
+        // The Gram path scans the rows about once per solve, not once per iteration.
+        let (solves, scans, iterations) = SCANS.with(|c| c.get());
+        std::eprintln!("Gram solves {solves}: {scans} row scans, {iterations} iterations");
+        assert!(
+            scans <= solves + solves / 10 && iterations > 2 * solves,
+            "{solves} {scans} {iterations}"
+        );
     }
 
     /// Larger sizes, where enumeration is too slow: the reported multipliers must

@@ -424,7 +424,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
                 r_inv: &HESSIAN_CHOL_INV,
                 m: &CONSTRAINT_MATRIX_SCALED,
                 n_eq: N_EQ,
-                gram: None,
+                gram: Some(&CONSTRAINT_GRAM),
             },
             fast: FastLaw {
                 gain: &FAST_GAIN,

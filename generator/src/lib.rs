@@ -23,6 +23,7 @@ pub mod explicit_emit;
 pub mod explicit_spec;
 pub mod export;
 pub mod fast_law;
+pub mod gram;
 pub mod grid;
 pub mod grid_measurement;
 pub mod import;

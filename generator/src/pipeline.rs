@@ -121,7 +121,7 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 28] = [
+pub const USED_ONLINE: [&str; 29] = [
     "X_SS",
     "U_SS",
     "U_MIN",
@@ -142,6 +142,7 @@ pub const USED_ONLINE: [&str; 28] = [
     "Z_UPPER",
     "HESSIAN_CHOL_INV",
     "CONSTRAINT_MATRIX_SCALED",
+    "CONSTRAINT_GRAM",
     "FAST_GAIN",
     "FAST_OFFSET",
     "FAST_ROW_MARGIN_GAIN",
@@ -240,6 +241,11 @@ pub fn emit(
     let law = crate::fast_law::fast_law(&designed.design.qp)?;
     let mut emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
     crate::fast_law::add_items(&mut emitted, &law);
+    crate::gram::add_gram(
+        &mut emitted,
+        &designed.design.qp.r_inv,
+        &designed.design.qp.m,
+    );
     add_estimator(
         &mut emitted,
         &designed.estimator,

@@ -272,9 +272,9 @@ pub struct QpData<'a, T, const N: usize, const M: usize> {
     pub n_eq: usize,
     /// Optional Gram table of all constraint rows in the transformed space,
     /// G_all = A Aᵀ, A = [R⁻¹; M] ((N + M) × N: index k < N the bound rows, N + i the rows
-    /// of M), dimensionless like A. Symmetric, so only the lower triangle is stored, packed
-    /// row by row: entry (k, j), j ≤ k, at k(k+1)/2 + j; length (N + M)(N + M + 1)/2
-    /// ([`gram_len`]), (N + M)(N + M + 1)/2 · size_of::<T>() bytes of flash.
+    /// of M), dimensionless like A, stored whole and row-major (entry (k, j) at
+    /// k(N + M) + j, so that the row of a working-set member is contiguous): length
+    /// (N + M)² ([`gram_len`]), (N + M)² · size_of::<T>() bytes of flash.
     ///
     /// With it, the scan for the most violated constraint at each iteration costs
     /// (N + M)·|W| multiply-adds (the constraint values are affine in the multipliers:
@@ -286,14 +286,14 @@ pub struct QpData<'a, T, const N: usize, const M: usize> {
     pub gram: Option<&'a [T]>,
 }
 
-/// Length of the packed [`QpData::gram`] table for `n` bounds and `m` rows:
-/// (n + m)(n + m + 1)/2 (saturating).
+/// Length of the [`QpData::gram`] table for `n` bounds and `m` rows: (n + m)²
+/// (saturating).
 pub const fn gram_len(n: usize, m: usize) -> usize {
     let k = n.saturating_add(m);
-    k.saturating_mul(k.saturating_add(1)) / 2
+    k.saturating_mul(k)
 }
 
-/// Fill `out` with the packed Gram table of [`QpData::gram`] for the bound rows `r_inv`
+/// Fill `out` with the Gram table of [`QpData::gram`] for the bound rows `r_inv`
 /// (upper triangular) and the rows `m`, formed in `T` arithmetic. `false` (and `out`
 /// untouched) unless `out.len()` is [`gram_len`]`(N, M)`. For hosts and tests; the
 /// generator emits the table it forms in f64 from the emitted (rounded) rows.
@@ -315,7 +315,7 @@ pub fn gram_table<T: Real, const N: usize, const M: usize>(
     let mut at = 0usize;
     for k in 0..N.saturating_add(M) {
         let Some((a, sa)) = row(k) else { return false };
-        for j in 0..=k {
+        for j in 0..N.saturating_add(M) {
             let Some((b, sb)) = row(j) else { return false };
             if let Some(o) = out.get_mut(at) {
                 *o = dot_from(a, b, sa.max(sb));
@@ -326,12 +326,11 @@ pub fn gram_table<T: Real, const N: usize, const M: usize>(
     true
 }
 
-/// Entry (k, j) of a packed symmetric table (see [`QpData::gram`]); NaN (caught as a
-/// numerical error) if outside it.
+/// Entry (k, j) of the table (see [`QpData::gram`]) of N + M = `width` constraints; NaN
+/// (caught as a numerical error) if outside it.
 #[inline]
-fn gram_at<T: Real>(g: &[T], k: usize, j: usize) -> T {
-    let (a, b) = if k >= j { (k, j) } else { (j, k) };
-    g.get(a.saturating_mul(a.saturating_add(1)) / 2 + b)
+fn gram_at<T: Real>(g: &[T], width: usize, k: usize, j: usize) -> T {
+    g.get(k.saturating_mul(width).saturating_add(j))
         .copied()
         .unwrap_or(T::NAN)
 }
@@ -716,12 +715,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let nrm;
         // g = A_W a (signed), into t1: from the Gram table if there is one.
         if let Some(g) = data.gram {
-            nrm = gram_at(g, idx, idx);
+            let width = N.saturating_add(M);
+            nrm = gram_at(g, width, idx, idx);
             for k in 0..N {
                 if k >= n {
                     break;
                 }
-                self.t1[k] = sign::<T>(self.upper[k]) * s * gram_at(g, self.act[k], idx);
+                self.t1[k] = sign::<T>(self.upper[k]) * s * gram_at(g, width, self.act[k], idx);
             }
         } else {
             nrm = dot_from(a, a, start);
@@ -1024,6 +1024,17 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         T::HALF * half_sq + lin
     }
 
+    /// The objective ½‖u − v‖² + fᵀz of [`Self::primal_z`] (bit for bit) for the z it
+    /// already formed at this u, without forming z again.
+    fn objective_at_z(&self, p: &Problem<'_, T, N, M>) -> T {
+        let (_, half_sq) = self.u_minus_v();
+        let mut lin = T::ZERO;
+        for i in 0..N {
+            lin += p.f[i] * self.z[i];
+        }
+        T::HALF * half_sq + lin
+    }
+
     /// [`Self::primal_z`] (bit for bit the same z and objective), also giving
     /// `mag[i]` = Σⱼ|(R⁻¹)ᵢⱼ yⱼ|, y = u − v, for the rounding bound of zᵢ.
     fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
@@ -1169,39 +1180,29 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             let col = self.act[w];
             let c = sign::<T>(self.upper[w]) * self.lam_star[w];
-            // Row `col` of G_all: (col, k) for k ≤ col is contiguous in the packed table,
-            // (k, col) for k > col lies at k(k+1)/2 + col, k + 1 further for each next k.
-            let base = col.saturating_mul(col.saturating_add(1)) / 2;
-            let Some(head) = g.get(base..base.saturating_add(col).saturating_add(1)) else {
+            // Row `col` of G_all, contiguous: the bounds' entries, then the rows'.
+            let width = N.saturating_add(M);
+            let start = col.saturating_mul(width);
+            let Some(row) = g.get(start..start.saturating_add(width)) else {
                 return Err(());
             };
-            let (head_b, head_g) = head.split_at(head.len().min(N));
-            for (zk, gk) in zb.iter_mut().zip(head_b.iter()) {
+            let (row_b, row_g) = row.split_at(N.min(row.len()));
+            for (zk, gk) in zb.iter_mut().zip(row_b.iter()) {
                 *zk -= c * *gk;
             }
-            for (gi, gk) in gz.iter_mut().zip(head_g.iter()) {
+            for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
                 *gi -= c * *gk;
-            }
-            let mut at = base.saturating_add(2 * col).saturating_add(1);
-            for k in col + 1..N {
-                let Some(gk) = g.get(at) else { return Err(()) };
-                zb[k] -= c * *gk;
-                at = at.saturating_add(k + 1);
-            }
-            for i in col.saturating_add(1).max(N) - N..M {
-                let Some(gk) = g.get(at) else { return Err(()) };
-                gz[i] -= c * *gk;
-                at = at.saturating_add(N + i + 1);
             }
         }
         self.pick_violated(p, &zb, &gz)
     }
 
     /// The most violated constraint outside W given the bounds' values `zb` (z) and the
-    /// rows' values `gz` (G z): the same candidates, order and comparisons as a scan
-    /// through [`Problem::limits`] (bounds first, upper side before lower, then the rows),
-    /// written as tight loops: a side is skipped by one comparison with `inf_bound`
-    /// (inequality rows have no lower side), finiteness is one comparison per value.
+    /// rows' values `gz` (G z): the candidates, order and comparisons of a scan through
+    /// [`Problem::limits`] (bounds first, upper side before lower, then the rows), written
+    /// as tight loops: a side is skipped by one comparison with `inf_bound` (inequality rows
+    /// have no lower side). `Err` if a value is not finite (one multiply-add per value:
+    /// x·0 is 0 for finite x and NaN otherwise) or the largest violation overflows.
     fn pick_violated(
         &self,
         p: &Problem<'_, T, N, M>,
@@ -1211,54 +1212,43 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let tol = p.set.primal_tol;
         let inf = p.set.inf_bound;
         let (mut best_idx, mut best_up, mut best) = (usize::MAX, false, tol);
-        let mut finite = true;
+        let mut probe = T::ZERO;
         for i in 0..N {
+            let zi = zb[i];
+            probe += zi * T::ZERO;
             if self.in_b[i] {
                 continue;
             }
-            let zi = zb[i];
             let (lo, hi) = (p.lb[i], p.ub[i]);
-            if hi < inf {
-                let viol = zi - hi;
-                // |x| ≤ MAX is false for NaN and ±∞.
-                finite &= viol.abs() <= T::MAX;
-                if viol > best {
-                    (best_idx, best_up, best) = (i, true, viol);
-                }
+            if hi < inf && zi - hi > best {
+                (best_idx, best_up, best) = (i, true, zi - hi);
             }
-            if lo > -inf {
-                let viol = lo - zi;
-                finite &= viol.abs() <= T::MAX;
-                if viol > best {
-                    (best_idx, best_up, best) = (i, false, viol);
-                }
+            if lo > -inf && lo - zi > best {
+                (best_idx, best_up, best) = (i, false, lo - zi);
             }
         }
         let n_eq = p.data.n_eq.min(M);
         for i in 0..M {
+            let gi = gz[i];
+            probe += gi * T::ZERO;
             if self.in_g[i] {
                 continue;
             }
-            let (gi, wi) = (gz[i], p.w[i]);
+            let wi = p.w[i];
             if i < n_eq {
                 // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one.
-                let (up, low) = (gi - wi, wi - gi);
-                finite &= up.abs() <= T::MAX && low.abs() <= T::MAX;
-                if up > best {
-                    (best_idx, best_up, best) = (N + i, true, up);
+                if gi - wi > best {
+                    (best_idx, best_up, best) = (N + i, true, gi - wi);
                 }
-                if low > best {
-                    (best_idx, best_up, best) = (N + i, false, low);
+                if wi - gi > best {
+                    (best_idx, best_up, best) = (N + i, false, wi - gi);
                 }
-            } else if wi < inf {
-                let viol = gi - wi;
-                finite &= viol.abs() <= T::MAX;
-                if viol > best {
-                    (best_idx, best_up, best) = (N + i, true, viol);
-                }
+            } else if wi < inf && gi - wi > best {
+                (best_idx, best_up, best) = (N + i, true, gi - wi);
             }
         }
-        if !finite {
+        // |x| ≤ MAX is false for NaN and ±∞.
+        if probe != T::ZERO || !(best.abs() <= T::MAX) {
             return Err(());
         }
         Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
@@ -1582,7 +1572,8 @@ fn checked_objective<T: Real, const N: usize, const M: usize>(
     moved: bool,
 ) -> Option<T> {
     if !moved {
-        let objective = ws.primal_z(p);
+        // z was formed at this very u before the final scan (u is unchanged since).
+        let objective = ws.objective_at_z(p);
         let ok = objective.is_finite() && ws.z.iter().all(|x| x.is_finite());
         return ok.then_some(objective);
     }
@@ -2175,7 +2166,10 @@ mod tests {
         let info_gram = solve(&with, &p.f, &p.w, &p.lb, &p.ub, settings, &mut ws_gram);
         let scans = DIRECT_SCANS.with(|c| c.get());
         let info = solve(&data, &p.f, &p.w, &p.lb, &p.ub, settings, ws);
-        assert_eq!(info.status, info_gram.status, "{info:?} vs Gram {info_gram:?}");
+        assert_eq!(
+            info.status, info_gram.status,
+            "{info:?} vs Gram {info_gram:?}"
+        );
         // The Gram table chooses the constraints to add; the rows are scanned only to
         // confirm "nothing violated" (once per pass of `run`, up to 4 in a solve: a
         // warm retry and a refactorisation; more only where the two scans disagree).
@@ -2183,7 +2177,10 @@ mod tests {
             let (n, s, it) = c.get();
             c.set((n + 1, s + scans, it + info_gram.iterations));
         });
-        assert!(scans <= 4 + info_gram.iterations / 4, "{scans} scans, {info_gram:?}");
+        assert!(
+            scans <= 4 + info_gram.iterations / 4,
+            "{scans} scans, {info_gram:?}"
+        );
         if info.status == Status::Solved {
             assert!(
                 close(ws.z(), ws_gram.z(), 1e-9),
@@ -2204,7 +2201,7 @@ mod tests {
         static SCANS: core::cell::Cell<(u32, u32, u32)> = const { core::cell::Cell::new((0, 0, 0)) };
     }
 
-    /// The packed Gram table of a precomputed problem.
+    /// The Gram table of a precomputed problem.
     fn gram_vec<T: Real, const N: usize, const M: usize>(pre: &Pre<T, N, M>) -> std::vec::Vec<T> {
         let mut table = std::vec![T::ZERO; gram_len(N, M)];
         assert!(gram_table(&pre.r_inv, &pre.m, &mut table));
@@ -2831,12 +2828,12 @@ mod tests {
         let p = two_d([[1.0, 1.0]], [1.0], 0);
         let pre = precompute::<f64, 2, 1>(&p.h, &p.g);
         let table = gram_vec(&pre);
-        assert_eq!(table.len(), 6);
-        // (k, j) at k(k+1)/2 + j: the bound rows' Gram is H⁻¹ = R⁻¹R⁻ᵀ (here I),
-        // the row's norm ‖g R⁻¹‖² = g H⁻¹ gᵀ = 2.
-        let expected = [1.0, 0.0, 1.0, 1.0, 1.0, 2.0];
+        assert_eq!(table.len(), 9);
+        // (k, j) at 3k + j: the bound rows' Gram is H⁻¹ = R⁻¹R⁻ᵀ (here I), their
+        // products with the row R⁻¹Gᵀ = (1, 1), the row's norm ‖g R⁻¹‖² = g H⁻¹ gᵀ = 2.
+        let expected = [1.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 2.0];
         assert!(close(&table, &expected, 1e-15), "{table:?}");
-        for len in [5, 7] {
+        for len in [8, 10] {
             let short = std::vec![0.0; len];
             let data = QpData {
                 r_inv: &pre.r_inv,
@@ -2845,7 +2842,15 @@ mod tests {
                 gram: Some(&short),
             };
             let mut ws = Workspace::new();
-            let info = solve(&data, &p.f, &p.w, &p.lb, &p.ub, &Settings::default(), &mut ws);
+            let info = solve(
+                &data,
+                &p.f,
+                &p.w,
+                &p.lb,
+                &p.ub,
+                &Settings::default(),
+                &mut ws,
+            );
             assert_eq!(info.status, Status::InvalidInput);
         }
     }
@@ -3002,7 +3007,10 @@ mod tests {
         // The Gram path scans the rows about once per solve, not once per iteration.
         let (solves, scans, iterations) = SCANS.with(|c| c.get());
         std::eprintln!("Gram solves {solves}: {scans} row scans, {iterations} iterations");
-        assert!(scans <= solves + solves / 10 && iterations > 2 * solves, "{solves} {scans} {iterations}");
+        assert!(
+            scans <= solves + solves / 10 && iterations > 2 * solves,
+            "{solves} {scans} {iterations}"
+        );
     }
 
     /// Larger sizes, where enumeration is too slow: the reported multipliers must
