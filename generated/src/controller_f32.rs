@@ -7,7 +7,7 @@
 //!
 //! Iteration cap `MAX_ITERATIONS` = 226: sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
 //!
-//! Certified worst case on the Cortex-M4F (f32): 226 iterations with |W| ≤ 41: 6.939e6 instructions (a + b·it + c·it·|W|, a = 87649, b = 18286, c = 293.5; `generator/data/m4f_cost.json`) ≈ 6.939e6 cycles at 1 cycle/instruction = 41.31 ms at 168 MHz, 2.07 × the budget 20.00 ms, 41.3 × 1 ms.
+//! Certified worst case on the Cortex-M4F (f32): 226 iterations with |W| ≤ 41: 6.351e6 instructions (a + b·it + c·it·|W|, a = 14949, b = 13294, c = 359.5; `generator/data/m4f_cost.json`) ≈ 6.351e6 cycles at 1 cycle/instruction = 37.80 ms at 168 MHz, 1.89 × the budget 20.00 ms, 37.8 × 1 ms.
 use crate::fast::FastLaw;
 use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
