@@ -46,7 +46,7 @@ macro_rules! compiled {
             Q_WEIGHT, R_WEIGHT, TERMINAL_WEIGHT, LQR_GAIN, DELAY_A_POW, DELAY_A_POW_B,
             DELAY_FRAC_A, DELAY_FRAC_B, HESSIAN, LINEAR_TERM_FROM_STATE, LINEAR_TERM_CONSTANT,
             CONSTRAINT_MATRIX, CONSTRAINT_BOUND, CONSTRAINT_FROM_STATE, Z_LOWER, Z_UPPER,
-            HESSIAN_CHOL_INV, CONSTRAINT_MATRIX_SCALED, GAIN_UNCONSTRAINED, FAST_GAIN, FAST_OFFSET,
+            HESSIAN_CHOL_INV, CONSTRAINT_MATRIX_SCALED, CONSTRAINT_GRAM, GAIN_UNCONSTRAINED, FAST_GAIN, FAST_OFFSET,
             FAST_ROW_MARGIN_GAIN, FAST_ROW_MARGIN_OFFSET, FAST_DUAL_GAIN, FAST_DUAL_OFFSET,
             ESTIMATOR_C, ESTIMATOR_GAIN, ESTIMATOR_NOISE_STD, MACHINE_R_PU, MACHINE_X_PU,
             EMF_MAGNITUDE_PU, CONVERTER_MH2_RE, CONVERTER_MH2_IM, CONVERTER_R_SS_RE,
@@ -282,6 +282,11 @@ fn scalars_dimensions_counts_and_wiring() {
                 let data = &m::DATA;
                 assert!(std::ptr::eq(data.qp.r_inv, &m::HESSIAN_CHOL_INV));
                 assert!(std::ptr::eq(data.qp.m, &m::CONSTRAINT_MATRIX_SCALED));
+                assert!(
+                    data.qp
+                        .gram
+                        .is_some_and(|g| std::ptr::eq(g, &m::CONSTRAINT_GRAM[..]))
+                );
                 assert!(std::ptr::eq(data.f, &m::LINEAR_TERM_FROM_STATE));
                 assert!(std::ptr::eq(data.f0, &m::LINEAR_TERM_CONSTANT));
                 assert!(std::ptr::eq(data.w0, &m::CONSTRAINT_BOUND));
