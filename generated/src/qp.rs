@@ -1248,8 +1248,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 (best_idx, best_up, best) = (N + i, true, gi - wi);
             }
         }
-        // |x| ≤ MAX is false for NaN and ±∞.
-        if probe != T::ZERO || !(best.abs() <= T::MAX) {
+        if probe != T::ZERO || !best.is_finite() {
             return Err(());
         }
         Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))

@@ -78,7 +78,7 @@ mod tests {
         let g32 = gram_table(&r_inv, &m, Scalar::F32);
         let r = |x: f64| f64::from(x as f32);
         assert_eq!(g32[0], 1.0 + r(0.1) * r(0.1));
-        assert_eq!(g32[2], r(0.3) + r(0.1) * -1.0);
+        assert_eq!(g32[2], r(0.3) - r(0.1));
         assert_eq!(g32[6], g32[2]);
         assert_ne!(g32[0], g[0]);
     }
