@@ -134,7 +134,7 @@ pub struct Transformer {
     pub from: u32,
     /// To bus id.
     pub to: u32,
-    /// Series resistance, pu on `s_mva`.
+    /// Series resistance, pu on `s_mva` (negative allowed, e.g. a three-winding star branch).
     #[serde(default)]
     pub r_pu: f64,
     /// Series reactance, pu on `s_mva` (negative allowed, e.g. a three-winding star branch).
@@ -738,6 +738,9 @@ pub mod limits {
     /// Resistances and reactances of lines, transformers and machines, pu (reactances at
     /// least [`super::MIN_REACTANCE_PU`]).
     pub const IMPEDANCE_PU: (f64, f64) = (0.0, 100.0);
+    /// `transformers[].r_pu`, pu on `s_mva`: negative allowed, as in the star equivalents of
+    /// three-winding transformers (one winding's resistance can come out negative).
+    pub const TRANSFORMER_R_PU: (f64, f64) = (-100.0, 100.0);
     /// |`lines[].b_pu`|, pu.
     pub const MAX_LINE_CHARGING_PU: f64 = 100.0;
     /// `lines[].circuits`.
@@ -976,7 +979,7 @@ impl Grid {
                     "a transformer from a bus to itself",
                 ));
             }
-            in_range(&el, "r_pu", t.r_pu, limits::IMPEDANCE_PU, "pu")?;
+            in_range(&el, "r_pu", t.r_pu, limits::TRANSFORMER_R_PU, "pu")?;
             series_reactance(&el, "x_pu", t.x_pu)?;
             in_range(&el, "s_mva", t.s_mva, limits::RATING_MVA, "MVA")?;
             in_range(&el, "tap_pu", t.tap_pu, limits::TAP_PU, "pu")?;

@@ -140,5 +140,11 @@ pub fn report_text(r: &ImportReport) -> String {
             s.push_str(&format!("  - {item}\n"));
         }
     }
+    if !r.kept_as_given.is_empty() {
+        s.push_str(&format!("kept as given ({}):\n", r.kept_as_given.len()));
+        for item in &r.kept_as_given {
+            s.push_str(&format!("  - {item}\n"));
+        }
+    }
     s
 }

@@ -36,11 +36,13 @@ pub mod operating_point;
 pub mod pipeline;
 pub mod powerflow;
 pub mod powerflow_limits;
+pub mod powerflow_start;
 /// The embedded QP solver (`mpc-core/src/qp.rs`, the source every emitted crate copies),
 /// so the generator measures the very code the controller runs.
 pub use mpc_core::qp;
 pub mod reference;
 pub mod report;
 pub mod sparse;
+pub mod swing_modes;
 
 pub use error::GenError;

@@ -5,7 +5,6 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::GenError;
-use crate::linalg;
 use crate::operating_point::OperatingPoint;
 
 /// x̃̇ = Â x̃ + B̂ ũ, deviations from (x_ss, u_ss).
@@ -46,13 +45,16 @@ pub struct Mode {
 }
 
 /// Eigenvalues of a real matrix with frequency and damping, sorted by real part (descending).
+/// For Â of the classical-machine form the NG-sized problem where it is exact
+/// ([`crate::swing_modes`]); by faer's dense eigenvalue solver.
 ///
-/// Errors: `a` not finite, or the eigenvalue iteration not converging within its limit.
+/// Errors: `a` not finite, or the eigenvalue iteration not converging.
 pub fn modes(a: &DMatrix<f64>) -> Result<Vec<Mode>, GenError> {
-    let eigenvalues = linalg::complex_eigenvalues(a, "Â").map_err(|e| GenError::Numerical {
-        stage: "modal analysis",
-        message: e.to_string(),
-    })?;
+    let (eigenvalues, _) =
+        crate::swing_modes::swing_eigenvalues(a, "Â").map_err(|e| GenError::Numerical {
+            stage: "modal analysis",
+            message: e.to_string(),
+        })?;
     let mut v: Vec<Mode> = eigenvalues
         .iter()
         .map(|l| {

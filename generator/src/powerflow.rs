@@ -34,6 +34,9 @@ pub struct PowerFlow {
     pub converter_s_pu: Vec<C64>,
     /// Iterations used.
     pub iterations: usize,
+    /// The iteration started from the DC power flow's angles
+    /// ([`crate::powerflow_start`]) because the flat start diverged.
+    pub dc_start: bool,
     /// Largest mismatch left, pu.
     pub mismatch_pu: f64,
 }
@@ -151,6 +154,28 @@ pub fn solve(grid: &Grid, ybus: &DMatrix<C64>) -> Result<PowerFlow, GenError> {
 /// Solve the base-case power flow with the Newton linear algebra of `ybus` (dense or
 /// sparse, [`NewtonAlgebra`]).
 pub fn solve_with(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenError> {
+    solve_from(grid, ybus, Start::Flat)
+}
+
+/// Where the Newton–Raphson iteration starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// |V| at the set-points, θ = 0 (the slack's angle at its bus); on divergence (the
+    /// mismatch above [`DIVERGENCE_FACTOR`] times the first) again from [`Start::Dc`].
+    Flat,
+    /// The DC power flow's angles ([`crate::powerflow_start`]), |V| as in the flat start.
+    Dc,
+}
+
+/// A flat start counts as diverging once its mismatch exceeds this times the first.
+pub const DIVERGENCE_FACTOR: f64 = 1e3;
+
+/// [`solve_with`] from a chosen start; the result is the same solution to the tolerance.
+pub fn solve_from(
+    grid: &Grid,
+    ybus: &impl NewtonAlgebra,
+    start: Start,
+) -> Result<PowerFlow, GenError> {
     let nb = grid.buses.len();
     let base = grid.system.base_mva;
     let index = grid.bus_index();
@@ -216,69 +241,112 @@ pub fn solve_with(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, G
                 .map(|(&m, &a)| C64::from_polar(m, a)),
         )
     };
-    let mut iterations = 0;
-    let mut worst: (f64, usize);
-    loop {
-        let v = voltages(&v_mag, &v_ang);
-        let i_bus = ybus.current(&v);
-        let s_calc: Vec<C64> = (0..nb).map(|i| v[i] * i_bus[i].conj()).collect();
-        let mut f = DVector::<f64>::zeros(n_unknown);
-        for (r, &i) in pvpq.iter().enumerate() {
-            f[r] = s_calc[i].re - s_spec[i].re;
-        }
-        for (r, &i) in pq.iter().enumerate() {
-            f[n_ang + r] = s_calc[i].im - s_spec[i].im;
-        }
-        worst = (0.0, 0);
-        for (r, x) in f.iter().enumerate() {
-            if !x.is_finite() {
-                worst = (f64::INFINITY, r);
-                break;
+    let flat = (v_mag.clone(), v_ang.clone());
+    // `give_up`: stop once the mismatch exceeds DIVERGENCE_FACTOR times the first one.
+    let newton =
+        |v_mag: &mut Vec<f64>, v_ang: &mut Vec<f64>, give_up: bool| -> Result<_, GenError> {
+            let mut iterations = 0;
+            let mut first = None;
+            let mut worst: (f64, usize);
+            loop {
+                let v = voltages(v_mag, v_ang);
+                let i_bus = ybus.current(&v);
+                let s_calc: Vec<C64> = (0..nb).map(|i| v[i] * i_bus[i].conj()).collect();
+                let mut f = DVector::<f64>::zeros(n_unknown);
+                for (r, &i) in pvpq.iter().enumerate() {
+                    f[r] = s_calc[i].re - s_spec[i].re;
+                }
+                for (r, &i) in pq.iter().enumerate() {
+                    f[n_ang + r] = s_calc[i].im - s_spec[i].im;
+                }
+                worst = (0.0, 0);
+                for (r, x) in f.iter().enumerate() {
+                    if !x.is_finite() {
+                        worst = (f64::INFINITY, r);
+                        break;
+                    }
+                    if x.abs() > worst.0 {
+                        worst = (x.abs(), r);
+                    }
+                }
+                if worst.0 < PF_TOLERANCE_PU {
+                    break;
+                }
+                let first = *first.get_or_insert(worst.0);
+                let diverging = give_up && worst.0 > DIVERGENCE_FACTOR * first.max(1.0);
+                if iterations >= PF_MAX_ITERATIONS || !worst.0.is_finite() || diverging {
+                    let r = worst.1;
+                    let bus_idx = if r < n_ang {
+                        pvpq.get(r)
+                    } else {
+                        pq.get(r - n_ang)
+                    };
+                    let bus = bus_idx
+                        .and_then(|&i| grid.buses.get(i))
+                        .map(|b| b.id)
+                        .unwrap_or(0);
+                    return Err(GenError::PowerFlowDiverged {
+                        iterations,
+                        mismatch_pu: worst.0,
+                        bus,
+                    });
+                }
+                let Some(dx) = ybus.newton_step(&v, &i_bus, &pvpq, &pq, &f) else {
+                    let bus = pvpq
+                        .first()
+                        .and_then(|&i| grid.buses.get(i))
+                        .map(|b| b.id)
+                        .unwrap_or(0);
+                    return Err(GenError::PowerFlowDiverged {
+                        iterations,
+                        mismatch_pu: worst.0,
+                        bus,
+                    });
+                };
+                for (r, &i) in pvpq.iter().enumerate() {
+                    v_ang[i] -= dx[r];
+                }
+                for (r, &i) in pq.iter().enumerate() {
+                    v_mag[i] -= dx[n_ang + r];
+                }
+                iterations += 1;
             }
-            if x.abs() > worst.0 {
-                worst = (x.abs(), r);
-            }
-        }
-        if worst.0 < PF_TOLERANCE_PU {
-            break;
-        }
-        if iterations >= PF_MAX_ITERATIONS || !worst.0.is_finite() {
-            let r = worst.1;
-            let bus_idx = if r < n_ang {
-                pvpq.get(r)
-            } else {
-                pq.get(r - n_ang)
-            };
-            let bus = bus_idx
-                .and_then(|&i| grid.buses.get(i))
-                .map(|b| b.id)
-                .unwrap_or(0);
-            return Err(GenError::PowerFlowDiverged {
-                iterations,
-                mismatch_pu: worst.0,
-                bus,
-            });
-        }
-        let Some(dx) = ybus.newton_step(&v, &i_bus, &pvpq, &pq, &f) else {
-            let bus = pvpq
-                .first()
-                .and_then(|&i| grid.buses.get(i))
-                .map(|b| b.id)
-                .unwrap_or(0);
-            return Err(GenError::PowerFlowDiverged {
-                iterations,
-                mismatch_pu: worst.0,
-                bus,
-            });
+            Ok((iterations, worst))
         };
-        for (r, &i) in pvpq.iter().enumerate() {
-            v_ang[i] -= dx[r];
+    let (mut v_mag, mut v_ang) = flat.clone();
+    let mut dc_start = false;
+    let first_try = match start {
+        Start::Flat => newton(&mut v_mag, &mut v_ang, true),
+        Start::Dc => Err(GenError::PowerFlowDiverged {
+            iterations: 0,
+            mismatch_pu: f64::INFINITY,
+            bus: 0,
+        }),
+    };
+    let (iterations, worst) = match first_try {
+        Ok(r) => r,
+        Err(_) => {
+            // A flat start can diverge on large cases with phase shifters
+            // (case_ACTIVSg10k): start again from the DC power flow's angles. When that
+            // fails too, the full flat-start iteration (without the early stop) decides,
+            // so that the result and the error are those of the flat start alone.
+            let dc = crate::powerflow_start::dc_angles(grid, &s_spec, &pvpq, &flat.1);
+            let from_dc = dc.and_then(|dc| {
+                (v_mag, v_ang) = (flat.0.clone(), dc);
+                newton(&mut v_mag, &mut v_ang, false).ok()
+            });
+            match from_dc {
+                Some(r) => {
+                    dc_start = true;
+                    r
+                }
+                None => {
+                    (v_mag, v_ang) = flat;
+                    newton(&mut v_mag, &mut v_ang, false)?
+                }
+            }
         }
-        for (r, &i) in pq.iter().enumerate() {
-            v_mag[i] -= dx[n_ang + r];
-        }
-        iterations += 1;
-    }
+    };
     let v = voltages(&v_mag, &v_ang);
     let i_bus = ybus.current(&v);
     // Generation at each bus = network injection + load − converter injection.
@@ -302,6 +370,7 @@ pub fn solve_with(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, G
         static_s_pu,
         switched_to_pq: Vec::new(),
         converter_s_pu: s_conv,
+        dc_start,
         iterations,
         mismatch_pu: worst.0,
     })

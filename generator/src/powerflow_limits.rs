@@ -150,9 +150,14 @@ pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenErr
     let mut switched: BTreeMap<u32, QLimit> = BTreeMap::new();
     let mut report: Vec<SwitchedBus> = Vec::new();
     // Every outer iteration switches at least one bus, so this bounds the loop.
+    // Once a flat start diverged, the later solves start from the DC angles directly.
+    let mut start = powerflow::Start::Flat;
     for iteration in 1..=limits.len() + 1 {
         let g2 = with_switched(grid, &switched);
-        let pf = powerflow::solve_with(&g2, ybus)?;
+        let pf = powerflow::solve_from(&g2, ybus, start)?;
+        if pf.dc_start {
+            start = powerflow::Start::Dc;
+        }
         // Reactive output of the still-regulating units per bus (pu).
         let mut q_bus: BTreeMap<u32, f64> = BTreeMap::new();
         for (g, s) in g2.generators.iter().zip(&pf.gen_s_pu()) {

@@ -105,6 +105,10 @@ pub struct ModelReport {
     pub pv_to_pq: Vec<crate::powerflow_limits::SwitchedBus>,
 }
 
+/// The text report prints Â and B̂ for models with at most this many states (2NG); the
+/// JSON report always has them.
+pub const MATRIX_TEXT_MAX_STATES: usize = 200;
+
 /// Re λ above this times (1 + max |λ|) counts as unstable in the report.
 pub const UNSTABLE_RELATIVE_THRESHOLD: f64 = 1e-6;
 
@@ -266,12 +270,20 @@ impl ModelReport {
                 m.re, m.im, m.freq_hz, m.damping_ratio
             ));
         }
-        matrix_text(
-            &mut s,
-            "A_hat (x = theta rad, theta_dot rad/s)",
-            &self.a_continuous,
-        );
-        matrix_text(&mut s, "B_hat (u = Re I_h, Im I_h pu)", &self.b_continuous);
+        if self.a_continuous.len() <= MATRIX_TEXT_MAX_STATES {
+            matrix_text(
+                &mut s,
+                "A_hat (x = theta rad, theta_dot rad/s)",
+                &self.a_continuous,
+            );
+            matrix_text(&mut s, "B_hat (u = Re I_h, Im I_h pu)", &self.b_continuous);
+        } else {
+            s.push_str(&format!(
+                "A_hat ({n} x {n}) and B_hat ({n} x {}) not printed above {MATRIX_TEXT_MAX_STATES} states (`inspect --json` has them)\n",
+                self.b_continuous.first().map_or(0, Vec::len),
+                n = self.a_continuous.len(),
+            ));
+        }
         s
     }
 }

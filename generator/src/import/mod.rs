@@ -39,6 +39,11 @@ pub struct ImportReport {
     /// Parts of the source read but not needed (e.g. `mpc.gencost`).
     #[serde(default)]
     pub ignored: Vec<String>,
+    /// Values kept as given that are unusual, each named: a negative transformer resistance
+    /// (a three-winding star equivalent) or a negative series reactance (a series capacitor
+    /// or a star branch).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub kept_as_given: Vec<String>,
     /// Element counts of the written grid, e.g. `buses`, `machines`, `static_generators`.
     #[serde(default)]
     pub counts: BTreeMap<String, usize>,
@@ -537,6 +542,9 @@ pub fn to_grid(
         ));
         hvdc.push(l.to_link(id, base));
     }
+    report
+        .kept_as_given
+        .extend(negative_impedances(&case.lines, &case.transformers));
     let mut grid = Grid {
         name: case.name.clone(),
         system: System {
@@ -575,6 +583,34 @@ pub fn to_grid(
             source,
         })?;
     Ok(grid)
+}
+
+/// One line per branch with a negative series resistance or reactance, naming the grid.json
+/// element (`lines[i]`/`transformers[i]` and its buses), the field and the value. Both are
+/// kept: a negative R or X is what the star equivalent of a three-winding transformer (or a
+/// series capacitor) has, and the power flow and the model take it as it is.
+pub fn negative_impedances(lines: &[Line], transformers: &[Transformer]) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut note = |el: String, field: &str, v: f64, what: &str| {
+        out.push(format!("{el}: {field} = {v} < 0 kept ({what})"));
+    };
+    for (i, l) in lines.iter().enumerate() {
+        if l.x_pu < 0.0 {
+            let el = format!("lines[{i}] ({}-{})", l.from, l.to);
+            note(el, "x_pu", l.x_pu, "a series capacitor");
+        }
+    }
+    for (i, t) in transformers.iter().enumerate() {
+        let el = format!("transformers[{i}] ({}-{})", t.from, t.to);
+        if t.r_pu < 0.0 {
+            let what = "a three-winding star-equivalent branch";
+            note(el.clone(), "r_pu", t.r_pu, what);
+        }
+        if t.x_pu < 0.0 {
+            note(el, "x_pu", t.x_pu, "a three-winding star-equivalent branch");
+        }
+    }
+    out
 }
 
 /// The grid as pretty-printed JSON text (what `generator import` writes).

@@ -972,6 +972,7 @@ pub fn read(
         defaults_used: net.defaults_used.clone(),
         ignored: net.ignored.clone(),
         counts: BTreeMap::new(),
+        kept_as_given: Vec::new(),
     };
     if let Some((_, f)) = &dyr {
         report.format.push_str(&format!(" with DYR {f}"));
