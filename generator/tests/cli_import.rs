@@ -84,6 +84,33 @@ fn a_failed_import_names_the_problem_and_leaves_the_output_untouched() {
 }
 
 #[test]
+fn an_invalid_imported_grid_is_reported_once() {
+    let dir = scratch("once");
+    let bad = dir.join("neg.m");
+    let text = std::fs::read_to_string(case("case9.m")).expect("case9");
+    let row = "1\t4\t0\t0.0576\t0\t250\t250\t250\t0\t0\t1";
+    assert!(text.contains(row));
+    std::fs::write(
+        &bad,
+        text.replace(row, "1\t4\t-0.002\t0.0576\t0\t250\t250\t250\t0\t0\t1"),
+    )
+    .expect("w");
+    let r = bin()
+        .arg("import")
+        .arg(&bad)
+        .arg("--out")
+        .arg(dir.join("neg.json"))
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("lines[0] (1-4)"), "{err}");
+    assert_eq!(err.matches("field `r_pu` = -0.002").count(), 1, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn import_help_is_printed() {
     let r = bin().args(["import", "--help"]).output().expect("runs");
     assert!(r.status.success());
