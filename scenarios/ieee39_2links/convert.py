@@ -25,12 +25,11 @@ For the other grids (not needed by IEEE 39, so its output is unchanged):
 - out-of-service branches and generators are dropped;
 - units without machine data (`dyn: null`) become negative loads at their P, Q (constant
   power in the power flow, constant impedance in the dynamics, as the neutral README says);
-- several machines on one bus (grid.json has one per bus) are merged into one equivalent
-  classical machine: ratings, P, H·S and D·S add, the impedances Ra + jX'd combine in
-  parallel (on the system base). This is an approximation: the intra-plant modes between
-  them are lost. The conversion prints what it merged and dropped;
-- phase shifters, series capacitors (x < 0) and negative shunt conductance are refused
-  (the format has none yet).
+- several machines on one bus are kept, each its own classical machine (grid.json allows
+  several per bus; the power flow shares the bus's reactive output among them). The
+  conversion prints what it dropped;
+- series capacitors (x < 0) are kept (grid.json allows a negative `x_pu`); phase shifters,
+  zero-reactance branches and negative shunt conductance are refused.
 
 The two links (from -> to, scheduled transfer from `from_bus` to `to_bus`) run in parallel
 with the AC corridors between the case's weakly coupled areas: the New-York equivalent area
@@ -79,27 +78,6 @@ CONTROLLER = {
 }
 
 
-def merge_machines(gens, base_mva):
-    """One equivalent classical machine for the machines in `gens` (all at one bus)."""
-    if len(gens) == 1:
-        return gens[0]
-    s = sum(g["s_mva"] for g in gens)
-    y = 0j
-    for g in gens:
-        y += 1.0 / (complex(g["ra_pu"], g["xd_prime_pu"]) * (base_mva / g["s_mva"]))
-    z = (1.0 / y) * (s / base_mva)
-    eq = {"id": "+".join(g["id"] for g in gens), "bus": gens[0]["bus"], "s_mva": s,
-          "h_s": sum(g["h_s"] * g["s_mva"] for g in gens) / s,
-          "d_pu": sum(g["d_pu"] * g["s_mva"] for g in gens) / s,
-          "xd_prime_pu": z.imag, "ra_pu": max(z.real, 0.0),
-          "p_mw": sum(g["p_mw"] for g in gens), "v_set_pu": gens[0]["v_set_pu"]}
-    for g in gens:
-        if g.get("slack"):
-            eq["slack"] = True
-            eq["angle_deg"] = g["angle_deg"]
-    return eq
-
-
 def convert(src, links=None, name=None, region_samples=None):
     if src.get("format") != "hvdc-mpc-grid/0":
         raise SystemExit(f"not a hvdc-mpc-grid/0 file: format = {src.get('format')!r}")
@@ -114,8 +92,8 @@ def convert(src, links=None, name=None, region_samples=None):
             continue
         if br["shift_deg"] != 0.0:
             raise SystemExit(f"branches[{k}]: phase shift {br['shift_deg']} not supported")
-        if br["x"] <= 0.0:
-            raise SystemExit(f"branches[{k}]: series capacitor x = {br['x']} not supported")
+        if br["x"] == 0.0:
+            raise SystemExit(f"branches[{k}]: zero series reactance not supported")
         if br["tap"] == 1.0:
             lines.append({"from": br["from"], "to": br["to"], "r_pu": br["r"], "x_pu": br["x"],
                           "b_pu": br["b"], "circuits": 1})
@@ -152,18 +130,6 @@ def convert(src, links=None, name=None, region_samples=None):
             gen["slack"] = True
             gen["angle_deg"] = bus_angle[g["bus"]]
         generators.append(gen)
-    by_bus = {}
-    for gen in generators:
-        by_bus.setdefault(gen["bus"], []).append(gen)
-    merged = []
-    for gen in generators:
-        group = by_bus[gen["bus"]]
-        if group[0] is gen:
-            merged.append(merge_machines(group, src["base_mva"]))
-            if len(group) > 1:
-                dropped.append(f"generators {[g['id'] for g in group]} at bus {gen['bus']} "
-                               "merged into one equivalent machine")
-    generators = merged
     for line in dropped:
         print(f"convert: {line}", file=sys.stderr)
     links = LINKS if links is None else links

@@ -118,9 +118,15 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
     let raw = psse_raw::parse(&text, &name).unwrap();
     let net = psse::convert(&raw, &name, None).unwrap();
     let grid = grid.in_service().unwrap();
-    let ybus = generator::network::bus_admittance(&grid, &Default::default());
-    let pf =
-        generator::powerflow_limits::solve(&grid, &ybus).unwrap_or_else(|e| panic!("{file}: {e}"));
+    // The path `inspect` takes: sparse above sparse::DENSE_MAX_BUSES buses.
+    let pf = if grid.buses.len() > generator::sparse::DENSE_MAX_BUSES {
+        let ybus = generator::sparse::bus_admittance(&grid, &Default::default()).unwrap();
+        generator::powerflow_limits::solve(&grid, &ybus)
+    } else {
+        let ybus = generator::network::bus_admittance(&grid, &Default::default());
+        generator::powerflow_limits::solve(&grid, &ybus)
+    }
+    .unwrap_or_else(|e| panic!("{file}: {e}"));
     let index = grid.bus_index();
     if std::env::var("PSSE_DEBUG").is_ok() {
         eprintln!("{file}: switched to PQ {:?}", pf.switched_to_pq);
