@@ -8,7 +8,9 @@
 //! run. `--no-dense` skips the dense path (90 s on ACTIVSg2000).
 //!
 //! Stages: parse (grid.json → validated grid), Y (sparse assembly), power flow, Kron
-//! (load admittances + reduction), linearisation, modes (eigenvalues of Â), report
+//! (load admittances + reduction), linearisation, modes (eigenvalues of Â by
+//! `generator::swing_modes`; also by nalgebra's Schur form, the method before, up to
+//! 2NG = 1000, outside the inspect total), report
 //! (the `inspect` text), `inspect` (their sum, what `generator inspect` does for a grid
 //! without links); for a grid with links also discretisation, DARE, condensing, and the
 //! full design (`pipeline::design`: every stage, the exact-penalty sampling and the
@@ -27,7 +29,7 @@ use generator::{
 use nalgebra::DMatrix;
 
 /// The stages timed, in table order.
-const STAGES: [&str; 14] = [
+const STAGES: [&str; 15] = [
     "parse + validate",
     "Y (sparse)",
     "power flow",
@@ -35,6 +37,7 @@ const STAGES: [&str; 14] = [
     "operating point (all)",
     "linearisation",
     "modes",
+    "modes (nalgebra Schur, 2NG)",
     "report text",
     "inspect (total)",
     "discretisation",
@@ -43,6 +46,9 @@ const STAGES: [&str; 14] = [
     "full design",
     "sampling (rest)",
 ];
+
+/// Largest 2NG for which the nalgebra reference of the modes is timed.
+const NALGEBRA_MAX_STATES: usize = 1000;
 
 fn peak_rss_kb() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -111,6 +117,13 @@ pub fn child(args: &[String]) -> Result<(), String> {
     let (modes, t_modes) = time(|| linearise::modes(&cont.a));
     modes.map_err(e)?;
     times.push(("modes", t_modes));
+    // The modes as computed before (nalgebra's Schur form of the 2NG × 2NG Â), for the
+    // ratio in the same run; skipped above NALGEBRA_MAX_STATES states (minutes).
+    if cont.a.nrows() <= NALGEBRA_MAX_STATES {
+        let (old, t_old) = time(|| generator::linalg::complex_eigenvalues(&cont.a, "A"));
+        old.map_err(|e| e.to_string())?;
+        times.push(("modes (nalgebra Schur, 2NG)", t_old));
+    }
     let (rep, t_rep) = time(|| report::model_report(&grid, &op, &cont).map(|r| r.to_text()));
     let text_len = rep.map_err(e)?.len();
     times.push(("report text", t_rep));
