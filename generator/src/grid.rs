@@ -739,7 +739,8 @@ pub mod limits {
     /// least [`super::MIN_REACTANCE_PU`]).
     pub const IMPEDANCE_PU: (f64, f64) = (0.0, 100.0);
     /// `transformers[].r_pu`, pu on `s_mva`: negative allowed, as in the star equivalents of
-    /// three-winding transformers (one winding's resistance can come out negative).
+    /// three-winding transformers (one winding's resistance can come out negative), with
+    /// |r| ≤ |x| when negative.
     pub const TRANSFORMER_R_PU: (f64, f64) = (-100.0, 100.0);
     /// |`lines[].b_pu`|, pu.
     pub const MAX_LINE_CHARGING_PU: f64 = 100.0;
@@ -981,6 +982,17 @@ impl Grid {
             }
             in_range(&el, "r_pu", t.r_pu, limits::TRANSFORMER_R_PU, "pu")?;
             series_reactance(&el, "x_pu", t.x_pu)?;
+            if t.r_pu < 0.0 && t.r_pu.abs() > t.x_pu.abs() {
+                return Err(GenError::invalid(
+                    &el,
+                    "r_pu",
+                    show_value(t.r_pu),
+                    format!(
+                        "a negative resistance (a three-winding star branch) must be smaller in magnitude than |x_pu| = {}",
+                        t.x_pu.abs()
+                    ),
+                ));
+            }
             in_range(&el, "s_mva", t.s_mva, limits::RATING_MVA, "MVA")?;
             in_range(&el, "tap_pu", t.tap_pu, limits::TAP_PU, "pu")?;
             in_range(&el, "shift_deg", t.shift_deg, limits::ANGLE_DEG, "degrees")?;

@@ -96,3 +96,15 @@ fn the_dc_start_reaches_the_flat_starts_solution() {
         }
     }
 }
+
+#[test]
+fn a_negative_transformer_resistance_above_its_reactance_is_refused() {
+    let e = import_text(&case9_with_transformer_r("-0.1")).expect_err("refused");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("transformers[0] (1-4)")
+            && msg.contains("`r_pu` = -0.1")
+            && msg.contains("|x_pu| = 0.0576"),
+        "{msg}"
+    );
+}
