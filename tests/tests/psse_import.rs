@@ -118,9 +118,15 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
     let raw = psse_raw::parse(&text, &name).unwrap();
     let net = psse::convert(&raw, &name, None).unwrap();
     let grid = grid.in_service().unwrap();
-    let ybus = generator::network::bus_admittance(&grid, &Default::default());
-    let pf =
-        generator::powerflow_limits::solve(&grid, &ybus).unwrap_or_else(|e| panic!("{file}: {e}"));
+    // The path `inspect` takes: sparse above sparse::DENSE_MAX_BUSES buses.
+    let pf = if grid.buses.len() > generator::sparse::DENSE_MAX_BUSES {
+        let ybus = generator::sparse::bus_admittance(&grid, &Default::default()).unwrap();
+        generator::powerflow_limits::solve(&grid, &ybus)
+    } else {
+        let ybus = generator::network::bus_admittance(&grid, &Default::default());
+        generator::powerflow_limits::solve(&grid, &ybus)
+    }
+    .unwrap_or_else(|e| panic!("{file}: {e}"));
     let index = grid.bus_index();
     if std::env::var("PSSE_DEBUG").is_ok() {
         eprintln!("{file}: switched to PQ {:?}", pf.switched_to_pq);
@@ -309,7 +315,7 @@ fn case25_v35_matches_the_stored_solution() {
 
 /// ACTIVSg2000 with its DYR (435 machines, the other units static generators).
 #[test]
-#[ignore = "slow: the dense power flow with PV→PQ switching did not finish within 20 min on ACTIVSg2000 on this shared 2-core machine (one dense solve took ~300 s); the scale branch makes it sparse"]
+#[ignore = "off the stored solution: max |ΔVM| 1.69e-2 pu at bus 7370, max |ΔVA| 0.68° at bus 2059 (sparse path with PV→PQ switching, 3.2 s; median 2.5e-4 pu, 0.08°); the cause (limit handling or skipped records of the RAW) is not found"]
 fn activsg2000_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("ACTIVSg2000.RAW", Some("ACTIVSg2000_dynamics.dyr"));
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
