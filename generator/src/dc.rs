@@ -49,6 +49,9 @@ pub struct DcLink {
     pub trip_low_pu: f64,
     /// Over-voltage trip threshold, pu.
     pub trip_high_pu: f64,
+    /// m, pu: the voltage-margin band U_ref ± m outside which the other end's station
+    /// trims its power too (`None`: it never does).
+    pub margin_pu: Option<f64>,
     /// (P_from + P_to) at the operating point, pu (= −P_loss,ss).
     pub balance_ss_pu: f64,
     /// k Σ|I_ss| + R_dc I_dc,ss² at the operating point, pu.
@@ -114,6 +117,7 @@ pub fn dc_links(grid: &Grid, op: &OperatingPoint) -> Vec<DcLink> {
             bandwidth_rad_s: h.dc_voltage_bandwidth_rad_s,
             trip_low_pu: h.trip_low_pu(),
             trip_high_pu: h.trip_high_pu(),
+            margin_pu: h.dc_voltage_margin_pu,
             balance_ss_pu: sf.re + st.re,
             loss_variable_ss_pu: 0.0,
         };

@@ -314,6 +314,13 @@ pub struct HvdcLink {
     /// Over-voltage protection threshold, pu (default [`DEFAULT_TRIP_HIGH_RATIO`]·`u_dc_pu`).
     #[serde(default)]
     pub u_dc_trip_high_pu: Option<f64>,
+    /// m, pu: voltage-margin control of the power-controlling end (default `null`: none).
+    /// When U_DC leaves [`u_dc_pu` − m, `u_dc_pu` + m], the station at the other end of
+    /// [`HvdcLink::dc_voltage_control`] trims its own active power to hold U_DC at the band's
+    /// edge (the DC-voltage station at a faulted bus cannot deliver the power; `runtime::dc`).
+    /// The band must lie inside the trip thresholds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dc_voltage_margin_pu: Option<f64>,
     /// In service (default true); out-of-service elements are dropped before any stage.
     #[serde(
         default = "ext::in_service",
@@ -461,6 +468,21 @@ impl HvdcLink {
                     self.u_dc_pu
                 ),
             ));
+        }
+        if let Some(m) = self.dc_voltage_margin_pu {
+            in_range(el, "dc_voltage_margin_pu", m, limits::U_DC_PU_TRIP, "pu")?;
+            if self.u_dc_pu - m <= low || self.u_dc_pu + m >= high {
+                return Err(GenError::invalid(
+                    el,
+                    "dc_voltage_margin_pu",
+                    m,
+                    format!(
+                        "the band u_dc_pu ± margin = [{}, {}] must lie inside the trip thresholds ({low}, {high})",
+                        self.u_dc_pu - m,
+                        self.u_dc_pu + m
+                    ),
+                ));
+            }
         }
         Ok(())
     }

@@ -138,7 +138,17 @@ impl GeneratedMpc {
     /// power balance (9) added ([`NC_WITH_BALANCE`] rows), and with any control delay
     /// c < N the design accepts (NP = d_max + c + 1 delay-table entries, see
     /// [`MAX_CONTROL_DELAY_SAMPLES`]).
+    /// Any other grid's design runs at its own size, if [`crate::sizes::GRID_SIZES`] has it.
     pub fn from_design(designed: &Designed, ignore_delay: bool) -> Result<Self, RuntimeError> {
+        let d = &designed.design;
+        if (d.qp.nx, d.qp.nu, d.qp.nz, d.discrete.subsample_steps)
+            != (shipped::NX, shipped::NU, shipped::NZ, shipped::NS)
+        {
+            let make = crate::sizes::factory(designed)?;
+            return Ok(GeneratedMpc {
+                inner: make(ignore_delay),
+            });
+        }
         let balance = designed.design.qp.nc() == NC_WITH_BALANCE && NC_WITH_BALANCE != shipped::NC;
         let inner = if balance {
             sized_by_delay::<NC_WITH_BALANCE>(designed, ignore_delay)?

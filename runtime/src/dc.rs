@@ -18,7 +18,17 @@
 //! ΔI = ΔP V_h / |V_h|² in phase with that end's bus voltage (V_h at the untrimmed
 //! current), the trimmed current is clipped to the box (35) (the station's current limit
 //! in the study), then the DC-current saturation (12) of [`crate::sim::saturate_dc`] acts
-//! on both ends.
+//! on both ends. While that clip acts, the loop's integrator holds (conditional-integration
+//! anti-windup).
+//!
+//! **Voltage-margin control** (`hvdc[].dc_voltage_margin_pu` = m, optional). The station at
+//! the other end, which follows the MPC's power command, takes over the DC voltage when
+//! U_DC leaves U_ref ± m: it trims its own active power by ΔP = 2ω_b (W − W_edge), W_edge
+//! the stored energy at the nearer band edge (proportional, the same ω_b), as a current in
+//! phase with its bus voltage under the same clipping. This is the voltage-margin method of
+//! point-to-point VSC links: with the DC-voltage station's own AC bus faulted, its power
+//! collapses with its voltage while the other end keeps charging the capacitor; without a
+//! margin the link then trips on over-voltage within tens of ms.
 //!
 //! **Protection.** When U_DC leaves [`u_dc_trip_low_pu`, `u_dc_trip_high_pu`] at the end
 //! of a plant step, the link trips: both converters block (zero current, no power, no
@@ -91,6 +101,62 @@ pub struct DcCircuit<'a> {
 fn trim_pu(link: &DcLink, s: &LinkState) -> f64 {
     let w = link.bandwidth_rad_s;
     2.0 * w * s[0] + w * w * s[1]
+}
+
+/// The power-controlling end's voltage-margin trim, pu: 2ω_b (W − W_edge) outside the band
+/// U_ref ± m (W_edge = ½ C U_edge² of the nearer edge), 0 inside or without a margin.
+fn margin_trim_pu(link: &DcLink, s: &LinkState) -> f64 {
+    let Some(m) = link.margin_pu else { return 0.0 };
+    let w = link.energy_ref_pu_s() + s[0];
+    let edge = |u: f64| 0.5 * link.c_pu * u * u;
+    let (w_low, w_high) = (edge(link.u_ref_pu - m), edge(link.u_ref_pu + m));
+    let excess = if w > w_high {
+        w - w_high
+    } else if w < w_low {
+        w - w_low
+    } else {
+        0.0
+    };
+    2.0 * link.bandwidth_rad_s * excess
+}
+
+/// Add the active-power trim `dp_pu` at end `m` (bus voltage `v_m`) to the currents `u` as a
+/// current in phase with `v_m`, clipped to the box (35) and to the station's rating I_AC,max
+/// (a trim during a fault at the station's own bus, V_h → 0, would be huge).
+/// Whether a clip acted.
+fn add_trim(
+    u: &mut DVector<f64>,
+    nh: usize,
+    m: usize,
+    v_m: generator::network::C64,
+    dp_pu: f64,
+    box_pu: Option<f64>,
+    i_ac_max_pu: Option<f64>,
+) -> bool {
+    let vm2 = v_m.norm_sqr();
+    if dp_pu == 0.0 || vm2 <= 0.0 || m >= nh {
+        return false;
+    }
+    let di = v_m * (dp_pu / vm2);
+    u[m] += di.re;
+    u[nh + m] += di.im;
+    let mut clipped = false;
+    if let Some(b) = box_pu {
+        let (re, im) = (u[m].clamp(-b, b), u[nh + m].clamp(-b, b));
+        clipped = re != u[m] || im != u[nh + m];
+        u[m] = re;
+        u[nh + m] = im;
+    }
+    if let Some(h) = i_ac_max_pu {
+        let i_abs = (u[m] * u[m] + u[nh + m] * u[nh + m]).sqrt();
+        if i_abs > h && i_abs > 0.0 {
+            let k = h / i_abs;
+            u[m] *= k;
+            u[nh + m] *= k;
+            clipped = true;
+        }
+    }
+    clipped
 }
 
 fn add(s: &DcState, k: &[LinkState], a: f64) -> DcState {
@@ -174,8 +240,23 @@ impl<'a> DcCircuit<'a> {
         command: &DVector<f64>,
         s: &DcState,
     ) -> DVector<f64> {
+        self.applied_input_limited(plant, x, command, s).0
+    }
+
+    /// [`Self::applied_input`], and for each link whether its DC-voltage station's trimmed
+    /// current was clipped (to the box or to I_AC,max): then the station's integrator holds
+    /// (conditional-integration anti-windup), so that a trim the station could not deliver,
+    /// e.g. with its own bus faulted, is not dumped into the grid when the fault clears.
+    fn applied_input_limited(
+        &self,
+        plant: &PlantModel,
+        x: &DVector<f64>,
+        command: &DVector<f64>,
+        s: &DcState,
+    ) -> (DVector<f64>, Vec<bool>) {
         let nh = plant.nh();
         let mut u = command.clone();
+        let mut limited = vec![false; self.design.dc.len()];
         let v = plant.converter_voltages(x, command);
         let limit = self.design.grid.controller.constraints.current_box_pu;
         for (l, link) in self.design.dc.iter().enumerate() {
@@ -183,28 +264,23 @@ impl<'a> DcCircuit<'a> {
                 continue;
             }
             let Some(st) = s.links.get(l) else { continue };
+            let i_ac_max = self.design.grid.hvdc.get(l).map(|h| h.i_ac_max_pu);
             let m = link.control_end;
-            let dp = trim_pu(link, st);
-            let vm2 = v[m].norm_sqr();
-            if dp != 0.0 && vm2 > 0.0 {
-                let di = v[m] * (dp / vm2);
-                u[m] += di.re;
-                u[nh + m] += di.im;
-                if let Some(b) = limit {
-                    u[m] = u[m].clamp(-b, b);
-                    u[nh + m] = u[nh + m].clamp(-b, b);
-                }
-                // Whatever the box: the station's current stays within its rating I_AC,max
-                // (a trim during a fault at the station's own bus, V_h → 0, would be huge).
-                if let Some(h) = self.design.grid.hvdc.get(l) {
-                    let i_abs = (u[m] * u[m] + u[nh + m] * u[nh + m]).sqrt();
-                    if i_abs > h.i_ac_max_pu && i_abs > 0.0 {
-                        let k = h.i_ac_max_pu / i_abs;
-                        u[m] *= k;
-                        u[nh + m] *= k;
-                    }
-                }
+            if let Some(f) = limited.get_mut(l) {
+                *f = add_trim(&mut u, nh, m, v[m], trim_pu(link, st), limit, i_ac_max);
             }
+            // Voltage-margin control: the other end (2l + 1 ↔ 2l) holds U_DC at the band's
+            // edge once the station cannot (e.g. with its own bus faulted).
+            let other = m ^ 1;
+            add_trim(
+                &mut u,
+                nh,
+                other,
+                v[other],
+                margin_trim_pu(link, st),
+                limit,
+                i_ac_max,
+            );
         }
         let u_dc = self.voltages_pu(s);
         let mut u = saturate_dc(self.design, plant, x, &u, Some(&u_dc));
@@ -216,7 +292,7 @@ impl<'a> DcCircuit<'a> {
                 }
             }
         }
-        u
+        (u, limited)
     }
 
     /// d/dt of each link's state for the applied input `u`.
@@ -226,6 +302,7 @@ impl<'a> DcCircuit<'a> {
         x: &DVector<f64>,
         u: &DVector<f64>,
         s: &DcState,
+        limited: &[bool],
     ) -> Vec<LinkState> {
         let nh = plant.nh();
         self.design
@@ -246,7 +323,9 @@ impl<'a> DcCircuit<'a> {
                 let var = link.loss_variable_pu(pf, pt, mag(2 * l), mag(2 * l + 1), u_dc);
                 // In deviations from the operating point, so that the equilibrium is exact.
                 let dw = -((pf + pt - link.balance_ss_pu) + (var - link.loss_variable_ss_pu));
-                [dw, st[0], pf, pt, link.loss_no_load_pu + var]
+                let held = limited.get(l).copied().unwrap_or(false);
+                let integrate = if held { 0.0 } else { st[0] };
+                [dw, integrate, pf, pt, link.loss_no_load_pu + var]
             })
             .collect()
     }
@@ -262,8 +341,8 @@ impl<'a> DcCircuit<'a> {
         h: f64,
     ) -> (DVector<f64>, DcState) {
         let stage = |x: &DVector<f64>, s: &DcState| {
-            let u = self.applied_input(plant, x, command, s);
-            (plant.f(x, &u), self.derivative(plant, x, &u, s))
+            let (u, limited) = self.applied_input_limited(plant, x, command, s);
+            (plant.f(x, &u), self.derivative(plant, x, &u, s, &limited))
         };
         let (k1x, k1s) = stage(x, s);
         let (k2x, k2s) = stage(&(x + &k1x * (h / 2.0)), &add(s, &k1s, h / 2.0));

@@ -19,6 +19,7 @@ pub mod plot;
 pub mod pmu;
 pub mod scenario;
 pub mod sim;
+pub mod sizes;
 pub mod sweep;
 
 use thiserror::Error;

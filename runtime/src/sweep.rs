@@ -23,8 +23,7 @@ use generator::design::Design;
 use generator::pipeline::Designed;
 
 use crate::RuntimeError;
-use crate::controllers::{self, GeneratedMpc, LoopController, OpenLoop, SizedMpc};
-use crate::data::build_sized;
+use crate::controllers::{self, GeneratedMpc, LoopController, OpenLoop};
 use crate::scenario::{ControllerChoice, Fault, Initial, MeasurementSpec, Scenario};
 use crate::sim::{Plant, simulate};
 
@@ -464,51 +463,11 @@ pub fn judge(design: &Design, trace: &crate::sim::Trace, criterion: &Criterion) 
 }
 
 /// Makes a fresh controller for each run.
-type Factory = Box<dyn Fn(bool) -> Box<dyn LoopController> + Sync>;
-
-fn sized_factory<
-    const NX: usize,
-    const NU: usize,
-    const NZ: usize,
-    const NC: usize,
-    const NP: usize,
-    const NS: usize,
->(
-    designed: &Designed,
-) -> Result<Factory, RuntimeError> {
-    let data = build_sized::<f64, NX, NU, NZ, NC, NP, NS>(designed, generator::grid::Scalar::F64)
-        .map_err(RuntimeError::Dimensions)?;
-    Ok(Box::new(move |ignore_delay| {
-        Box::new(SizedMpc::new(data, ignore_delay))
-    }))
-}
-
-/// The sizes (NX, NU, NZ, NC, NP, NS) at which the sweep instantiates the generated MPC:
-/// the shipped grid's, the shipped grid's with the DC balance (9), and
-/// `scenarios/ieee39_2links/grid.json`'s. Another grid's MPC needs
-/// its size added to the `match` in [`mpc_factory`].
-pub const SIZES: [(usize, usize, usize, usize, usize, usize); 3] = [
-    (
-        shipped::NX,
-        shipped::NU,
-        shipped::NZ,
-        shipped::NC,
-        shipped::NP,
-        shipped::NS,
-    ),
-    (
-        shipped::NX,
-        shipped::NU,
-        shipped::NZ,
-        controllers::NC_WITH_BALANCE,
-        shipped::NP,
-        shipped::NS,
-    ),
-    (20, 8, 81, 220, 6, 4),
-];
+type Factory = crate::sizes::Factory;
 
 /// The generated MPC for a design: the checked-in controller for the shipped grid, else the
-/// same generated code on the design's constants (as the emitter prints them).
+/// same generated code on the design's constants (as the emitter prints them), at any size
+/// of [`crate::sizes::GRID_SIZES`].
 fn mpc_factory(
     grid_text: &str,
     overridden: bool,
@@ -517,37 +476,7 @@ fn mpc_factory(
     if !overridden && generator::emit::fnv1a64(grid_text.as_bytes()) == shipped::SOURCE_FNV1A64 {
         return Ok(Box::new(|ignore| Box::new(GeneratedMpc::shipped(ignore))));
     }
-    let d = &designed.design;
-    let size = (
-        d.qp.nx,
-        d.qp.nu,
-        d.qp.nz,
-        d.qp.nc(),
-        d.discrete.a_pow.len(),
-        d.discrete.subsample_steps,
-    );
-    match size {
-        s if s == SIZES[0] => sized_factory::<
-            { shipped::NX },
-            { shipped::NU },
-            { shipped::NZ },
-            { shipped::NC },
-            { shipped::NP },
-            { shipped::NS },
-        >(designed),
-        s if s == SIZES[1] => sized_factory::<
-            { shipped::NX },
-            { shipped::NU },
-            { shipped::NZ },
-            { controllers::NC_WITH_BALANCE },
-            { shipped::NP },
-            { shipped::NS },
-        >(designed),
-        s if s == SIZES[2] => sized_factory::<20, 8, 81, 220, 6, 4>(designed),
-        s => Err(RuntimeError::Dimensions(format!(
-            "the sweep has no instance of the generated MPC for (NX, NU, NZ, NC, NP, NS) = {s:?} (it has {SIZES:?}); add it in runtime/src/sweep.rs, or sweep with \"clarabel\""
-        ))),
-    }
+    crate::sizes::factory(designed)
 }
 
 /// Everything the runs share.

@@ -45,7 +45,7 @@ fn two_links_on_ieee39_design_and_damp_a_fault() {
         );
     };
     // The generated MPC (`generated::mpc::step`) on this design's constants, at the size
-    // the runtime instantiates for this grid (`runtime::sweep::SIZES`).
+    // the runtime instantiates for this grid (`runtime::sizes::GRID_SIZES`).
     let data = runtime::data::build_sized::<f64, 20, 8, 81, 220, 6, 4>(
         &designed,
         generator::grid::Scalar::F64,

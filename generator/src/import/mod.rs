@@ -350,6 +350,7 @@ impl LinkSpec {
             dc_voltage_bandwidth_rad_s: crate::grid::DEFAULT_DC_VOLTAGE_BANDWIDTH_RAD_S,
             u_dc_trip_low_pu: None,
             u_dc_trip_high_pu: None,
+            dc_voltage_margin_pu: None,
             status: true,
         }
     }
