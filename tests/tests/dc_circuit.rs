@@ -11,8 +11,9 @@
 //!   reaches trips the link exactly where that run crosses it (then both converters carry no
 //!   current and U_DC freezes), and a threshold just beyond the run's peak does not.
 //! * **Bad DC data** (non-positive capacitance or voltage, thresholds in the wrong order,
-//!   capacitance given twice or half) is rejected with the element and field named; the µF
-//!   form and the time-constant form of the same capacitance give the same C.
+//!   capacitance given twice or half, a voltage-margin band reaching a trip threshold) is
+//!   rejected with the element and field named; the µF form and the time-constant form of
+//!   the same capacitance give the same C.
 //! * **A DC-voltage loop too fast for the plant step** is refused with the link and field named.
 //! * **Two links.** With a second link 6–10 on the shipped grid, (9) has one row per link
 //!   and stage; each row is link l's own P_from + P_to to second order (halving); in closed
@@ -321,6 +322,19 @@ fn bad_dc_data_is_rejected_with_the_field_named() {
             "dc_voltage_bandwidth_rad_s",
         ),
         (vec![("r_dc_pu", json!(-0.01))], "r_dc_pu"),
+        // The voltage-margin band must lie strictly inside the trips (1.12, 1.68).
+        (
+            vec![("dc_voltage_margin_pu", json!(0.28))],
+            "dc_voltage_margin_pu",
+        ),
+        (
+            vec![("dc_voltage_margin_pu", json!(0.0))],
+            "dc_voltage_margin_pu",
+        ),
+        (
+            vec![("dc_voltage_margin_pu", json!(-0.1))],
+            "dc_voltage_margin_pu",
+        ),
         (
             vec![("loss_per_current_mw_per_pu", json!(-1.0))],
             "loss_per_current_mw_per_pu",
