@@ -11,8 +11,16 @@
 //! (load admittances + reduction), linearisation, modes (eigenvalues of Â), report
 //! (the `inspect` text), `inspect` (their sum, what `generator inspect` does for a grid
 //! without links); for a grid with links also discretisation, DARE, condensing, and the
-//! full design (`pipeline::design`: every stage, the exact-penalty sampling and the
-//! iteration cap), whose remainder after the other stages is the sampling.
+//! design's own stages: the exact-penalty sampling (the embedded solver on the rayon pool,
+//! next to clarabel on one thread, the path before issue 11, in the same run), the design
+//! without the certificate (`design::design`), the PMU estimator, the iteration cap's
+//! sampling certificate (`cap::certify` on the default or given n), the explicit law (when
+//! the grid asks for it) and the emission of the crate's files; then the full design
+//! (`pipeline::design`) and their totals with and without the certificate.
+//!
+//! `--baseline EXE` also runs another build's bench (e.g. main's, built in another folder)
+//! as `EXE --scale-child auto GRID` and shows its times of the same stages, and their ratio
+//! to this build's, in the same run.
 
 use std::process::Command;
 use std::time::Instant;
@@ -20,14 +28,15 @@ use std::time::Instant;
 use generator::grid::Grid;
 use generator::network::{self, Topology};
 use generator::operating_point::{self, Path};
+use generator::penalty::PenaltySolver;
 use generator::{
-    condense, constraints, design, discretise, linearise, lqr, pipeline, powerflow_limits, report,
-    sparse,
+    cap, condense, constraints, crate_out, design, discretise, estimator, linearise, lqr, pipeline,
+    powerflow_limits, report, sparse,
 };
 use nalgebra::DMatrix;
 
 /// The stages timed, in table order.
-const STAGES: [&str; 14] = [
+const STAGES: [&str; 23] = [
     "parse + validate",
     "Y (sparse)",
     "power flow",
@@ -40,8 +49,17 @@ const STAGES: [&str; 14] = [
     "discretisation",
     "DARE",
     "condensing",
+    "exact penalty (embedded, parallel)",
+    "exact penalty (clarabel, 1 thread)",
+    "design without certificate",
+    "estimator",
+    "certificate",
+    "explicit law",
+    "emission (crate files)",
     "full design",
     "sampling (rest)",
+    "generate without certificate",
+    "generate (total)",
 ];
 
 fn peak_rss_kb() -> Option<u64> {
@@ -52,10 +70,32 @@ fn peak_rss_kb() -> Option<u64> {
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
 }
 
+/// CPU time (user + system) of this process, s, from /proc/self/stat (clock ticks of
+/// 10 ms); `None` where unavailable.
+fn cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses): state is field 3, utime 14.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok());
+    Some((ticks(11)? + ticks(12)?) / 100.0)
+}
+
 fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let t0 = Instant::now();
     let out = f();
     (out, t0.elapsed().as_secs_f64())
+}
+
+/// [`time`] and the CPU time of `f` (all threads), s (NaN where unavailable).
+fn time_cpu<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
+    let c0 = cpu_s();
+    let (out, wall) = time(f);
+    let cpu = match (c0, cpu_s()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
+    (out, wall, cpu)
 }
 
 /// The child: run the stages on one grid with one path and print `stage<TAB>seconds`
@@ -73,6 +113,7 @@ pub fn child(args: &[String]) -> Result<(), String> {
     let text = std::fs::read_to_string(grid_path).map_err(|e| format!("{grid_path}: {e}"))?;
     let e = |e: generator::GenError| e.to_string();
     let mut times = Vec::new();
+    let mut cpu: Vec<(&str, f64)> = Vec::new();
     let (grid, t_parse) = time(|| Grid::from_json(&text));
     let grid = grid.map_err(e)?;
     let large = grid.buses.len() > sparse::DENSE_MAX_BUSES;
@@ -133,17 +174,108 @@ pub fn child(args: &[String]) -> Result<(), String> {
         qp.map_err(e)?;
         times.push(("condensing", t_cond));
         if path == Path::Auto {
-            let (d, t_full) = time(|| pipeline::design(&text));
+            let placeholder = constraints::build_problem(
+                &grid,
+                &op,
+                &disc,
+                &term.p,
+                constraints::Penalties::default(),
+            )
+            .map_err(e)?;
+            let (pen, t_pen, c_pen) = time_cpu(|| {
+                design::choose_penalties(
+                    &grid,
+                    &placeholder,
+                    PenaltySolver::Embedded,
+                    &design::no_progress,
+                )
+            });
+            let (embedded, _) = pen.map_err(e)?;
+            times.push(("exact penalty (embedded, parallel)", t_pen));
+            cpu.push(("exact penalty (embedded, parallel)", c_pen));
+            let one = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .map_err(|e| e.to_string())?;
+            let (pen, t_pen1, c_pen1) = time_cpu(|| {
+                one.install(|| {
+                    design::choose_penalties(
+                        &grid,
+                        &placeholder,
+                        PenaltySolver::Clarabel,
+                        &design::no_progress,
+                    )
+                })
+            });
+            let (clarabel, _) = pen.map_err(e)?;
+            times.push(("exact penalty (clarabel, 1 thread)", t_pen1));
+            cpu.push(("exact penalty (clarabel, 1 thread)", c_pen1));
+            println!(
+                "rho\tembedded {:?}, clarabel {:?}",
+                embedded.angle.or(embedded.voltage),
+                clarabel.angle.or(clarabel.voltage)
+            );
+            let (d, t_design, c_design) = time_cpu(|| design::design(grid.clone()));
+            let d = d.map_err(e)?;
+            times.push(("design without certificate", t_design));
+            cpu.push(("design without certificate", c_design));
+            let (est, t_est) = time(|| estimator::design(&d));
+            let estimator = est.map_err(e)?;
+            times.push(("estimator", t_est));
+            let solver = &grid.controller.solver;
+            let n = cap::certificate_size(&d);
+            let (c, t_cert, c_cert) =
+                time_cpu(|| cap::certify(&d, n, solver.max_iterations, &|_, _| {}));
+            let cap = c.map_err(e)?;
+            times.push(("certificate", t_cert));
+            cpu.push(("certificate", c_cert));
+            println!(
+                "certificate n\t{} QPs (default {})",
+                cap.solves,
+                grid.controller.solver.certificate_samples.is_none()
+            );
+            let mut designed = pipeline::Designed {
+                design: d,
+                cap,
+                estimator,
+                explicit: None,
+            };
+            let mut t_explicit = 0.0;
+            if grid.controller.law == generator::grid::LawKind::Explicit {
+                let (x, t) = time(|| pipeline::with_explicit(designed));
+                designed = x;
+                t_explicit = t;
+                times.push(("explicit law", t));
+            }
+            let opts = crate_out::CrateOptions {
+                name: "bench-scale".into(),
+                source_name: grid_path.clone(),
+                command: "bench --scale".into(),
+            };
+            let (files, t_emit, c_emit) =
+                time_cpu(|| crate_out::crate_files(&designed, &text, &opts));
+            files.map_err(e)?;
+            times.push(("emission (crate files)", t_emit));
+            cpu.push(("emission (crate files)", c_emit));
+            let (d, t_full, c_full) = time_cpu(|| pipeline::design(&text));
             d.map_err(e)?;
             times.push(("full design", t_full));
+            cpu.push(("full design", c_full));
             let rest = t_full - (t_parse + t_op + t_lin + t_disc + t_dare + t_cond);
             times.push(("sampling (rest)", rest.max(0.0)));
+            let without = t_design + t_est + t_explicit + t_emit;
+            times.push(("generate without certificate", without));
+            times.push(("generate (total)", without + t_cert));
         }
     }
     for (name, t) in &times {
         println!("{name}\t{t}");
     }
+    for (name, t) in &cpu {
+        println!("cpu:{name}\t{t}");
+    }
     println!("peak_rss_kb\t{}", peak_rss_kb().unwrap_or(0));
+    println!("threads\t{} (rayon)", rayon::current_num_threads());
     println!(
         "size\t{} buses, {} branches, {} machines, {} links; report {} bytes",
         grid.buses.len(),
@@ -159,17 +291,25 @@ struct CaseResult {
     times: Vec<(String, f64)>,
     rss_kb: u64,
     size: String,
+    /// Other `key<TAB>text` lines (ρ, the certificate's n, the threads).
+    notes: Vec<(String, String)>,
 }
 
-fn run_child(path: &str, grid: &str) -> Result<CaseResult, String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+impl CaseResult {
+    fn time(&self, stage: &str) -> Option<f64> {
+        self.times.iter().find(|(k, _)| k == stage).map(|(_, t)| *t)
+    }
+}
+
+fn run_child(exe: &std::path::Path, path: &str, grid: &str) -> Result<CaseResult, String> {
     let out = Command::new(exe)
         .args(["--scale-child", path, grid])
         .output()
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| format!("{}: {e}", exe.display()))?;
     if !out.status.success() {
         return Err(format!(
-            "{grid} ({path}): {}",
+            "{grid} ({path}, {}): {}",
+            exe.display(),
             String::from_utf8_lossy(&out.stderr).trim()
         ));
     }
@@ -177,63 +317,129 @@ fn run_child(path: &str, grid: &str) -> Result<CaseResult, String> {
         times: Vec::new(),
         rss_kb: 0,
         size: String::new(),
+        notes: Vec::new(),
     };
     for line in String::from_utf8_lossy(&out.stdout).lines() {
         let Some((k, v)) = line.split_once('\t') else {
             continue;
         };
-        match k {
-            "peak_rss_kb" => r.rss_kb = v.parse().unwrap_or(0),
-            "size" => r.size = v.to_string(),
-            _ => r.times.push((k.to_string(), v.parse().unwrap_or(f64::NAN))),
+        match (k, v.parse::<f64>()) {
+            ("peak_rss_kb", _) => r.rss_kb = v.parse().unwrap_or(0),
+            ("size", _) => r.size = v.to_string(),
+            (_, Ok(t)) => r.times.push((k.to_string(), t)),
+            (_, Err(_)) => r.notes.push((k.to_string(), v.to_string())),
         }
     }
     Ok(r)
 }
 
+fn show(t: Option<f64>) -> String {
+    t.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into())
+}
+
+fn ratio(num: Option<f64>, den: Option<f64>) -> String {
+    match (num, den) {
+        (Some(n), Some(d)) if d > 0.0 => format!("{:.1}", n / d),
+        _ => "-".into(),
+    }
+}
+
 /// The parent: one table per grid.
 pub fn run(args: &[String]) -> Result<(), String> {
     let dense = !args.iter().any(|a| a == "--no-dense");
-    let grids: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+    let baseline = args
+        .iter()
+        .position(|a| a == "--baseline")
+        .map(|i| {
+            args.get(i + 1)
+                .map(std::path::PathBuf::from)
+                .ok_or("--baseline EXE")
+        })
+        .transpose()?;
+    let grids: Vec<&String> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| {
+            !a.starts_with("--")
+                && i.checked_sub(1)
+                    .and_then(|j| args.get(j))
+                    .is_none_or(|p| p != "--baseline")
+        })
+        .map(|(_, a)| a)
+        .collect();
     if grids.is_empty() {
-        return Err("--scale GRID.json… [--no-dense]".into());
+        return Err("--scale GRID.json… [--no-dense] [--baseline EXE]".into());
     }
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     for grid in grids {
-        let auto = run_child("auto", grid)?;
+        let auto = run_child(&exe, "auto", grid)?;
         let dense_r = if dense {
-            Some(run_child("dense", grid)?)
+            Some(run_child(&exe, "dense", grid)?)
         } else {
             None
         };
+        // A baseline that fails (e.g. main cannot design the grid) is shown as its error.
+        let base = baseline
+            .as_ref()
+            .map(|b| run_child(b, "auto", grid).map_err(|e| e.replace('\n', " ")));
         println!("\n### {grid}: {}\n", auto.size);
-        println!(
-            "| stage | auto (sparse above {} buses) s | dense s | dense / auto |",
+        for (k, v) in &auto.notes {
+            println!("- {k}: {v}");
+        }
+        if let Some(Err(e)) = &base {
+            println!("- baseline failed: {e}");
+        }
+        println!();
+        let base = base.and_then(Result::ok);
+        print!(
+            "| stage | auto (sparse above {} buses) s | CPU s | dense s | dense / auto |",
             sparse::DENSE_MAX_BUSES
         );
-        println!("|---|---|---|---|");
+        if baseline.is_some() {
+            print!(" baseline s | baseline / auto |");
+        }
+        println!();
+        println!(
+            "|---|---|---|---|---|{}",
+            if baseline.is_some() { "---|---|" } else { "" }
+        );
         for stage in STAGES {
-            let a = auto.times.iter().find(|(k, _)| k == stage).map(|(_, t)| *t);
-            let d = dense_r
-                .as_ref()
-                .and_then(|r| r.times.iter().find(|(k, _)| k == stage).map(|(_, t)| *t));
-            if a.is_none() && d.is_none() {
+            let a = auto.time(stage);
+            let d = dense_r.as_ref().and_then(|r| r.time(stage));
+            let b = base.as_ref().and_then(|r| r.time(stage));
+            if a.is_none() && d.is_none() && b.is_none() {
                 continue;
             }
-            let show = |t: Option<f64>| t.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into());
-            let ratio = match (a, d) {
-                (Some(a), Some(d)) if a > 0.0 => format!("{:.1}", d / a),
-                _ => "-".into(),
-            };
-            println!("| {stage} | {} | {} | {ratio} |", show(a), show(d));
+            let c = auto.time(&format!("cpu:{stage}"));
+            let c = c.map(|c| format!("{c:.2}")).unwrap_or_else(|| "-".into());
+            print!(
+                "| {stage} | {} | {c} | {} | {} |",
+                show(a),
+                show(d),
+                ratio(d, a)
+            );
+            if baseline.is_some() {
+                print!(" {} | {} |", show(b), ratio(b, a));
+            }
+            println!();
         }
-        println!(
-            "| peak RSS (MB) | {:.1} | {} | - |",
+        print!(
+            "| peak RSS (MB) | {:.1} | - | {} | - |",
             auto.rss_kb as f64 / 1024.0,
             dense_r
                 .as_ref()
                 .map(|r| format!("{:.1}", r.rss_kb as f64 / 1024.0))
                 .unwrap_or_else(|| "-".into())
         );
+        if baseline.is_some() {
+            print!(
+                " {} | - |",
+                base.as_ref()
+                    .map(|r| format!("{:.1}", r.rss_kb as f64 / 1024.0))
+                    .unwrap_or_else(|| "-".into())
+            );
+        }
+        println!();
     }
     Ok(())
 }

@@ -446,7 +446,7 @@ fn exact<const N: usize, const M: usize>(
 }
 
 /// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off.
-struct Padded<const N: usize, const M: usize> {
+pub(crate) struct Padded<const N: usize, const M: usize> {
     r_inv: Box<[[f64; N]; N]>,
     m: Box<[[f64; N]; M]>,
     lb: [f64; N],
@@ -456,7 +456,7 @@ struct Padded<const N: usize, const M: usize> {
 }
 
 impl<const N: usize, const M: usize> Padded<N, M> {
-    fn new(qp_data: &CondensedQp) -> Option<Self> {
+    pub(crate) fn new(qp_data: &CondensedQp) -> Option<Self> {
         let (nz, nc) = (qp_data.nz, qp_data.nc());
         let mut r_inv: Box<[[f64; N]; N]> = Box::new([[0.0; N]; N]);
         for (i, row) in r_inv.iter_mut().enumerate() {
@@ -502,7 +502,7 @@ impl<const N: usize, const M: usize> Padded<N, M> {
         })
     }
 
-    fn solve(
+    pub(crate) fn solve(
         &self,
         qp_data: &CondensedQp,
         p: &DVector<f64>,
@@ -540,10 +540,59 @@ pub fn certificate_work(samples: usize, nz: usize, nc: usize) -> f64 {
     samples as f64 * nz as f64 * ((nz + nc) as f64).powi(2)
 }
 
-/// Run the sampling certificate on `samples` QPs and choose the cap (or take the user's).
+/// The certificate size: the default n wherever its work fits
+/// [`DEFAULT_CERTIFICATE_WORK`].
+pub const DEFAULT_CERTIFICATE_SAMPLES: usize = 100_000;
+/// The time budget of the default certificate size, as work ([`certificate_work`]): 1e11,
+/// the work of 100,000 QPs of the first size class (NZ = 48, NC = 96), about 17 s on one
+/// core (the shipped design, 6.0e10, takes about 9 s of CPU on the reference machine).
+pub const DEFAULT_CERTIFICATE_WORK: f64 = 1e11;
+/// The fewest samples the default takes, however large the QP (ε = 6.9e-3 at confidence
+/// 1 − 10⁻⁶); the default is a multiple of it, so the four families stay of equal size.
+pub const MIN_DEFAULT_CERTIFICATE_SAMPLES: usize = 4 * CHUNK_SOLVES;
+
+/// The default n of the certificate for a QP of NZ variables and NC rows: as many as fit
+/// [`DEFAULT_CERTIFICATE_WORK`], rounded down to a multiple of
+/// [`MIN_DEFAULT_CERTIFICATE_SAMPLES`], between that and [`DEFAULT_CERTIFICATE_SAMPLES`]
+/// (never above what [`MAX_CERTIFICATE_WORK`] admits, nor below the documented 100).
+pub fn default_certificate_samples(nz: usize, nc: usize) -> usize {
+    let per = certificate_work(1, nz, nc).max(1.0);
+    let step = MIN_DEFAULT_CERTIFICATE_SAMPLES;
+    let fit = (DEFAULT_CERTIFICATE_WORK / per).floor();
+    let fit = if fit >= DEFAULT_CERTIFICATE_SAMPLES as f64 {
+        DEFAULT_CERTIFICATE_SAMPLES
+    } else {
+        (fit as usize / step * step).max(step)
+    };
+    let guard = (MAX_CERTIFICATE_WORK / per).floor();
+    let lowest = crate::grid::limits::CERTIFICATE_SAMPLES.0;
+    if (fit as f64) > guard {
+        (guard as usize).max(lowest)
+    } else {
+        fit
+    }
+}
+
+/// n of a design's certificate: `controller.solver.certificate_samples` if given, else
+/// [`default_certificate_samples`].
+pub fn certificate_size(d: &Design) -> usize {
+    d.grid
+        .controller
+        .solver
+        .certificate_samples
+        .unwrap_or_else(|| default_certificate_samples(d.qp.nz, d.qp.nc()))
+}
+
+/// Whether the QP fits one of the host size classes (otherwise nothing is sampled).
+fn fits_host(nz: usize, nc: usize) -> bool {
+    nz <= 256 && nc <= 1024
+}
+
+/// Run the sampling certificate on `samples` QPs ([`certificate_size`] for the grid's) and
+/// choose the cap (or take the user's).
 ///
-/// Errors: the estimated work ([`certificate_work`]) above [`MAX_CERTIFICATE_WORK`], naming
-/// `controller.solver.certificate_samples`.
+/// Errors: the estimated work ([`certificate_work`]) above [`MAX_CERTIFICATE_WORK`] for a
+/// QP that fits a host size class, naming `controller.solver.certificate_samples`.
 pub fn certify(
     d: &Design,
     samples: usize,
@@ -553,7 +602,7 @@ pub fn certify(
     let started = Instant::now();
     let qp_data = &d.qp;
     let work = certificate_work(samples, qp_data.nz, qp_data.nc());
-    if work > MAX_CERTIFICATE_WORK {
+    if work > MAX_CERTIFICATE_WORK && fits_host(qp_data.nz, qp_data.nc()) {
         return Err(GenError::invalid(
             "controller.solver",
             "certificate_samples",
@@ -594,7 +643,7 @@ pub fn certify(
         run::<64, 256>(&ctx, samples, progress)
     } else if nz <= 128 && nc <= 512 {
         run::<128, 512>(&ctx, samples, progress)
-    } else if nz <= 256 && nc <= 1024 {
+    } else if fits_host(nz, nc) {
         run::<256, 1024>(&ctx, samples, progress)
     } else {
         None

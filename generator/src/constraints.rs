@@ -161,15 +161,17 @@ pub fn validate_spec(spec: &ControllerSpec, omega_s: f64) -> Result<(), GenError
         hi,
         "the number of sampled states (enough to establish the exact penalty, few enough to stay fast)",
     )?;
-    let (lo, hi) = limits::CERTIFICATE_SAMPLES;
-    count(
-        "controller.solver",
-        "certificate_samples",
-        s.certificate_samples,
-        lo,
-        hi,
-        "the number of QPs of the iteration cap's sampling certificate",
-    )?;
+    if let Some(n) = s.certificate_samples {
+        let (lo, hi) = limits::CERTIFICATE_SAMPLES;
+        count(
+            "controller.solver",
+            "certificate_samples",
+            n,
+            lo,
+            hi,
+            "the number of QPs of the iteration cap's sampling certificate",
+        )?;
+    }
     range(
         "controller.solver",
         "cpu_hz",

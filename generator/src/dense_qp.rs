@@ -11,6 +11,7 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector};
 
+use crate::condense::CondensedQp;
 use crate::error::GenError;
 use crate::mpc::NO_BOUND;
 
@@ -124,4 +125,23 @@ pub fn solve(
         status: sol.status,
         iterations: sol.iterations,
     })
+}
+
+/// Solve the condensed QP of parameter `p` (state x₀) with clarabel at tolerance `tol`:
+/// [`solve`] on (H, F p + f₀, G, w₀ + S p, n_eq, z bounds).
+pub fn solve_condensed(
+    qp: &CondensedQp,
+    p: &DVector<f64>,
+    tol: f64,
+) -> Result<DenseSolution, GenError> {
+    solve(
+        &qp.h,
+        &qp.linear_term(p),
+        &qp.g,
+        &qp.rhs(p),
+        qp.n_eq,
+        &qp.z_lower,
+        &qp.z_upper,
+        tol,
+    )
 }

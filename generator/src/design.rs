@@ -8,7 +8,6 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::condense::{self, CondensedQp};
 use crate::constraints::{self, Penalties};
-use crate::dense_qp;
 use crate::discretise::{self, DiscreteModel};
 use crate::error::GenError;
 use crate::grid::{Discretisation, Grid};
@@ -16,6 +15,7 @@ use crate::linearise::{self, ContinuousModel};
 use crate::lqr::{self, TerminalWeight};
 use crate::mpc::{FamilyKind, MpcProblem};
 use crate::operating_point::{self, OperatingPoint};
+use crate::penalty::PenaltySolver;
 
 /// The chosen weight of a soft family and the evidence for it.
 #[derive(Clone, Debug, PartialEq)]
@@ -142,7 +142,8 @@ pub fn design_with_progress(grid: Grid, progress: Progress) -> Result<Design, Ge
     let placeholder =
         constraints::build_problem(&grid, &op, &discrete, &terminal.p, Penalties::default())?;
     check_size(&placeholder, spec.solver.region_samples)?;
-    let (penalties, choices) = choose_penalties(&grid, &placeholder, progress)?;
+    let (penalties, choices) =
+        choose_penalties(&grid, &placeholder, PenaltySolver::default(), progress)?;
     let problem = constraints::build_problem(&grid, &op, &discrete, &terminal.p, penalties)?;
     let qp = condense::condense(&problem)?;
     if qp.condition_number > MAX_HESSIAN_CONDITION || !qp.condition_number.is_finite() {
@@ -291,10 +292,13 @@ pub const OFFLINE_TOL: f64 = 1e-10;
 pub const MAX_HESSIAN_CONDITION: f64 = 1e7;
 
 /// For each soft family: solve the problem with that family made hard over the sampled
-/// region, take the largest sum of its multipliers, and choose (or check) ρ above it.
-fn choose_penalties(
+/// region (`region_samples` states, [`sample_region`]), take the largest sum of its
+/// multipliers ([`crate::penalty`], with `solver`), and choose (or check) ρ above it.
+/// `problem` is the MPC problem with placeholder penalties.
+pub fn choose_penalties(
     grid: &Grid,
     problem: &MpcProblem,
+    solver: PenaltySolver,
     progress: Progress,
 ) -> Result<(Penalties, Vec<PenaltyChoice>), GenError> {
     let spec = &grid.controller;
@@ -312,34 +316,12 @@ fn choose_penalties(
             }
         }
         let qp = condense::condense(&hard)?;
-        let mut max_sum: f64 = 0.0;
-        let mut feasible = 0;
         let stage = format!("exact penalty of {}", fam.name);
-        for (done, p) in samples.iter().enumerate() {
-            progress(&stage, done + 1, samples.len());
-            let sol = dense_qp::solve(
-                &qp.h,
-                &qp.linear_term(p),
-                &qp.g,
-                &qp.rhs(p),
-                qp.n_eq,
-                &qp.z_lower,
-                &qp.z_upper,
-                OFFLINE_TOL,
-            )?;
-            if sol.status != clarabel::solver::SolverStatus::Solved {
-                continue;
-            }
-            feasible += 1;
-            let sum: f64 = qp
-                .row_origin
-                .iter()
-                .zip(sol.row_multipliers.iter())
-                .filter(|(o, _)| o.family == fi)
-                .map(|(_, l)| l.max(0.0))
-                .sum();
-            max_sum = max_sum.max(sum);
-        }
+        let sums = crate::penalty::family_multiplier_sums(&qp, fi, &samples, solver, &|d, t| {
+            progress(&stage, d, t)
+        })?;
+        let feasible = sums.iter().flatten().count();
+        let max_sum = sums.iter().flatten().fold(0.0_f64, |m, s| m.max(*s));
         let region = spec.solver.region_speed_rad_s;
         let needed = (crate::grid::limits::MIN_FEASIBLE_FRACTION * samples.len() as f64).ceil();
         if (feasible as f64) < needed {

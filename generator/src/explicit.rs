@@ -608,17 +608,7 @@ impl<'a> Enumerator<'a> {
     /// The active set read off the exact solution at a generic point p.
     fn active_at(&self, p: &DVector<f64>) -> Option<Vec<usize>> {
         let qp = self.qp;
-        let sol = crate::dense_qp::solve(
-            &qp.h,
-            &qp.linear_term(p),
-            &qp.g,
-            &qp.rhs(p),
-            qp.n_eq,
-            &qp.z_lower,
-            &qp.z_upper,
-            1e-12,
-        )
-        .ok()?;
+        let sol = crate::dense_qp::solve_condensed(qp, p, 1e-12).ok()?;
         let slack = &self.st.d + &self.st.e * p - &self.st.c * &sol.z;
         Some(
             (0..self.st.len())

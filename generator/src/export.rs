@@ -103,17 +103,7 @@ pub fn export_parameters(
 
 /// Solve the condensed QP of parameter `p` with clarabel.
 pub fn solve_clarabel(d: &Design, p: &DVector<f64>) -> Result<dense_qp::DenseSolution, GenError> {
-    let qp = &d.qp;
-    dense_qp::solve(
-        &qp.h,
-        &qp.linear_term(p),
-        &qp.g,
-        &qp.rhs(p),
-        qp.n_eq,
-        &qp.z_lower,
-        &qp.z_upper,
-        OFFLINE_TOL,
-    )
+    dense_qp::solve_condensed(&d.qp, p, OFFLINE_TOL)
 }
 
 /// Build the batch JSON.

@@ -694,9 +694,10 @@ pub struct SolverSpec {
     pub region_speed_rad_s: f64,
     /// Number of sampled states (default 300).
     pub region_samples: usize,
-    /// n: QPs solved on the host for the iteration cap's sampling certificate
-    /// (`cap.rs`; default 100,000).
-    pub certificate_samples: usize,
+    /// n: QPs solved on the host for the iteration cap's sampling certificate (`cap.rs`).
+    /// Default `null`: as many as fit the time budget of the default
+    /// (`cap::default_certificate_samples`: 100,000 where that fits).
+    pub certificate_samples: Option<usize>,
     /// Clock of the target CPU, Hz, for the certified worst-case time (`cost.rs`; default
     /// 168e6, the Cortex-M4F of the cost model).
     pub cpu_hz: f64,
@@ -711,7 +712,7 @@ impl Default for SolverSpec {
             max_iterations: None,
             region_speed_rad_s: 1.0,
             region_samples: 300,
-            certificate_samples: 100_000,
+            certificate_samples: None,
             cpu_hz: 168e6,
             budget_fraction: None,
         }

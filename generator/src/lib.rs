@@ -33,6 +33,7 @@ pub mod model;
 pub mod mpc;
 pub mod network;
 pub mod operating_point;
+pub mod penalty;
 pub mod pipeline;
 pub mod powerflow;
 pub mod powerflow_limits;

@@ -107,7 +107,7 @@ fn inspect(path: &str, json: bool) -> Result<()> {
             let solver = &d.grid.controller.solver;
             let cap = generator::cap::certify(
                 d,
-                solver.certificate_samples,
+                generator::cap::certificate_size(d),
                 solver.max_iterations,
                 &|done, total| bar.update("iteration cap (host solves)", done, total),
             );

@@ -199,7 +199,7 @@ pub fn design_with_progress(
     let estimator = crate::estimator::design(&d)?;
     let cap = cap::certify(
         &d,
-        d.grid.controller.solver.certificate_samples,
+        cap::certificate_size(&d),
         d.grid.controller.solver.max_iterations,
         &|done, total| progress("iteration cap (host solves)", done, total),
     )?;
