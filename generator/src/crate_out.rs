@@ -338,17 +338,21 @@ pub fn crate_files(
             text: core_copy(source),
         });
     }
-    for scalar in [Scalar::F64, Scalar::F32] {
+    // The two controllers are emitted in parallel (each is deterministic on its own).
+    let controller = |scalar: Scalar| {
         let options = pipeline::Options {
             scalar,
             source_name: opts.source_name.clone(),
             command: opts.command.clone(),
         };
-        files.push(CrateFile {
+        pipeline::emit(designed, grid_text, &options).map(|g| CrateFile {
             path: controller_file(scalar).into(),
-            text: pipeline::emit(designed, grid_text, &options)?.text,
-        });
-    }
+            text: g.text,
+        })
+    };
+    let (f64_file, f32_file) = rayon::join(|| controller(Scalar::F64), || controller(Scalar::F32));
+    files.push(f64_file?);
+    files.push(f32_file?);
     Ok(files)
 }
 
