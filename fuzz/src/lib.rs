@@ -33,8 +33,8 @@ pub const PIPELINE_MAX_HORIZON: u64 = 6;
 /// Largest `solver.region_samples` the `pipeline` target designs (it must be given).
 pub const PIPELINE_MAX_REGION_SAMPLES: u64 = 50;
 /// `solver.certificate_samples` the `pipeline` target designs with when the input leaves
-/// it at its default (100,000 host solves of the iteration cap's certificate: seconds per
-/// design); larger given values are skipped.
+/// it at its default (`null`: up to 100,000 host solves of the iteration cap's certificate,
+/// seconds per design); larger given values are skipped.
 pub const PIPELINE_CERTIFICATE_SAMPLES: u64 = 200;
 /// Largest number of elements of any array (buses, lines, …) in a `pipeline` input.
 pub const PIPELINE_MAX_ELEMENTS: usize = 16;
