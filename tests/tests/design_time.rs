@@ -201,7 +201,7 @@ fn the_default_certificate_size_fits_its_budget() {
     // Beyond the guard at 2,000: the most the guard admits, at least the documented 100.
     let n = cap::default_certificate_samples(1000, 1000);
     assert!(cap::certificate_work(n, 1000, 1000) <= cap::MAX_CERTIFICATE_WORK || n == 100);
-    assert!(n >= 100 && n < 2000, "{n}");
+    assert!((100..2000).contains(&n), "{n}");
 }
 
 #[test]
