@@ -544,8 +544,9 @@ pub fn certificate_work(samples: usize, nz: usize, nc: usize) -> f64 {
 /// [`DEFAULT_CERTIFICATE_WORK`].
 pub const DEFAULT_CERTIFICATE_SAMPLES: usize = 100_000;
 /// The time budget of the default certificate size, as work ([`certificate_work`]): 1e11,
-/// the work of 100,000 QPs of the first size class (NZ = 48, NC = 96), about 17 s on one
-/// core (the shipped design, 6.0e10, takes about 9 s of CPU on the reference machine).
+/// the work of 100,000 QPs of the first size class (NZ = 48, NC = 96). Measured CPU time:
+/// the shipped design's 6.0e10 (n = 100,000) 9.6 s; IEEE 39 with two links 8.8e10
+/// (n = 12,000) 25 s; IEEE 68 with three links 5.4e10 (n = 2,000) 5.9 s.
 pub const DEFAULT_CERTIFICATE_WORK: f64 = 1e11;
 /// The fewest samples the default takes, however large the QP (ε = 6.9e-3 at confidence
 /// 1 − 10⁻⁶); the default is a multiple of it, so the four families stay of equal size.
