@@ -452,6 +452,11 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     /// its drift must not reach the rounding bound of `refine`, past which every solve
     /// would pay a refinement and the full check behind `Solved`).
     updates: usize,
+    /// 1/‖aᵢ‖² of every bound row (row i of R⁻¹) and general row (row i of M), for the
+    /// normalised choice of the constraint to add ([`Workspace::set_row_weights`]); set at
+    /// the start of every solve.
+    bound_weight: [T; N],
+    row_weight: [T; M],
 }
 
 impl<T: Real, const N: usize, const M: usize> Default for Workspace<T, N, M> {
@@ -491,6 +496,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             u: [T::ZERO; N],
             z: [T::ZERO; N],
             updates: 0,
+            bound_weight: [T::ZERO; N],
+            row_weight: [T::ZERO; M],
         }
     }
 
@@ -1046,15 +1053,49 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         worst
     }
 
-    /// The most violated constraint outside W at z: (index, upper side, violation).
-    /// `Err` if some constraint value is not finite (bad data).
+    /// 1/‖aᵢ‖² of every constraint row in the transformed space (bounds: row i of the
+    /// upper-triangular R⁻¹; rows: row i of M), into `bound_weight` and `row_weight`; a
+    /// zero row gets `T::MAX` (chosen first when violated: the infeasibility test runs).
+    /// (N² / 2 + M·N multiply-adds and N + M divisions, once per solve.)
+    fn set_row_weights(&mut self, data: &QpData<'_, T, N, M>) {
+        let weight = |nrm2: T| {
+            if nrm2 > T::ZERO && nrm2.is_finite() {
+                T::ONE / nrm2
+            } else {
+                T::MAX
+            }
+        };
+        for (i, (wi, ri)) in self
+            .bound_weight
+            .iter_mut()
+            .zip(data.r_inv.iter())
+            .enumerate()
+        {
+            *wi = weight(dot_from(ri, ri, i));
+        }
+        for (wi, mi) in self.row_weight.iter_mut().zip(data.m.iter()) {
+            *wi = weight(dot(mi, mi));
+        }
+    }
+
+    /// The constraint outside W to add at z: the most violated one by its distance in the
+    /// transformed space, violation / ‖aᵢ‖ (as DAQP normalises its rows), compared as
+    /// violation² / ‖aᵢ‖² (no square root): (index, upper side, violation). Any violated
+    /// constraint is a valid choice for the method; the normalised one is invariant to
+    /// the scaling of a row and takes far fewer additions and removals on MPC problems
+    /// whose rows and bounds have very different norms (on the shipped design, the soft
+    /// rows with their shared slack against the input bounds). `Err` if some constraint
+    /// value is not finite (bad data).
     fn most_violated(&self, p: &Problem<'_, T, N, M>) -> Result<Option<(usize, bool, T)>, ()> {
-        let mut best: Option<(usize, bool, T)> = None;
+        let mut best: Option<(usize, bool, T, T)> = None;
         let mut finite = true;
-        let mut consider = |idx: usize, upper: bool, viol: T| {
+        let mut consider = |idx: usize, upper: bool, viol: T, weight: T| {
             finite &= viol.is_finite();
-            if viol > p.set.primal_tol && best.is_none_or(|(_, _, b)| viol > b) {
-                best = Some((idx, upper, viol));
+            if viol > p.set.primal_tol {
+                let score = viol * viol * weight;
+                if best.is_none_or(|(_, _, _, b)| score > b) {
+                    best = Some((idx, upper, viol, score));
+                }
             }
         };
         let mut y = [T::ZERO; N];
@@ -1067,14 +1108,22 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             let Some(lim) = p.limits(i) else { continue };
             let zi = self.z[i];
+            let weight = self.bound_weight[i];
             if let Some(hi) = lim.hi {
-                consider(i, true, zi - hi);
+                consider(i, true, zi - hi, weight);
             }
             if let Some(lo) = lim.lo {
-                consider(i, false, lo - zi);
+                consider(i, false, lo - zi, weight);
             }
         }
-        for (i, (mi, marked)) in p.data.m.iter().zip(self.in_g.iter()).enumerate() {
+        for (i, ((mi, marked), weight)) in p
+            .data
+            .m
+            .iter()
+            .zip(self.in_g.iter())
+            .zip(self.row_weight.iter())
+            .enumerate()
+        {
             if *marked {
                 continue;
             }
@@ -1082,14 +1131,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             let Some(lim) = p.limits(idx) else { continue };
             let gz = dot(mi, &y);
             if let Some(hi) = lim.hi {
-                consider(idx, true, gz - hi);
+                consider(idx, true, gz - hi, *weight);
             }
             if let Some(lo) = lim.lo {
                 // Only equality rows have a lower side: −gᵢ z ≤ −wᵢ.
-                consider(idx, false, lo - gz);
+                consider(idx, false, lo - gz, *weight);
             }
         }
-        if finite { Ok(best) } else { Err(()) }
+        if finite {
+            Ok(best.map(|(idx, upper, viol, _)| (idx, upper, viol)))
+        } else {
+            Err(())
+        }
     }
 }
 
@@ -1244,6 +1297,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         }
     }
     ws.v = v;
+    ws.set_row_weights(data);
 
     let mut warm = ws.active_len() > 0;
     let mut budget = settings.max_iter;
@@ -1258,6 +1312,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
             // The warm start may be to blame: retry once from a cold start.
             ws.reset();
             ws.v = v;
+            ws.set_row_weights(data);
             warm = false;
             continue;
         }
@@ -1401,11 +1456,15 @@ fn run<T: Real, const N: usize, const M: usize>(
     refactor: bool,
     max_iter: u32,
 ) -> (Status, u32, bool) {
+    let mut warm = warm;
     if warm && !refactor && ws.updates == 0 && ws.factor_reusable(p) {
         if !ws.refresh_rhs(p) {
             return (Status::NumericalError, 0, true);
         }
-        return iterate(p, ws, max_iter);
+        if !ws.warm_start_stale(p) {
+            return iterate(p, ws, max_iter);
+        }
+        warm = false;
     }
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
@@ -1429,7 +1488,59 @@ fn run<T: Real, const N: usize, const M: usize>(
         }
     }
     ws.updates = 0;
+    if warm && !refactor && ws.warm_start_stale(p) {
+        // Refused: the same working set a cold start begins with (the equalities only).
+        ws.clear_working_set();
+        for idx in (0..N).chain(N..N.saturating_add(n_eq)) {
+            let is_eq = p.limits(idx).is_some_and(|l| l.eq);
+            if is_eq && matches!(ws.try_add(p, idx, true), AddOutcome::Numerical) {
+                return (Status::NumericalError, 0, true);
+            }
+        }
+        ws.updates = 0;
+    }
     iterate(p, ws, max_iter)
+}
+
+/// A warm start is refused (the solve starts cold) when more than 1/`STALE_WARM_START_DIVISOR`
+/// of its inequality entries have a negative multiplier λ* at the new data.
+pub const STALE_WARM_START_DIVISOR: usize = 4;
+
+impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
+    /// Is the factorised warm working set stale at this solve's data (d_W set)? It is when
+    /// more than a quarter ([`STALE_WARM_START_DIVISOR`]) of its inequality entries have
+    /// λ*ₖ < −`dual_tol` on it. The iteration starts at λ = 0, where each of those
+    /// leaves W by a step of length zero, one working-set change each, most of them to
+    /// re-enter later (on the shipped design's certificate: all 41 entries of a full
+    /// working set dropped and 34 of them re-added); the cold start is then the shorter
+    /// path. A working set with few wrong signs (the common warm start along a closed
+    /// loop) is kept. Cost: one LDLᵀ solve (|W|² multiply-adds).
+    fn warm_start_stale(&self, p: &Problem<'_, T, N, M>) -> bool {
+        let n = self.active_len();
+        let mut ls = [T::ZERO; N];
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            ls[k] = -self.dw[k];
+        }
+        self.ldl_solve(&mut ls);
+        let mut negative = 0usize;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            // A NaN counts as wrong: the cold start's own checks then handle the data.
+            let wrong = !matches!(
+                ls[k].partial_cmp(&-p.set.dual_tol),
+                Some(core::cmp::Ordering::Greater | core::cmp::Ordering::Equal)
+            );
+            if !self.eq[k] && wrong {
+                negative += 1;
+            }
+        }
+        negative.saturating_mul(STALE_WARM_START_DIVISOR) > n
+    }
 }
 
 /// The dual active-set iteration from the current working set with λ = 0.
@@ -2747,6 +2858,89 @@ mod tests {
             }
         }
         (warm_iters, cold_iters)
+    }
+
+    /// The constraint to add is chosen by normalised violation: scaling a row of G and its
+    /// right-hand side by c > 0 (the same constraint) leaves the whole active-set path, so
+    /// the iteration count, unchanged. The raw-violation rule (before) chose the scaled row
+    /// earlier or later and took a different number of iterations on most of these.
+    #[test]
+    fn choice_of_constraint_is_invariant_to_row_scaling() {
+        let mut rng = XorShift(0x5ca1e);
+        let mut compared = 0;
+        for _ in 0..200 {
+            let p = random_problem::<6, 8>(&mut rng, false);
+            let (base, z_base) = cold(&p);
+            if base.status != Status::Solved || base.iterations < 3 {
+                continue;
+            }
+            let mut scaled = Prob { ..p };
+            for (i, (row, wi)) in scaled.g.iter_mut().zip(scaled.w.iter_mut()).enumerate() {
+                // Powers of two: the scaled data are exact, so the path is bit-identical.
+                let c = [1024.0, 1.0 / 512.0, 64.0, 0.25][i % 4];
+                for v in row.iter_mut() {
+                    *v *= c;
+                }
+                *wi *= c;
+            }
+            let (info, z) = cold(&scaled);
+            assert_eq!(info.status, Status::Solved);
+            assert_eq!(info.iterations, base.iterations);
+            assert!(close(&z, &z_base, 1e-12), "{z:?} vs {z_base:?}");
+            compared += 1;
+        }
+        assert!(compared > 50, "only {compared} problems compared");
+    }
+
+    /// A stale warm start (the working set of a very different problem: every input at the
+    /// other side of its box) is refused: the solve is the cold solve, same z and the same
+    /// number of iterations, instead of dropping every entry by a zero step and re-adding.
+    /// A warm start with no wrong sign is kept and needs no iteration at all.
+    #[test]
+    fn stale_warm_start_is_refused_and_equals_cold() {
+        const N: usize = 8;
+        let mut p = Prob::<N, 1> {
+            h: eye(),
+            g: [[0.0; N]],
+            n_eq: 0,
+            f: [10.0; N],
+            w: [INF],
+            lb: [-1.0; N],
+            ub: [1.0; N],
+        };
+        // Distinct coupling so the path is not trivially symmetric.
+        for i in 0..N {
+            for j in 0..N {
+                if i != j {
+                    p.h[i][j] = 0.05 / (1.0 + (i + j) as f64);
+                }
+            }
+        }
+        let mut ws = Workspace::new();
+        let first = solve_f64(&p, &Settings::default(), &mut ws);
+        assert_eq!(first.status, Status::Solved);
+        assert_eq!(ws.active_len(), N, "every input at its lower bound");
+        // Same problem again: the warm set is optimal, no iteration.
+        let again = solve_f64(&p, &Settings::default(), &mut ws);
+        assert_eq!((again.status, again.iterations), (Status::Solved, 0));
+        // The cost flips sign: every lower bound has λ* < 0 now.
+        p.f = [-10.0; N];
+        let warm = solve_f64(&p, &Settings::default(), &mut ws);
+        let (cold_info, z_cold) = cold(&p);
+        assert_eq!(
+            (warm.status, cold_info.status),
+            (Status::Solved, Status::Solved)
+        );
+        assert_eq!(warm.iterations, cold_info.iterations);
+        assert_eq!(
+            cold_info.iterations as usize, N,
+            "one addition per upper bound"
+        );
+        assert_eq!(
+            ws.z(),
+            &z_cold,
+            "the refused warm start is exactly the cold solve"
+        );
     }
 
     #[test]
