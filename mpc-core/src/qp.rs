@@ -1502,18 +1502,20 @@ fn run<T: Real, const N: usize, const M: usize>(
 }
 
 /// A warm start is refused (the solve starts cold) when more than 1/`STALE_WARM_START_DIVISOR`
-/// of its inequality entries have a negative multiplier λ* at the new data.
-pub const STALE_WARM_START_DIVISOR: usize = 4;
+/// of its inequality entries have a negative multiplier λ* at the new data (see
+/// `Workspace::warm_start_stale`).
+pub const STALE_WARM_START_DIVISOR: usize = 2;
 
 impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// Is the factorised warm working set stale at this solve's data (d_W set)? It is when
-    /// more than a quarter ([`STALE_WARM_START_DIVISOR`]) of its inequality entries have
-    /// λ*ₖ < −`dual_tol` on it. The iteration starts at λ = 0, where each of those
-    /// leaves W by a step of length zero, one working-set change each, most of them to
-    /// re-enter later (on the shipped design's certificate: all 41 entries of a full
-    /// working set dropped and 34 of them re-added); the cold start is then the shorter
-    /// path. A working set with few wrong signs (the common warm start along a closed
-    /// loop) is kept. Cost: one LDLᵀ solve (|W|² multiply-adds).
+    /// more than half ([`STALE_WARM_START_DIVISOR`]) of its inequality entries have
+    /// λ*ₖ < −`dual_tol` on it (or a NaN). The iteration starts at λ = 0, where each of
+    /// those leaves W by a step of length zero, one working-set change each, and most of
+    /// them re-enter later (on the shipped design's certificate: all 41 entries of a full
+    /// working set dropped, then 34 of them re-added): at least 2 changes per wrong sign,
+    /// against about |W| additions from a cold start. A working set with fewer wrong signs
+    /// (the common warm start along a closed loop) is kept. Cost: one LDLᵀ solve (|W|²
+    /// multiply-adds).
     fn warm_start_stale(&self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
         let mut ls = [T::ZERO; N];
