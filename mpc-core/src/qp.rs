@@ -29,8 +29,12 @@
 //!
 //! Each iteration solves A_W A_Wᵀ λ* = −d_W.
 //! * If λ* ≥ 0 on the inequalities of W, the primal point u = −A_Wᵀ λ* is formed and the
-//!   most violated constraint outside W is added (or, if none is violated by more than
+//!   constraint outside W of largest normalised violation (violation / ‖aₖ‖, the distance
+//!   of u to it, as DAQP) is added (or, if none is violated by more than
 //!   [`Settings::primal_tol`], the problem is solved).
+//! * A warm start with more than half of its inequality entries of the wrong sign
+//!   (λ* < 0) at the new data is refused: the solve starts cold (see `docs/design.md`,
+//!   "The iteration count").
 //! * Otherwise λ moves from its current (dual feasible) value towards λ* until the first
 //!   inequality multiplier hits zero, and that constraint leaves W.
 //! * If the constraint being added is linearly dependent on W (zero LDLᵀ pivot, relative

@@ -167,12 +167,19 @@ fn capped_command_is_box_feasible_and_no_worse_than_the_shifted_plan() {
     let x_prev = state([0.05, 0.0, -0.05, 0.0], [0.1, 0.0, 0.0, -0.1]);
     let far = state([1.0, -0.8, 0.9, -1.0], [1.0, -1.0, 0.5, -0.5]);
     let opposite = state([-0.9, 1.0, -1.0, 0.8], [-1.0, 0.5, -1.0, 1.0]);
+    // Near the previous state the shifted plan is nearly optimal and can beat an iterate
+    // stopped after a change or two (the solver's normalised choice makes the far jumps'
+    // iterates beat the shifted plan from the first change).
+    let far_next = state([0.95, -0.75, 0.85, -0.95], [0.6, -0.6, 0.3, -0.3]);
+    let opposite_next = state([-0.85, 0.95, -0.95, 0.75], [-0.6, 0.3, -0.6, 0.6]);
     let mut iterate_won = (false, false);
     let mut checked = 0;
     for (x0, x, name) in [
         (&x_prev, &far, "small → far"),
         (&far, &opposite, "far → opposite"),
         (&opposite, &x_prev, "opposite → small"),
+        (&far, &far_next, "far → near it"),
+        (&opposite, &opposite_next, "opposite → near it"),
     ] {
         for cap in [1, 2, 4, 8] {
             let Some((jp, js, _)) = check_capped_step(x0, x, cap) else {
