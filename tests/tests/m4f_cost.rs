@@ -58,8 +58,8 @@ fn the_shipped_worst_case_is_the_model_at_the_cap_with_a_full_working_set() {
 
 #[test]
 fn a_worst_case_above_the_budget_is_an_error_saying_what_to_change() {
-    let err = generator::pipeline::design(&with_solver("budget_fraction", json!(1.0)))
-        .expect_err("the shipped solver's worst case exceeds T")
+    let err = generator::pipeline::design(&with_solver("budget_fraction", json!(0.5)))
+        .expect_err("the shipped solver's worst case exceeds T/2")
         .to_string();
     eprintln!("{err}");
     for needle in [
