@@ -5,9 +5,9 @@
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f32`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
 //!
-//! Iteration cap `MAX_ITERATIONS` = 226: sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
+//! Iteration cap `MAX_ITERATIONS` = 105: sampling certificate: n = 100000 QPs (50000 independent), none above 105 iterations: P(iterations > 105) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
 //!
-//! Certified worst case on the Cortex-M4F (f32): 226 iterations with |W| ≤ 41: 6.351e6 instructions (a + b·it + c·it·|W|, a = 14949, b = 13294, c = 359.5; `generator/data/m4f_cost.json`) ≈ 6.351e6 cycles at 1 cycle/instruction = 37.80 ms at 168 MHz, 1.89 × the budget 20.00 ms, 37.8 × 1 ms.
+//! Certified worst case on the Cortex-M4F (f32): 105 iterations with |W| ≤ 41: 2.959e6 instructions (a + b·it + c·it·|W|, a = 14949, b = 13294, c = 359.5; `generator/data/m4f_cost.json`) ≈ 2.959e6 cycles at 1 cycle/instruction = 17.61 ms at 168 MHz, 0.88 × the budget 20.00 ms, 17.6 × 1 ms.
 use crate::fast::FastLaw;
 use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
@@ -77,8 +77,8 @@ pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
 pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
-/// Iteration cap of the QP solver: the worst case seen on the host, no margin; sampling certificate: n = 100000 QPs (50000 independent), none above 226 iterations: P(iterations > 226) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone).
-pub const MAX_ITERATIONS: u32 = 226;
+/// Iteration cap of the QP solver: the worst case seen on the host, no margin; sampling certificate: n = 100000 QPs (50000 independent), none above 105 iterations: P(iterations > 105) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone).
+pub const MAX_ITERATIONS: u32 = 105;
 /// T in µs: the grid of the PMU time stamps the estimator accepts.
 pub const DT_US: u32 = 20000;
 /// Samples a time stamp waits for missing frames before the estimator uses the ones it has.

@@ -30,8 +30,12 @@
 //!
 //! Each iteration solves A_W A_Wᵀ λ* = −d_W.
 //! * If λ* ≥ 0 on the inequalities of W, the primal point u = −A_Wᵀ λ* is formed and the
-//!   most violated constraint outside W is added (or, if none is violated by more than
+//!   constraint outside W of largest normalised violation (violation / ‖aₖ‖, the distance
+//!   of u to it, as DAQP) is added (or, if none is violated by more than
 //!   [`Settings::primal_tol`], the problem is solved).
+//! * A warm start with more than half of its inequality entries of the wrong sign
+//!   (λ* < 0) at the new data is refused: the solve starts cold (see `docs/design.md`,
+//!   "The iteration count").
 //! * Otherwise λ moves from its current (dual feasible) value towards λ* until the first
 //!   inequality multiplier hits zero, and that constraint leaves W.
 //! * If the constraint being added is linearly dependent on W (zero LDLᵀ pivot, relative
@@ -515,6 +519,11 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     /// its drift must not reach the rounding bound of `refine`, past which every solve
     /// would pay a refinement and the full check behind `Solved`).
     updates: usize,
+    /// 1/‖aᵢ‖² of every bound row (row i of R⁻¹) and general row (row i of M), for the
+    /// normalised choice of the constraint to add ([`Workspace::set_row_weights`]); set at
+    /// the start of every solve.
+    bound_weight: [T; N],
+    row_weight: [T; M],
 }
 
 impl<T: Real, const N: usize, const M: usize> Default for Workspace<T, N, M> {
@@ -554,6 +563,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             u: [T::ZERO; N],
             z: [T::ZERO; N],
             updates: 0,
+            bound_weight: [T::ZERO; N],
+            row_weight: [T::ZERO; M],
         }
     }
 
@@ -1138,9 +1149,56 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         worst
     }
 
-    /// The most violated constraint outside W at z: (index, upper side, violation), each
-    /// row's value formed from the row (M·(u − v), M·N multiply-adds). `Err` if some
-    /// constraint value is not finite (bad data).
+    /// 1/‖aᵢ‖² of every constraint row in the transformed space (bounds: row i of the
+    /// upper-triangular R⁻¹; rows: row i of M), into `bound_weight` and `row_weight`; a
+    /// zero row gets `T::MAX` (chosen first when violated: the infeasibility test runs).
+    /// With a Gram table the squared norms are its diagonal (N + M divisions once per
+    /// solve); without, they are formed from the rows (N² / 2 + M·N multiply-adds more).
+    fn set_row_weights(&mut self, data: &QpData<'_, T, N, M>) {
+        let weight = |nrm2: T| {
+            if nrm2 > T::ZERO && nrm2.is_finite() {
+                T::ONE / nrm2
+            } else {
+                T::MAX
+            }
+        };
+        if let Some(g) = data.gram {
+            let width = N.saturating_add(M);
+            let diag = |k: usize| {
+                g.get(k.saturating_mul(width).saturating_add(k))
+                    .copied()
+                    .unwrap_or(T::ZERO)
+            };
+            for (i, wi) in self.bound_weight.iter_mut().enumerate() {
+                *wi = weight(diag(i));
+            }
+            for (i, wi) in self.row_weight.iter_mut().enumerate() {
+                *wi = weight(diag(N.saturating_add(i)));
+            }
+            return;
+        }
+        for (i, (wi, ri)) in self
+            .bound_weight
+            .iter_mut()
+            .zip(data.r_inv.iter())
+            .enumerate()
+        {
+            *wi = weight(dot_from(ri, ri, i));
+        }
+        for (wi, mi) in self.row_weight.iter_mut().zip(data.m.iter()) {
+            *wi = weight(dot(mi, mi));
+        }
+    }
+
+    /// The constraint outside W to add at z: the most violated one by its distance in the
+    /// transformed space, violation / ‖aᵢ‖ (as DAQP normalises its rows), compared as
+    /// violation² / ‖aᵢ‖² (no square root; weights from [`Self::set_row_weights`]):
+    /// (index, upper side, violation). Any violated constraint is a valid choice for the
+    /// method; the normalised one is invariant to the scaling of a row and takes far fewer
+    /// additions and removals on MPC problems whose rows and bounds have very different
+    /// norms (on the shipped design, the soft rows with their shared slack against the
+    /// input bounds). Each row's value is formed from the row here (M·(u − v), M·N
+    /// multiply-adds). `Err` if some constraint value is not finite (bad data).
     fn most_violated(&self, p: &Problem<'_, T, N, M>) -> Result<Option<(usize, bool, T)>, ()> {
         #[cfg(test)]
         tests::DIRECT_SCANS.with(|c| c.set(c.get() + 1));
@@ -1212,7 +1270,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     ) -> Result<Option<(usize, bool, T)>, ()> {
         let tol = p.set.primal_tol;
         let inf = p.set.inf_bound;
-        let (mut best_idx, mut best_up, mut best) = (usize::MAX, false, tol);
+        let (mut best_idx, mut best_up, mut best, mut best_score) =
+            (usize::MAX, false, T::ZERO, T::ZERO);
+        // A violation above `primal_tol` is a candidate; the largest violation² · weight
+        // wins, the first one on a tie (the scan's order).
+        let mut take = |idx: usize, up: bool, viol: T, weight: T| {
+            if viol > tol {
+                let score = viol * viol * weight;
+                if best_idx == usize::MAX || score > best_score {
+                    (best_idx, best_up, best, best_score) = (idx, up, viol, score);
+                }
+            }
+        };
         let mut probe = T::ZERO;
         for i in 0..N {
             let zi = zb[i];
@@ -1221,11 +1290,12 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 continue;
             }
             let (lo, hi) = (p.lb[i], p.ub[i]);
-            if hi < inf && zi - hi > best {
-                (best_idx, best_up, best) = (i, true, zi - hi);
+            let weight = self.bound_weight[i];
+            if hi < inf {
+                take(i, true, zi - hi, weight);
             }
-            if lo > -inf && lo - zi > best {
-                (best_idx, best_up, best) = (i, false, lo - zi);
+            if lo > -inf {
+                take(i, false, lo - zi, weight);
             }
         }
         let n_eq = p.data.n_eq.min(M);
@@ -1236,16 +1306,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 continue;
             }
             let wi = p.w[i];
+            let weight = self.row_weight[i];
             if i < n_eq {
                 // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one.
-                if gi - wi > best {
-                    (best_idx, best_up, best) = (N + i, true, gi - wi);
-                }
-                if wi - gi > best {
-                    (best_idx, best_up, best) = (N + i, false, wi - gi);
-                }
-            } else if wi < inf && gi - wi > best {
-                (best_idx, best_up, best) = (N + i, true, gi - wi);
+                take(N + i, true, gi - wi, weight);
+                take(N + i, false, wi - gi, weight);
+            } else if wi < inf {
+                take(N + i, true, gi - wi, weight);
             }
         }
         if probe != T::ZERO || !best.is_finite() {
@@ -1439,6 +1506,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
             *pi = dot(mi, &v);
         }
     }
+    ws.set_row_weights(data);
     let p = p;
 
     let mut warm = ws.active_len() > 0;
@@ -1454,6 +1522,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
             // The warm start may be to blame: retry once from a cold start.
             ws.reset();
             ws.v = v;
+            ws.set_row_weights(data);
             warm = false;
             continue;
         }
@@ -1598,11 +1667,15 @@ fn run<T: Real, const N: usize, const M: usize>(
     refactor: bool,
     max_iter: u32,
 ) -> (Status, u32, bool) {
+    let mut warm = warm;
     if warm && !refactor && ws.updates == 0 && ws.factor_reusable(p) {
         if !ws.refresh_rhs(p) {
             return (Status::NumericalError, 0, true);
         }
-        return iterate(p, ws, max_iter);
+        if !ws.warm_start_stale(p) {
+            return iterate(p, ws, max_iter);
+        }
+        warm = false;
     }
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
@@ -1626,7 +1699,61 @@ fn run<T: Real, const N: usize, const M: usize>(
         }
     }
     ws.updates = 0;
+    if warm && !refactor && ws.warm_start_stale(p) {
+        // Refused: the same working set a cold start begins with (the equalities only).
+        ws.clear_working_set();
+        for idx in (0..N).chain(N..N.saturating_add(n_eq)) {
+            let is_eq = p.limits(idx).is_some_and(|l| l.eq);
+            if is_eq && matches!(ws.try_add(p, idx, true), AddOutcome::Numerical) {
+                return (Status::NumericalError, 0, true);
+            }
+        }
+        ws.updates = 0;
+    }
     iterate(p, ws, max_iter)
+}
+
+/// A warm start is refused (the solve starts cold) when more than 1/`STALE_WARM_START_DIVISOR`
+/// of its inequality entries have a negative multiplier λ* at the new data (see
+/// `Workspace::warm_start_stale`).
+pub const STALE_WARM_START_DIVISOR: usize = 2;
+
+impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
+    /// Is the factorised warm working set stale at this solve's data (d_W set)? It is when
+    /// more than half ([`STALE_WARM_START_DIVISOR`]) of its inequality entries have
+    /// λ*ₖ < −`dual_tol` on it (or a NaN). The iteration starts at λ = 0, where each of
+    /// those leaves W by a step of length zero, one working-set change each, and most of
+    /// them re-enter later (on the shipped design's certificate: all 41 entries of a full
+    /// working set dropped, then 34 of them re-added): at least 2 changes per wrong sign,
+    /// against about |W| additions from a cold start. A working set with fewer wrong signs
+    /// (the common warm start along a closed loop) is kept. Cost: one LDLᵀ solve (|W|²
+    /// multiply-adds).
+    fn warm_start_stale(&self, p: &Problem<'_, T, N, M>) -> bool {
+        let n = self.active_len();
+        let mut ls = [T::ZERO; N];
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            ls[k] = -self.dw[k];
+        }
+        self.ldl_solve(&mut ls);
+        let mut negative = 0usize;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            // A NaN counts as wrong: the cold start's own checks then handle the data.
+            let wrong = !matches!(
+                ls[k].partial_cmp(&-p.set.dual_tol),
+                Some(core::cmp::Ordering::Greater | core::cmp::Ordering::Equal)
+            );
+            if !self.eq[k] && wrong {
+                negative += 1;
+            }
+        }
+        negative.saturating_mul(STALE_WARM_START_DIVISOR) > n
+    }
 }
 
 /// The dual active-set iteration from the current working set with λ = 0.
@@ -3072,6 +3199,89 @@ mod tests {
             }
         }
         (warm_iters, cold_iters)
+    }
+
+    /// The constraint to add is chosen by normalised violation: scaling a row of G and its
+    /// right-hand side by c > 0 (the same constraint) leaves the whole active-set path, so
+    /// the iteration count, unchanged. The raw-violation rule (before) chose the scaled row
+    /// earlier or later and took a different number of iterations on most of these.
+    #[test]
+    fn choice_of_constraint_is_invariant_to_row_scaling() {
+        let mut rng = XorShift(0x5ca1e);
+        let mut compared = 0;
+        for _ in 0..200 {
+            let p = random_problem::<6, 8>(&mut rng, false);
+            let (base, z_base) = cold(&p);
+            if base.status != Status::Solved || base.iterations < 3 {
+                continue;
+            }
+            let mut scaled = Prob { ..p };
+            for (i, (row, wi)) in scaled.g.iter_mut().zip(scaled.w.iter_mut()).enumerate() {
+                // Powers of two: the scaled data are exact, so the path is bit-identical.
+                let c = [1024.0, 1.0 / 512.0, 64.0, 0.25][i % 4];
+                for v in row.iter_mut() {
+                    *v *= c;
+                }
+                *wi *= c;
+            }
+            let (info, z) = cold(&scaled);
+            assert_eq!(info.status, Status::Solved);
+            assert_eq!(info.iterations, base.iterations);
+            assert!(close(&z, &z_base, 1e-12), "{z:?} vs {z_base:?}");
+            compared += 1;
+        }
+        assert!(compared > 50, "only {compared} problems compared");
+    }
+
+    /// A stale warm start (the working set of a very different problem: every input at the
+    /// other side of its box) is refused: the solve is the cold solve, same z and the same
+    /// number of iterations, instead of dropping every entry by a zero step and re-adding.
+    /// A warm start with no wrong sign is kept and needs no iteration at all.
+    #[test]
+    fn stale_warm_start_is_refused_and_equals_cold() {
+        const N: usize = 8;
+        let mut p = Prob::<N, 1> {
+            h: eye(),
+            g: [[0.0; N]],
+            n_eq: 0,
+            f: [10.0; N],
+            w: [INF],
+            lb: [-1.0; N],
+            ub: [1.0; N],
+        };
+        // Distinct coupling so the path is not trivially symmetric.
+        for i in 0..N {
+            for j in 0..N {
+                if i != j {
+                    p.h[i][j] = 0.05 / (1.0 + (i + j) as f64);
+                }
+            }
+        }
+        let mut ws = Workspace::new();
+        let first = solve_f64(&p, &Settings::default(), &mut ws);
+        assert_eq!(first.status, Status::Solved);
+        assert_eq!(ws.active_len(), N, "every input at its lower bound");
+        // Same problem again: the warm set is optimal, no iteration.
+        let again = solve_f64(&p, &Settings::default(), &mut ws);
+        assert_eq!((again.status, again.iterations), (Status::Solved, 0));
+        // The cost flips sign: every lower bound has λ* < 0 now.
+        p.f = [-10.0; N];
+        let warm = solve_f64(&p, &Settings::default(), &mut ws);
+        let (cold_info, z_cold) = cold(&p);
+        assert_eq!(
+            (warm.status, cold_info.status),
+            (Status::Solved, Status::Solved)
+        );
+        assert_eq!(warm.iterations, cold_info.iterations);
+        assert_eq!(
+            cold_info.iterations as usize, N,
+            "one addition per upper bound"
+        );
+        assert_eq!(
+            ws.z(),
+            &z_cold,
+            "the refused warm start is exactly the cold solve"
+        );
     }
 
     #[test]
