@@ -409,6 +409,52 @@ fn run<const N: usize, const M: usize>(
     Some(out)
 }
 
+/// Half-widths of the sampled region R per state (rad, rad/s): the design region (angles
+/// ±δ_max, or ±0.5 rad without the bound; speeds ±`region_speed_rad_s`) × [`CAP_REGION_FACTOR`].
+pub fn region_half_widths(d: &Design) -> DVector<f64> {
+    let spec = &d.grid.controller;
+    let ng = d.qp.nx / 2;
+    let angle = spec.constraints.angle_max_rad.unwrap_or(0.5);
+    let speed = spec.solver.region_speed_rad_s;
+    DVector::from_fn(d.qp.nx, |i, _| {
+        CAP_REGION_FACTOR * if i < ng { angle } else { speed }
+    })
+}
+
+/// The status and iteration count of the embedded solver from a cold start on the QP of
+/// each of `params` (the sampling certificate's host solve: padded to a size class, the
+/// host iteration limit); `None` when the problem fits no size class.
+pub fn cold_iterations(
+    qp_data: &CondensedQp,
+    params: &[DVector<f64>],
+) -> Option<Vec<(qp::Status, u32)>> {
+    fn go<const N: usize, const M: usize>(
+        qp_data: &CondensedQp,
+        params: &[DVector<f64>],
+    ) -> Option<Vec<(qp::Status, u32)>> {
+        let padded = Padded::<N, M>::new(qp_data)?;
+        let mut ws: Box<Workspace<f64, N, M>> = Box::default();
+        let mut out = Vec::with_capacity(params.len());
+        for p in params {
+            ws.reset();
+            out.push(padded.solve(qp_data, p, &mut ws));
+        }
+        Some(out)
+    }
+    let (nz, nc) = (qp_data.nz, qp_data.nc());
+    if nz <= 48 && nc <= 96 {
+        go::<48, 96>(qp_data, params)
+    } else if nz <= 64 && nc <= 256 {
+        go::<64, 256>(qp_data, params)
+    } else if nz <= 128 && nc <= 512 {
+        go::<128, 512>(qp_data, params)
+    } else if nz <= 256 && nc <= 1024 {
+        go::<256, 1024>(qp_data, params)
+    } else {
+        None
+    }
+}
+
 /// The exact solutions of the QPs of `params` (cold starts) by the embedded active-set
 /// solver, when the problem fits a size class; `None` otherwise or if any is not solved.
 pub fn exact_solutions(
@@ -567,9 +613,6 @@ pub fn certify(
     }
     let spec = &d.grid.controller;
     let disc = &d.discrete;
-    let ng = qp_data.nx / 2;
-    let angle = spec.constraints.angle_max_rad.unwrap_or(0.5);
-    let speed = spec.solver.region_speed_rad_s;
     let finite_or_zero = |v: f64| if v.abs() < NO_BOUND { v } else { 0.0 };
     let ctx = Context {
         qp: qp_data,
@@ -580,9 +623,7 @@ pub fn certify(
         max_delay: disc.max_delay_samples,
         control_delay: disc.control_delay_samples,
         max_lost: spec.delay.max_lost_samples,
-        half: DVector::from_fn(qp_data.nx, |i, _| {
-            CAP_REGION_FACTOR * if i < ng { angle } else { speed }
-        }),
+        half: region_half_widths(d),
         u_lo: d.problem.u_lower.map(finite_or_zero),
         u_hi: d.problem.u_upper.map(finite_or_zero),
     };

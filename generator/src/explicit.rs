@@ -391,7 +391,7 @@ struct Enumerator<'a> {
 
 /// Largest Chebyshev ball of `{a p ≤ b} ∩ box` (∩ `{eq_a p = eq_b}`): (centre, radius);
 /// the radius is negative when the set is empty. Rows of `a` are unit norm.
-fn chebyshev(
+pub(crate) fn chebyshev(
     a: &DMatrix<f64>,
     b: &DVector<f64>,
     eq: Option<(&DVector<f64>, f64)>,

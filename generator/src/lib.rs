@@ -6,6 +6,7 @@
 //! [`linearise::ContinuousModel`] → … The nonlinear model in [`model`] is also the
 //! runtime's plant.
 
+pub mod ascertain;
 pub mod cap;
 pub mod condense;
 pub mod constraints;

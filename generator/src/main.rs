@@ -5,6 +5,8 @@
 //!   summary, and write the controller crate (default `generated/`, only for the grid
 //!   recorded there) or one module; `generate` is the default subcommand.
 //! - `generator inspect GRID [--json]`: the model and design report.
+//! - `generator certify GRID [--exact] [--time-limit-s S]`: the iteration cap's sampling
+//!   certificate and, with `--exact`, the exact cold-start certificate (`certify_cmd`).
 //! - `generator import FILE …`: convert a MATPOWER case or a PSS/E RAW (+ DYR) file to
 //!   grid.json (`import_cmd`).
 //!
@@ -17,6 +19,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod certify_cmd;
 mod import_cmd;
 
 use anyhow::{Context, Result, bail};
@@ -221,6 +224,9 @@ enum Command {
     Inspect(InspectArgs),
     /// Convert a PSS/E RAW (+ DYR) or MATPOWER case into a grid.json.
     Import(import_cmd::ImportArgs),
+    /// The iteration cap's evidence: the sampling certificate, and with --exact the exact
+    /// cold-start certificate over the same box.
+    Certify(certify_cmd::CertifyArgs),
 }
 
 /// The scalar type of one emitted module.
@@ -629,6 +635,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Import(args) => {
             import_cmd::run(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Certify(args) => {
+            certify_cmd::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
     }
