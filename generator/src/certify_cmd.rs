@@ -68,6 +68,17 @@ pub fn run(args: &CertifyArgs) -> Result<()> {
             },
         )?;
         println!("{}", cert.summary());
+        // The witness through the embedded solver itself (the host solve of the sampling).
+        match cap::cold_iterations(&d.qp, std::slice::from_ref(&cert.witness)) {
+            Some(v) => {
+                for (status, iterations) in v {
+                    println!(
+                        "witness through the embedded solver (cold): {iterations} iterations, {status}"
+                    );
+                }
+            }
+            None => println!("witness not re-solved: the QP fits no host size class"),
+        }
     }
     Ok(())
 }
