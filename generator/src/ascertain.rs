@@ -138,6 +138,8 @@ pub struct Piece {
     pub rows: Vec<HalfSpace>,
     /// Iterations (working-set changes) of the solve.
     pub iterations: u32,
+    /// Of those, removals (blocking steps and dependent-row steps).
+    pub removals: u32,
     /// How the solve ends.
     pub outcome: Outcome,
     /// A point inside (NX) with its distance to the boundary (not necessarily the
@@ -266,6 +268,7 @@ struct State {
     /// The constraint whose addition is under way (partial steps), by index.
     partial: Option<usize>,
     iter: u32,
+    removals: u32,
     phase: Phase,
 }
 
@@ -461,6 +464,7 @@ impl Certifier {
             pending: None,
             partial: None,
             iter: 0,
+            removals: 0,
             phase: Phase::Iterate,
         })
     }
@@ -521,6 +525,7 @@ impl Certifier {
                         ch.lam.remove(j);
                         ch.pending = Some((idx, up, &lam0 + &t));
                         ch.iter += 1;
+                        ch.removals += 1;
                         out.push(Child { rows, state: ch });
                     }
                     return Ok(out);
@@ -599,6 +604,7 @@ impl Certifier {
                 ch.w.remove(j);
                 ch.lam.remove(j);
                 ch.iter += 1;
+                ch.removals += 1;
             }
             out.push(Child { rows, state: ch });
         }
@@ -771,6 +777,7 @@ impl Certifier {
             let piece = Piece {
                 rows: self.region.clone(),
                 iterations: st.iter,
+                removals: st.removals,
                 outcome,
                 inner_point: centre,
                 inner_radius: radius,

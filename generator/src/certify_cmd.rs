@@ -18,6 +18,9 @@ pub struct CertifyArgs {
     /// Wall-time limit of the exact certificate, s (past it: a lower bound, no certificate).
     #[arg(long, value_name = "S", default_value_t = 600.0)]
     pub time_limit_s: f64,
+    /// Certify over the sampling box scaled by this factor (0 < F ≤ 1 for a sub-box).
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    pub box_scale: f64,
 }
 
 /// Run `generator certify`.
@@ -28,12 +31,19 @@ pub fn run(args: &CertifyArgs) -> Result<()> {
             args.time_limit_s
         );
     }
+    if !(args.box_scale.is_finite() && args.box_scale > 0.0) {
+        bail!(
+            "--box-scale = {}: must be a positive factor",
+            args.box_scale
+        );
+    }
     let text = std::fs::read_to_string(&args.grid)
         .with_context(|| format!("cannot read {}", args.grid))?;
     let designed =
         pipeline::design(&text).with_context(|| format!("{} is not a usable grid", args.grid))?;
     let d = &designed.design;
     let half = cap::region_half_widths(d);
+    let exact_half = &half * args.box_scale;
     println!(
         "QP: NZ = {}, NC = {} (n_eq = {}), NX = {}; box |p_i| <= {:?}",
         d.qp.nz,
@@ -61,7 +71,7 @@ pub fn run(args: &CertifyArgs) -> Result<()> {
     if args.exact {
         let cert = ascertain::certify_exact(
             &d.qp,
-            &half,
+            &exact_half,
             ExactOptions {
                 time_limit_s: args.time_limit_s,
                 keep_pieces: false,

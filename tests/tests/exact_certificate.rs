@@ -115,7 +115,18 @@ fn partition_with_soft_rows_is_exact() {
     let d = design(Some(1.0));
     let qp = &d.design.qp;
     assert!(qp.nc() > 0, "the angle bound gives rows");
-    let half = cap::region_half_widths(&d.design) * 0.2;
+    // A small box, but the first machine's angle reaching past its bound (1 rad): the
+    // slack enters, and blocking steps remove rows again.
+    let mut half = cap::region_half_widths(&d.design) * 0.2;
+    half[0] = 1.3;
     let cert = certify(qp, &half);
+    let removals = cert
+        .pieces_kept
+        .iter()
+        .map(|p| p.removals)
+        .max()
+        .unwrap_or(0);
+    println!("most removals in one piece: {removals}");
+    assert!(removals > 0, "no piece exercises a removal");
     check_pieces(qp, &half, &cert, 0xA5CE_0002);
 }
