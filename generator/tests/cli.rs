@@ -491,3 +491,60 @@ fn a_failing_crate_run_leaves_the_folder_untouched() {
     assert_eq!(std::fs::read_to_string(&file).expect("kept"), "precious\n");
     assert!(leftovers(&dir, "firmware").is_empty() && leftovers(&dir, "a-file").is_empty());
 }
+
+#[test]
+fn certify_exact_reports_a_worst_case_its_witness_reproduces() {
+    let help = bin().args(["certify", "--help"]).output().expect("runs");
+    let help = String::from_utf8_lossy(&help.stdout).into_owned();
+    for option in ["--exact", "--time-limit-s <S>", "--box-scale <F>", "<GRID>"] {
+        assert!(
+            help.contains(option),
+            "{option} missing from certify --help:\n{help}"
+        );
+    }
+    let r = bin()
+        .current_dir(root())
+        .args([
+            "certify",
+            "tests/fixtures/explicit_n1/grid.json",
+            "--exact",
+            "--time-limit-s",
+            "120",
+        ])
+        .output()
+        .expect("runs");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let out = String::from_utf8_lossy(&r.stdout);
+    let number_after = |key: &str| -> u32 {
+        let rest = out
+            .split(key)
+            .nth(1)
+            .unwrap_or_else(|| panic!("no `{key}` in:\n{out}"));
+        rest.split_whitespace()
+            .next()
+            .and_then(|w| w.parse().ok())
+            .unwrap_or_else(|| panic!("no number after `{key}` in:\n{out}"))
+    };
+    let exact = number_after("exact worst case ");
+    let witness = number_after("witness through the embedded solver (cold): ");
+    assert_eq!(exact, witness, "{out}");
+    assert!(
+        out.contains("interior (cold)") && out.contains("boundary (cold)"),
+        "{out}"
+    );
+    // A bad limit is refused, naming the option and the value.
+    let r = bin()
+        .current_dir(root())
+        .args([
+            "certify",
+            "tests/fixtures/explicit_n1/grid.json",
+            "--exact",
+            "--time-limit-s",
+            "0",
+        ])
+        .output()
+        .expect("runs");
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("--time-limit-s = 0"), "{err}");
+}
