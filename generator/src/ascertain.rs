@@ -31,11 +31,16 @@
 //!
 //! * Cold start: W = the equality constraints (bounds with lb = ub, then the first n_eq
 //!   rows) in index order, dependent ones skipped; λ = 0.
-//! * Dual feasible (every inequality λ*ₖ ≥ 0; `dual_tol` is taken as 0): λ = λ*; add the
-//!   most violated constraint outside W, violation measured in the constraint's own units
-//!   (zᵢ − ubᵢ, lbᵢ − zᵢ, gᵢz − wᵢ), only if it exceeds `primal_tol` (modelled exactly);
-//!   scan order bounds 0 … NZ−1 (upper side, then lower), then rows, the first of equal
-//!   violations winning (ties have measure zero and are not split).
+//! * Dual feasible (every inequality λ*ₖ ≥ 0; `dual_tol` is taken as 0): λ = λ*; among
+//!   the constraints outside W whose violation in their own units (zᵢ − ubᵢ, lbᵢ − zᵢ,
+//!   gᵢz − wᵢ) exceeds `primal_tol` (modelled exactly), add the one of largest normalised
+//!   violation: the solver compares violₖ²·wₖ, wₖ = 1/‖aₖ‖² (`set_row_weights`), which
+//!   for violations > 0 is violₖ·sₖ with sₖ = sqrt(wₖ), affine in p. A k below the
+//!   threshold but with sₖ > s_c can outscore the chosen c, so such a k splits c's child
+//!   in two (sₖviolₖ ≤ s_c viol_c, or the slab s_c viol_c/sₖ < violₖ ≤ `primal_tol`)
+//!   unless that slab is too thin to hold a ball of [`MIN_RADIUS`]. Scan order bounds
+//!   0 … NZ−1 (upper side, then lower), then rows, the first of equal scores winning
+//!   (`score > best` strict; ties have measure zero and are not split).
 //! * Otherwise remove the inequality of W whose multiplier blocks first: the smallest
 //!   λₖ/(λₖ − λ*ₖ) over λ*ₖ < 0 (ties, of measure zero, not split).
 //! * An addition whose LDLᵀ pivot is ≤ `zero_tol`·‖a‖² (a constant test: it depends on W
@@ -46,7 +51,9 @@
 //!
 //! Not modelled (numerical safeguards that do not act in exact arithmetic): the cycle
 //! guard, the final refinement and the refactorise-and-continue retry after a failed
-//! feasibility check, the clamping λ ← max(λ, 0), and the numerical-only dependence path.
+//! feasibility check, the clamping λ ← max(λ, 0), and the numerical-only dependence path;
+//! nor the overflow of violₖ²·`f64::MAX` to ∞ (ties among violated zero rows) in the
+//! solver's score.
 //! The test `tests/tests/exact_certificate.rs` checks, on the explicit-law fixture, that
 //! the solver's own count at random parameters equals the count of the piece containing
 //! them.
@@ -286,6 +293,11 @@ struct Certifier {
     rows: Vec<DVector<f64>>,
     /// aᵢ·aⱼ.
     gram: DMatrix<f64>,
+    /// sₖ = sqrt(1/‖aₖ‖²) of every constraint, the weight being the solver's
+    /// (`Workspace::set_row_weights`: bounds Σⱼ≥ᵢ (R⁻¹)ᵢⱼ², rows Σⱼ Mᵢⱼ², in that order;
+    /// `f64::MAX` for a zero or non-finite norm), so that its comparison
+    /// violᵢ²·wᵢ > violⱼ²·wⱼ of two violations > 0 is violᵢ·sᵢ > violⱼ·sⱼ, affine in p.
+    scale: Vec<f64>,
     /// v(p) = R⁻ᵀ(F p + f₀) as NZ × (NX + 1).
     v_aff: DMatrix<f64>,
     /// aₖ·v(p), (NZ + NC) × (NX + 1).
@@ -322,6 +334,22 @@ impl Certifier {
             rows.push(qp.m.row(i).transpose());
         }
         let ntot = rows.len();
+        let weight = |nrm2: f64| {
+            if nrm2 > 0.0 && nrm2.is_finite() {
+                1.0 / nrm2
+            } else {
+                f64::MAX
+            }
+        };
+        let scale = (0..ntot)
+            .map(|k| {
+                let a = &rows[k];
+                // A bound's row of the upper-triangular R⁻¹ from its diagonal on.
+                let from = if k < nz { k } else { 0 };
+                let nrm2 = (from..nz).fold(0.0, |acc, j| acc + a[j] * a[j]);
+                weight(nrm2).sqrt()
+            })
+            .collect();
         let gram = DMatrix::from_fn(ntot, ntot, |i, j| rows[i].dot(&rows[j]));
         let mut f_aff = DMatrix::zeros(nz, nx + 1);
         f_aff.view_mut((0, 0), (nz, nx)).copy_from(&qp.f);
@@ -359,6 +387,7 @@ impl Certifier {
             nz,
             rows,
             gram,
+            scale,
             v_aff,
             av,
             hi,
@@ -649,14 +678,35 @@ impl Certifier {
             state: solved,
         }];
         for (c, (idx, up, viol)) in cands.iter().enumerate() {
-            let mut rows = vec![shift(&-viol, tol)];
-            rows.extend(
-                cands
-                    .iter()
-                    .enumerate()
-                    .filter(|(k, _)| *k != c)
-                    .map(|(_, (_, _, v))| v - viol),
-            );
+            let s_c = self.scale[*idx];
+            let scaled_c = viol * s_c;
+            // c is chosen where viol_c > tol and, for every other k, viol_k ≤ tol or
+            // s_k viol_k ≤ s_c viol_c. With s_k ≤ s_c the first implies the second (both
+            // ≤ 0 when viol_k ≤ tol < viol_c), so one row; with s_k > s_c the two sides
+            // are a split: the second, or else the slab s_c viol_c / s_k < viol_k ≤ tol.
+            let mut alternatives: Vec<Vec<DVector<f64>>> = vec![vec![shift(&-viol, tol)]];
+            for (k, (idx_k, _, v)) in cands.iter().enumerate() {
+                if k == c {
+                    continue;
+                }
+                let s_k = self.scale[*idx_k];
+                let row = v * s_k - &scaled_c;
+                if s_k > s_c && self.slab_may_hold_a_piece(v, tol * (1.0 - s_c / s_k)) {
+                    let mut other = alternatives.clone();
+                    for a in &mut other {
+                        a.push(shift(v, -tol));
+                        a.push(-&row);
+                    }
+                    for a in &mut alternatives {
+                        a.push(row.clone());
+                    }
+                    alternatives.extend(other);
+                } else {
+                    for a in &mut alternatives {
+                        a.push(row.clone());
+                    }
+                }
+            }
             let mut ch = st.clone();
             if st.iter >= self.settings.max_iter {
                 ch.phase = Phase::Done(Outcome::MaxIterations);
@@ -665,9 +715,19 @@ impl Certifier {
                 ch.iter += 1;
                 ch.phase = Phase::Iterate;
             }
-            out.push(Child { rows, state: ch });
+            out.extend(alternatives.into_iter().map(|rows| Child {
+                rows,
+                state: ch.clone(),
+            }));
         }
         out
+    }
+
+    /// Whether the slab of p where the affine g·p + c lies in an interval of `width`
+    /// could hold a ball of radius [`MIN_RADIUS`] (a piece kept); a constant g never.
+    fn slab_may_hold_a_piece(&self, g: &DVector<f64>, width: f64) -> bool {
+        let slope = g.rows(0, self.nx).norm();
+        slope > 0.0 && width / slope >= 2.0 * MIN_RADIUS
     }
 
     /// max over the box of g·p + c.
