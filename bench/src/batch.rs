@@ -98,10 +98,18 @@ fn solve_batch<const NZ: usize, const NC: usize>(
         ));
     }
     let (tp, td, tz) = pipeline::solver_tolerances(Scalar::F64);
+    let r_inv = leak_matrix::<NZ, NZ>(&qp_d.r_inv);
+    let m = leak_matrix::<NC, NZ>(&qp_d.m);
+    // The Gram table of all constraint rows, as the emitted controller carries it.
+    let mut gram = vec![0.0; generated::qp::gram_len(NZ, NC)];
+    if !generated::qp::gram_table(r_inv, m, &mut gram) {
+        return Err("the Gram table has the wrong length".into());
+    }
     let data = QpData::<f64, NZ, NC> {
-        r_inv: leak_matrix::<NZ, NZ>(&qp_d.r_inv),
-        m: leak_matrix::<NC, NZ>(&qp_d.m),
+        r_inv,
+        m,
         n_eq: qp_d.n_eq,
+        gram: Some(Vec::leak(gram)),
     };
     let settings = Settings {
         primal_tol: tp,
