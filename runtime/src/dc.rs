@@ -18,8 +18,10 @@
 //! ΔI = ΔP V_h / |V_h|² in phase with that end's bus voltage (V_h at the untrimmed
 //! current), the trimmed current is clipped to the box (35) (the station's current limit
 //! in the study), then the DC-current saturation (12) of [`crate::sim::saturate_dc`] acts
-//! on both ends. While that clip acts, the loop's integrator holds (conditional-integration
-//! anti-windup).
+//! on both ends. With a voltage margin set (below), the trim is also clipped to the
+//! station's rating I_AC,max and, while a clip acts, the loop's integrator holds
+//! (conditional-integration anti-windup); without one the station is the earlier model
+//! (box clip only), which the shipped grid's documented results were measured with.
 //!
 //! **Voltage-margin control** (`hvdc[].dc_voltage_margin_pu` = m, optional). The station at
 //! the other end, which follows the MPC's power command, takes over the DC voltage when
@@ -266,8 +268,23 @@ impl<'a> DcCircuit<'a> {
             let Some(st) = s.links.get(l) else { continue };
             let i_ac_max = self.design.grid.hvdc.get(l).map(|h| h.i_ac_max_pu);
             let m = link.control_end;
+            // The station model of the voltage-margin scheme (a margin set): its trim also
+            // clipped to I_AC,max, its integrator held while clipped. Without a margin, the
+            // station as before (trim clipped to the box only, no anti-windup), so that the
+            // shipped grid's documented results stand.
+            let margin_station = link.margin_pu.is_some();
+            let station_rating = if margin_station { i_ac_max } else { None };
+            let clipped = add_trim(
+                &mut u,
+                nh,
+                m,
+                v[m],
+                trim_pu(link, st),
+                limit,
+                station_rating,
+            );
             if let Some(f) = limited.get_mut(l) {
-                *f = add_trim(&mut u, nh, m, v[m], trim_pu(link, st), limit, i_ac_max);
+                *f = margin_station && clipped;
             }
             // Voltage-margin control: the other end (2l + 1 ↔ 2l) holds U_DC at the band's
             // edge once the station cannot (e.g. with its own bus faulted).
