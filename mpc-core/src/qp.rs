@@ -1189,6 +1189,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         }
     }
 
+    /// Unit weights: the choice of the constraint to add by absolute violation (the rule
+    /// before the normalised one), for the retry after a `NumericalError`.
+    fn set_unit_weights(&mut self) {
+        self.bound_weight = [T::ONE; N];
+        self.row_weight = [T::ONE; M];
+    }
+
     /// The constraint outside W to add at z: the most violated one by its distance in the
     /// transformed space, violation / ‖aᵢ‖ (as DAQP normalises its rows), compared as
     /// violation² / ‖aᵢ‖² (no square root; weights from [`Self::set_row_weights`]):
@@ -1511,35 +1518,59 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     let mut warm = ws.active_len() > 0;
     let mut budget = settings.max_iter;
     let mut unverified = true;
-    for _attempt in 0..2 {
-        let (status, iters, moved) = run(&p, ws, warm, false, budget);
-        unverified = moved;
-        info.iterations = info.iterations.saturating_add(iters);
-        budget = budget.saturating_sub(iters);
-        info.status = status;
-        if status == Status::NumericalError && warm {
-            // The warm start may be to blame: retry once from a cold start.
+    let mut objective = None;
+    // The normalised choice first; after a `NumericalError` (or a final point that fails
+    // its check), once more, cold, with unit weights: on ill-conditioned data (cond(H)
+    // near the generator's 1e7 limit) the normalised choice can end in a cycle or a
+    // drifted factor where the choice by absolute violation does not (QADLITTL at
+    // cond(H) = 1.4e7 in tests/tests/maros_meszaros.rs). The retry shares the budget.
+    for normalised in [true, false] {
+        if !normalised {
             ws.reset();
             ws.v = v;
-            ws.set_row_weights(data);
+            ws.set_unit_weights();
             warm = false;
-            continue;
         }
-        break;
-    }
-    let mut objective = None;
-    if info.status == Status::Solved {
-        objective = checked_objective(&p, ws, unverified);
-        if objective.is_none() {
-            // The final point fails the independent check (primal feasibility of every
-            // constraint, W included): the recursively updated factors have drifted.
-            // Refactorise the final working set from scratch and continue once.
-            let (status, iters, moved) = run(&p, ws, true, true, budget);
+        for _attempt in 0..2 {
+            let (status, iters, moved) = run(&p, ws, warm, false, budget);
+            unverified = moved;
             info.iterations = info.iterations.saturating_add(iters);
+            budget = budget.saturating_sub(iters);
             info.status = status;
-            if status == Status::Solved {
-                objective = checked_objective(&p, ws, moved);
+            if status == Status::NumericalError && warm {
+                // The warm start may be to blame: retry once from a cold start.
+                ws.reset();
+                ws.v = v;
+                if normalised {
+                    ws.set_row_weights(data);
+                } else {
+                    ws.set_unit_weights();
+                }
+                warm = false;
+                continue;
             }
+            break;
+        }
+        objective = None;
+        if info.status == Status::Solved {
+            objective = checked_objective(&p, ws, unverified);
+            if objective.is_none() {
+                // The final point fails the independent check (primal feasibility of every
+                // constraint, W included): the recursively updated factors have drifted.
+                // Refactorise the final working set from scratch and continue once.
+                let (status, iters, moved) = run(&p, ws, true, true, budget);
+                info.iterations = info.iterations.saturating_add(iters);
+                budget = budget.saturating_sub(iters);
+                info.status = status;
+                if status == Status::Solved {
+                    objective = checked_objective(&p, ws, moved);
+                }
+            }
+        }
+        let failed = info.status == Status::NumericalError
+            || (info.status == Status::Solved && objective.is_none());
+        if !failed {
+            break;
         }
     }
     match (info.status, objective) {
