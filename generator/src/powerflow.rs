@@ -274,34 +274,25 @@ pub fn solve_from(
                 }
                 let first = *first.get_or_insert(worst.0);
                 let diverging = give_up && worst.0 > DIVERGENCE_FACTOR * first.max(1.0);
+                // The error naming the bus at index `at` (its id, 0 if none).
+                let diverged = |at: Option<&usize>| GenError::PowerFlowDiverged {
+                    iterations,
+                    mismatch_pu: worst.0,
+                    bus: at
+                        .and_then(|&i| grid.buses.get(i))
+                        .map(|b| b.id)
+                        .unwrap_or(0),
+                };
                 if iterations >= PF_MAX_ITERATIONS || !worst.0.is_finite() || diverging {
                     let r = worst.1;
-                    let bus_idx = if r < n_ang {
+                    return Err(diverged(if r < n_ang {
                         pvpq.get(r)
                     } else {
                         pq.get(r - n_ang)
-                    };
-                    let bus = bus_idx
-                        .and_then(|&i| grid.buses.get(i))
-                        .map(|b| b.id)
-                        .unwrap_or(0);
-                    return Err(GenError::PowerFlowDiverged {
-                        iterations,
-                        mismatch_pu: worst.0,
-                        bus,
-                    });
+                    }));
                 }
                 let Some(dx) = ybus.newton_step(&v, &i_bus, &pvpq, &pq, &f) else {
-                    let bus = pvpq
-                        .first()
-                        .and_then(|&i| grid.buses.get(i))
-                        .map(|b| b.id)
-                        .unwrap_or(0);
-                    return Err(GenError::PowerFlowDiverged {
-                        iterations,
-                        mismatch_pu: worst.0,
-                        bus,
-                    });
+                    return Err(diverged(pvpq.first()));
                 };
                 for (r, &i) in pvpq.iter().enumerate() {
                     v_ang[i] -= dx[r];
