@@ -71,6 +71,39 @@ pub fn host_iteration_limit(nz: usize, nc: usize) -> u32 {
     limit.clamp(1000, 100_000) as u32
 }
 
+/// Call the size-class generic `$go::<N, M>(args…)` for the tightest host size class
+/// (N ≥ NZ variables, M ≥ NC rows) of the QP, or give `None` when none fits. The solver's
+/// cost per iteration grows with N·(N + M), padded entries included, so the ladder is
+/// finer than the emitted controller's needs (the padding changes no result: padded
+/// variables are free with zero cost, padded rows are off, their terms add exact zeros at
+/// the end of each sum). Shipped design: NZ = 41, NC = 80 → (48, 80); IEEE 39 with two
+/// links: (81, 220) → (96, 256); IEEE 68 with three links: (121, 350) → (128, 384).
+macro_rules! size_class {
+    ($nz:expr, $nc:expr, $go:ident ( $($arg:expr),* $(,)? )) => {{
+        let (nz, nc): (usize, usize) = ($nz, $nc);
+        if nz <= 48 && nc <= 80 {
+            $go::<48, 80>($($arg),*)
+        } else if nz <= 48 && nc <= 96 {
+            $go::<48, 96>($($arg),*)
+        } else if nz <= 64 && nc <= 128 {
+            $go::<64, 128>($($arg),*)
+        } else if nz <= 64 && nc <= 256 {
+            $go::<64, 256>($($arg),*)
+        } else if nz <= 96 && nc <= 256 {
+            $go::<96, 256>($($arg),*)
+        } else if nz <= 128 && nc <= 384 {
+            $go::<128, 384>($($arg),*)
+        } else if nz <= 128 && nc <= 512 {
+            $go::<128, 512>($($arg),*)
+        } else if nz <= 256 && nc <= 1024 {
+            $go::<256, 1024>($($arg),*)
+        } else {
+            None
+        }
+    }};
+}
+pub(crate) use size_class;
+
 /// A family of sampled QPs (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Family {
@@ -288,8 +321,9 @@ fn run_chunk<const N: usize, const M: usize>(
     };
     let mut ws: Box<Workspace<f64, N, M>> = Box::default();
     let nu = ctx.qp.nu;
-    let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
-        let (status, iterations) = padded.solve(ctx.qp, p, ws);
+    let mut scratch = Scratch::new(ctx.qp);
+    let mut solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
+        let (status, iterations) = padded.solve_with(ctx.qp, p, ws, &mut scratch);
         counts.iterations.push(iterations);
         counts.max_active = counts.max_active.max(ws.active_len());
         let solved = status == qp::Status::Solved;
@@ -390,23 +424,28 @@ fn run<const N: usize, const M: usize>(
     let padded = Padded::<N, M>::new(ctx.qp)?;
     let chunks = samples.div_ceil(CHUNK_SOLVES);
     let size = |k: usize| CHUNK_SOLVES.min(samples - k * CHUNK_SOLVES);
-    // Batches of chunks, so that the progress is reported from this thread.
-    let batch = 8 * rayon::current_num_threads().max(1);
-    let mut out = Vec::with_capacity(chunks);
-    let mut done = 0;
-    let mut start = 0;
-    while start < chunks {
-        let end = (start + batch).min(chunks);
-        let part: Vec<Counts> = (start..end)
-            .into_par_iter()
-            .map(|k| run_chunk(ctx, &padded, k, size(k)))
-            .collect();
-        done += part.iter().map(|c| c.iterations.len()).sum::<usize>();
-        out.extend(part);
-        progress(done, samples);
-        start = end;
-    }
-    Some(out)
+    // All chunks in one parallel pass (no barrier between batches); each worker reports
+    // its finished chunks over a channel, and `progress` (not `Sync`) is called here.
+    let (sender, receiver) = std::sync::mpsc::channel::<usize>();
+    std::thread::scope(|scope| {
+        let work = scope.spawn(move || {
+            (0..chunks)
+                .into_par_iter()
+                .map_with(sender, |sender, k| {
+                    let counts = run_chunk(ctx, &padded, k, size(k));
+                    // The receiver outlives every sender; a failed send only loses a report.
+                    let _ = sender.send(counts.iterations.len());
+                    counts
+                })
+                .collect::<Vec<Counts>>()
+        });
+        let mut done = 0;
+        for solved in receiver {
+            done += solved;
+            progress(done, samples);
+        }
+        work.join().ok()
+    })
 }
 
 /// Half-widths of the sampled region R per state (rad, rad/s): the design region (angles
@@ -491,6 +530,21 @@ fn exact<const N: usize, const M: usize>(
     Some(out)
 }
 
+/// Buffers of the per-sample maps f(p) (NZ) and w(p) (NC) of one worker.
+struct Scratch {
+    f: DVector<f64>,
+    w: DVector<f64>,
+}
+
+impl Scratch {
+    fn new(qp_data: &CondensedQp) -> Self {
+        Scratch {
+            f: DVector::zeros(qp_data.f.nrows()),
+            w: DVector::zeros(qp_data.s.nrows()),
+        }
+    }
+}
+
 /// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off.
 pub(crate) struct Padded<const N: usize, const M: usize> {
     r_inv: Box<[[f64; N]; N]>,
@@ -554,14 +608,31 @@ impl<const N: usize, const M: usize> Padded<N, M> {
         p: &DVector<f64>,
         ws: &mut Workspace<f64, N, M>,
     ) -> (qp::Status, u32) {
+        self.solve_with(qp_data, p, ws, &mut Scratch::new(qp_data))
+    }
+
+    /// [`Self::solve`] with the maps f(p), w(p) formed in `scratch` (no allocation; the
+    /// same operations as [`CondensedQp::linear_term`] and [`CondensedQp::rhs`], so the
+    /// same bits).
+    fn solve_with(
+        &self,
+        qp_data: &CondensedQp,
+        p: &DVector<f64>,
+        ws: &mut Workspace<f64, N, M>,
+        scratch: &mut Scratch,
+    ) -> (qp::Status, u32) {
         let data = QpData {
             r_inv: &self.r_inv,
             m: &self.m,
             n_eq: self.n_eq,
             gram: None,
         };
-        let fv = qp_data.linear_term(p);
-        let wv = qp_data.rhs(p);
+        // f = F p + f₀, w = w₀ + S p.
+        qp_data.f.mul_to(p, &mut scratch.f);
+        scratch.f += &qp_data.f0;
+        qp_data.s.mul_to(p, &mut scratch.w);
+        scratch.w += &qp_data.w0;
+        let (fv, wv) = (&scratch.f, &scratch.w);
         let mut f = [0.0; N];
         let mut w = [2.0 * NO_BOUND; M];
         for (i, v) in fv.iter().enumerate().take(N) {
@@ -679,18 +750,8 @@ pub fn certify(
         u_hi: d.problem.u_upper.map(finite_or_zero),
     };
     let (nz, nc) = (qp_data.nz, qp_data.nc());
-    // The tightest size class (the shipped design, NZ = 41, NC = 80 or 90, fits the first).
-    let counts = if nz <= 48 && nc <= 96 {
-        run::<48, 96>(&ctx, samples, progress)
-    } else if nz <= 64 && nc <= 256 {
-        run::<64, 256>(&ctx, samples, progress)
-    } else if nz <= 128 && nc <= 512 {
-        run::<128, 512>(&ctx, samples, progress)
-    } else if fits_host(nz, nc) {
-        run::<256, 1024>(&ctx, samples, progress)
-    } else {
-        None
-    };
+    // The tightest size class (the shipped design, NZ = 41, NC = 80, fits the first).
+    let counts = size_class!(nz, nc, run(&ctx, samples, progress));
     let median = |v: &mut Vec<u32>| {
         v.sort_unstable();
         v.get(v.len() / 2).copied()

@@ -5,7 +5,9 @@
 //! a preamble, the dimensions with compile-time checks, the sampling and delay constants,
 //! the plant model, the weights, the condensed QP, the bounds, the solver constants, and a
 //! thin `step` that calls the hand-written [`generated::mpc::step`]-style code. Built with
-//! `quote!`, formatted by prettyplease, deterministic byte for byte. Every float is written
+//! `quote!`, formatted by prettyplease, deterministic byte for byte; the constant tables
+//! are written as text in prettyplease's layout by [`crate::emit_tables`] (megabytes of
+//! literals never pass through a token stream). Every float is written
 //! in its shortest round-trip form (`{:?}`); a non-finite value is an error naming the
 //! matrix and the index.
 
@@ -140,14 +142,15 @@ pub fn to_scalar(x: f64, scalar: Scalar) -> f64 {
     }
 }
 
-/// One float literal in shortest round-trip form, negative as `-lit`.
-pub fn float_tokens(
+/// |x| in shortest round-trip form (as `scalar`); a non-finite value is an error naming
+/// `what`, `row` and `col`.
+fn abs_text(
     x: f64,
     scalar: Scalar,
     what: &str,
     row: usize,
     col: usize,
-) -> Result<TokenStream, GenError> {
+) -> Result<String, GenError> {
     let non_finite = || GenError::NonFinite {
         matrix: what.to_string(),
         row,
@@ -156,7 +159,7 @@ pub fn float_tokens(
     if !x.is_finite() {
         return Err(non_finite());
     }
-    let text = match scalar {
+    Ok(match scalar {
         Scalar::F64 => format!("{:?}", x.abs()),
         Scalar::F32 => {
             let y = x as f32;
@@ -165,7 +168,34 @@ pub fn float_tokens(
             }
             format!("{:?}", y.abs())
         }
-    };
+    })
+}
+
+/// The text prettyplease writes for [`float_tokens`]`(x, …)`: `-` and the literal.
+pub(crate) fn float_text(
+    x: f64,
+    scalar: Scalar,
+    what: &str,
+    row: usize,
+    col: usize,
+) -> Result<String, GenError> {
+    let text = abs_text(x, scalar, what, row, col)?;
+    Ok(if x.is_sign_negative() {
+        format!("-{text}")
+    } else {
+        text
+    })
+}
+
+/// One float literal in shortest round-trip form, negative as `-lit`.
+pub fn float_tokens(
+    x: f64,
+    scalar: Scalar,
+    what: &str,
+    row: usize,
+    col: usize,
+) -> Result<TokenStream, GenError> {
+    let text = abs_text(x, scalar, what, row, col)?;
     let lit: Literal = text.parse().map_err(|_| GenError::Numerical {
         stage: "emit",
         message: format!("cannot write {x} of {what}[{row}][{col}] as a literal"),
@@ -178,69 +208,31 @@ pub fn float_tokens(
     })
 }
 
-fn row_tokens(
-    values: &[f64],
-    scalar: Scalar,
-    what: &str,
-    row: usize,
-) -> Result<TokenStream, GenError> {
-    let lits = values
-        .iter()
-        .enumerate()
-        .map(|(c, v)| float_tokens(*v, scalar, what, row, c))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(quote!([#(#lits),*]))
-}
-
-fn item_tokens(item: &Item, scalar: Scalar) -> Result<TokenStream, GenError> {
+/// The declaration of `item` with the placeholder of table `k` as its value (see
+/// [`crate::emit_tables`]).
+fn item_declaration(item: &Item, k: usize) -> TokenStream {
     let name = format_ident!("{}", item.name);
     let doc = &item.doc;
     let id = |s: &str| format_ident!("{}", s);
-    let (ty, value) = match &item.shape {
+    let ty = match &item.shape {
         Shape::Vector(len) => {
             let len = id(len);
-            (
-                quote!([Real; #len]),
-                row_tokens(&item.values, scalar, &item.name, 0)?,
-            )
+            quote!([Real; #len])
         }
         Shape::Matrix(rows, cols) => {
             let (rows_id, cols_id) = (id(rows), id(cols));
-            let mut out = Vec::new();
-            for (r, chunk) in item.values.chunks(item.cols.max(1)).enumerate() {
-                out.push(row_tokens(chunk, scalar, &item.name, r)?);
-            }
-            if item.cols == 0 {
-                out = (0..item.rows).map(|_| quote!([])).collect();
-            }
-            (quote!([[Real; #cols_id]; #rows_id]), quote!([#(#out),*]))
+            quote!([[Real; #cols_id]; #rows_id])
         }
         Shape::Stack(count, rows, cols) => {
             let (count_id, rows_id, cols_id) = (id(count), id(rows), id(cols));
-            let per = item.rows * item.cols;
-            let mut mats = Vec::new();
-            for (k, mat) in item.values.chunks(per.max(1)).enumerate() {
-                let mut out = Vec::new();
-                for (r, chunk) in mat.chunks(item.cols.max(1)).enumerate() {
-                    out.push(row_tokens(
-                        chunk,
-                        scalar,
-                        &format!("{}[{k}]", item.name),
-                        r,
-                    )?);
-                }
-                mats.push(quote!([#(#out),*]));
-            }
-            (
-                quote!([[[Real; #cols_id]; #rows_id]; #count_id]),
-                quote!([#(#mats),*]),
-            )
+            quote!([[[Real; #cols_id]; #rows_id]; #count_id])
         }
     };
-    Ok(quote! {
+    let value = id(&crate::emit_tables::placeholder(k));
+    quote! {
         #[doc = #doc]
         pub static #name: #ty = #value;
-    })
+    }
 }
 
 /// FNV-1a 64-bit hash of the input bytes (for the preamble).
@@ -319,11 +311,17 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             quote! { #[doc = #doc] pub const #n: u32 = #v; }
         })
         .collect::<Vec<_>>();
+    let tables = input
+        .items
+        .iter()
+        .map(|it| crate::emit_tables::item_value(it, scalar))
+        .collect::<Result<Vec<_>, _>>()?;
     let items = input
         .items
         .iter()
-        .map(|it| item_tokens(it, scalar))
-        .collect::<Result<Vec<_>, _>>()?;
+        .enumerate()
+        .map(|(k, it)| item_declaration(it, k))
+        .collect::<Vec<_>>();
     let index_arrays = input
         .index_arrays
         .iter()
@@ -478,5 +476,5 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         stage: "emit",
         message: format!("the emitted tokens do not parse: {e}"),
     })?;
-    Ok(prettyplease::unparse(&parsed))
+    crate::emit_tables::splice(&prettyplease::unparse(&parsed), &tables)
 }

@@ -17,6 +17,7 @@ pub mod dense_qp;
 pub mod design;
 pub mod discretise;
 pub mod emit;
+mod emit_tables;
 pub mod error;
 pub mod estimator;
 pub mod explicit;

@@ -146,19 +146,9 @@ pub fn family_multiplier_sums(
     let (nz, nc) = (qp.nz, qp.nc());
     let fitted = match solver {
         PenaltySolver::Clarabel => None,
-        PenaltySolver::Embedded if nz <= 48 && nc <= 96 => {
-            embedded::<48, 96>(qp, family, states, progress)
+        PenaltySolver::Embedded => {
+            crate::cap::size_class!(nz, nc, embedded(qp, family, states, progress))
         }
-        PenaltySolver::Embedded if nz <= 64 && nc <= 256 => {
-            embedded::<64, 256>(qp, family, states, progress)
-        }
-        PenaltySolver::Embedded if nz <= 128 && nc <= 512 => {
-            embedded::<128, 512>(qp, family, states, progress)
-        }
-        PenaltySolver::Embedded if nz <= 256 && nc <= 1024 => {
-            embedded::<256, 1024>(qp, family, states, progress)
-        }
-        PenaltySolver::Embedded => None,
     };
     match fitted {
         Some(result) => result,
