@@ -24,7 +24,8 @@
 //!    `generated/src/mpc.rs` forms them, and the solver warm-started along the sequence.
 //!
 //! The work is split into chunks of [`CHUNK_SOLVES`] solves, each with its own seed and
-//! workspace, run in parallel with rayon and collected in chunk order: the counts, the cap
+//! workspace (a cold chunk further into pieces of [`COLD_PIECE_SOLVES`] of its states),
+//! run in parallel with rayon and collected in chunk order: the counts, the cap
 //! and the emitted bytes are the same on every run and on any number of threads.
 //!
 //! The cap is the worst case seen, with no margin. The certificate is the scenario bound:
@@ -51,6 +52,9 @@ pub const CAP_REGION_FACTOR: f64 = 1.5;
 pub const UNMEASURED_CAP_PER_CONSTRAINT: u32 = 4;
 /// Solves per chunk: the unit of parallel work and of seeding.
 pub const CHUNK_SOLVES: usize = 500;
+/// Solves per parallel piece of a cold chunk (not a unit of seeding: the counts do not
+/// depend on it).
+pub const COLD_PIECE_SOLVES: usize = 50;
 /// Samples of one closed-loop sequence.
 pub const SEQUENCE_STEPS: usize = 100;
 /// Probability that a sample of a closed-loop sequence is lost.
@@ -305,14 +309,38 @@ impl Context<'_> {
     }
 }
 
+/// The seeded generator of chunk `chunk`.
+fn chunk_rng(chunk: usize) -> SplitMix {
+    SplitMix(CERTIFICATE_SEED ^ (chunk as u64).wrapping_mul(0xA24B_AED4_963E_E407))
+}
+
+/// The parameters of the `solves` cold QPs of chunk `chunk` of the cold `family`, in the
+/// chunk's order.
+fn cold_states(ctx: &Context, family: Family, chunk: usize, solves: usize) -> Vec<DVector<f64>> {
+    let mut rng = chunk_rng(chunk);
+    (0..solves)
+        .map(|_| {
+            if family == Family::Interior {
+                ctx.interior(&mut rng)
+            } else {
+                ctx.boundary(&mut rng)
+            }
+        })
+        .collect()
+}
+
+/// The counts of chunk `chunk` (`solves` QPs), or, for a cold family with `piece` given,
+/// of the QPs of `piece` (a part of [`cold_states`] of the chunk: cold solves are
+/// independent).
 fn run_chunk<const N: usize, const M: usize>(
     ctx: &Context,
     padded: &Padded<N, M>,
     chunk: usize,
     solves: usize,
+    piece: Option<&[DVector<f64>]>,
 ) -> Counts {
     let family = Family::ALL[chunk % Family::ALL.len()];
-    let mut rng = SplitMix(CERTIFICATE_SEED ^ (chunk as u64).wrapping_mul(0xA24B_AED4_963E_E407));
+    let mut rng = chunk_rng(chunk);
     let mut counts = Counts {
         family,
         iterations: Vec::with_capacity(solves),
@@ -340,14 +368,17 @@ fn run_chunk<const N: usize, const M: usize>(
     };
     match family {
         Family::Interior | Family::Boundary => {
-            for _ in 0..solves {
-                let p = if family == Family::Interior {
-                    ctx.interior(&mut rng)
-                } else {
-                    ctx.boundary(&mut rng)
-                };
+            let drawn;
+            let states = match piece {
+                Some(states) => states,
+                None => {
+                    drawn = cold_states(ctx, family, chunk, solves);
+                    &drawn
+                }
+            };
+            for p in states {
                 ws.reset();
-                solve(&p, &mut ws, &mut counts);
+                solve(p, &mut ws, &mut counts);
             }
         }
         Family::Aged => {
@@ -426,18 +457,36 @@ fn run<const N: usize, const M: usize>(
     let size = |k: usize| CHUNK_SOLVES.min(samples - k * CHUNK_SOLVES);
     // All chunks in one parallel pass (no barrier between batches); each worker reports
     // its finished chunks over a channel, and `progress` (not `Sync`) is called here.
+    // A cold chunk is solved in pieces of COLD_PIECE_SOLVES (its states drawn in its
+    // order first), so that a few chunks still load every thread; the pieces' counts are
+    // joined in order, the same counts as one pass over the chunk.
+    let mut tasks: Vec<(usize, Option<Vec<DVector<f64>>>)> = Vec::new();
+    for k in 0..chunks {
+        let family = Family::ALL[k % Family::ALL.len()];
+        if family.independent() {
+            let states = cold_states(ctx, family, k, size(k));
+            tasks.extend(
+                states
+                    .chunks(COLD_PIECE_SOLVES)
+                    .map(|piece| (k, Some(piece.to_vec()))),
+            );
+        } else {
+            tasks.push((k, None));
+        }
+    }
     let (sender, receiver) = std::sync::mpsc::channel::<usize>();
-    std::thread::scope(|scope| {
+    let pieces = std::thread::scope(|scope| {
         let work = scope.spawn(move || {
-            (0..chunks)
+            tasks
                 .into_par_iter()
-                .map_with(sender, |sender, k| {
-                    let counts = run_chunk(ctx, &padded, k, size(k));
+                .with_max_len(1)
+                .map_with(sender, |sender, (k, piece)| {
+                    let counts = run_chunk(ctx, &padded, k, size(k), piece.as_deref());
                     // The receiver outlives every sender; a failed send only loses a report.
                     let _ = sender.send(counts.iterations.len());
-                    counts
+                    (k, counts)
                 })
-                .collect::<Vec<Counts>>()
+                .collect::<Vec<(usize, Counts)>>()
         });
         let mut done = 0;
         for solved in receiver {
@@ -445,7 +494,21 @@ fn run<const N: usize, const M: usize>(
             progress(done, samples);
         }
         work.join().ok()
-    })
+    })?;
+    let mut out: Vec<Counts> = Vec::with_capacity(chunks);
+    let mut last = None;
+    for (k, counts) in pieces {
+        match out.last_mut() {
+            Some(c) if last == Some(k) => {
+                c.iterations.extend(counts.iterations);
+                c.max_active = c.max_active.max(counts.max_active);
+                c.unsolved += counts.unsolved;
+            }
+            _ => out.push(counts),
+        }
+        last = Some(k);
+    }
+    Some(out)
 }
 
 /// Half-widths of the sampled region R per state (rad, rad/s): the design region (angles
