@@ -725,7 +725,7 @@ pub fn certificate_work(samples: usize, nz: usize, nc: usize) -> f64 {
 /// [`DEFAULT_CERTIFICATE_WORK`].
 pub const DEFAULT_CERTIFICATE_SAMPLES: usize = 100_000;
 /// The time budget of the default certificate size, as work ([`certificate_work`]): 1e11,
-/// the work of 100,000 QPs of the first size class (NZ = 48, NC = 96). Measured CPU time:
+/// the work of 100,000 QPs of NZ = 48, NC = 96. Measured CPU time (before the size-class ladder):
 /// the shipped design's 6.0e10 (n = 100,000) 9.6 s; IEEE 39 with two links 8.8e10
 /// (n = 12,000) 25 s; IEEE 68 with three links 5.4e10 (n = 2,000) 5.9 s.
 pub const DEFAULT_CERTIFICATE_WORK: f64 = 1e11;
