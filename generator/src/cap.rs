@@ -455,8 +455,7 @@ fn run<const N: usize, const M: usize>(
     let padded = Padded::<N, M>::new(ctx.qp)?;
     let chunks = samples.div_ceil(CHUNK_SOLVES);
     let size = |k: usize| CHUNK_SOLVES.min(samples - k * CHUNK_SOLVES);
-    // All chunks in one parallel pass (no barrier between batches); each worker reports
-    // its finished chunks over a channel, and `progress` (not `Sync`) is called here.
+    // All chunks in one parallel pass (no barrier between batches).
     // A cold chunk is solved in pieces of COLD_PIECE_SOLVES (its states drawn in its
     // order first), so that a few chunks still load every thread; the pieces' counts are
     // joined in order, the same counts as one pass over the chunk.
@@ -474,27 +473,42 @@ fn run<const N: usize, const M: usize>(
             tasks.push((k, None));
         }
     }
-    let (sender, receiver) = std::sync::mpsc::channel::<usize>();
-    let pieces = std::thread::scope(|scope| {
-        let work = scope.spawn(move || {
-            tasks
-                .into_par_iter()
-                .with_max_len(1)
-                .map_with(sender, |sender, (k, piece)| {
-                    let counts = run_chunk(ctx, &padded, k, size(k), piece.as_deref());
+    let solve_all = |tasks: Vec<(usize, Option<Vec<DVector<f64>>>)>,
+                     sender: Option<std::sync::mpsc::Sender<usize>>| {
+        tasks
+            .into_par_iter()
+            .with_max_len(1)
+            .map_with(sender, |sender, (k, piece)| {
+                let counts = run_chunk(ctx, &padded, k, size(k), piece.as_deref());
+                if let Some(sender) = sender {
                     // The receiver outlives every sender; a failed send only loses a report.
                     let _ = sender.send(counts.iterations.len());
-                    (k, counts)
-                })
-                .collect::<Vec<(usize, Counts)>>()
-        });
-        let mut done = 0;
-        for solved in receiver {
-            done += solved;
-            progress(done, samples);
-        }
-        work.join().ok()
-    })?;
+                }
+                (k, counts)
+            })
+            .collect::<Vec<(usize, Counts)>>()
+    };
+    let pieces = if rayon::current_thread_index().is_some() {
+        // Called inside a rayon pool (a caller's `install`): the pass runs in that pool,
+        // and the progress is reported once, at the end (this thread is one of the
+        // pool's workers and must not wait on a channel).
+        let pieces = solve_all(tasks, None);
+        progress(samples, samples);
+        pieces
+    } else {
+        // From outside any pool (the CLI): the pass runs in the global pool from a scoped
+        // thread, and each finished piece is reported here (`progress` is not `Sync`).
+        let (sender, receiver) = std::sync::mpsc::channel::<usize>();
+        std::thread::scope(|scope| {
+            let work = scope.spawn(|| solve_all(tasks, Some(sender)));
+            let mut done = 0;
+            for solved in receiver {
+                done += solved;
+                progress(done, samples);
+            }
+            work.join().ok()
+        })?
+    };
     let mut out: Vec<Counts> = Vec::with_capacity(chunks);
     let mut last = None;
     for (k, counts) in pieces {
