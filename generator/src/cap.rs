@@ -24,7 +24,8 @@
 //!    `generated/src/mpc.rs` forms them, and the solver warm-started along the sequence.
 //!
 //! The work is split into chunks of [`CHUNK_SOLVES`] solves, each with its own seed and
-//! workspace, run in parallel with rayon and collected in chunk order: the counts, the cap
+//! workspace (a cold chunk further into pieces of [`COLD_PIECE_SOLVES`] of its states),
+//! run in parallel with rayon and collected in chunk order: the counts, the cap
 //! and the emitted bytes are the same on every run and on any number of threads.
 //!
 //! The cap is the worst case seen, with no margin. The certificate is the scenario bound:
@@ -51,6 +52,9 @@ pub const CAP_REGION_FACTOR: f64 = 1.5;
 pub const UNMEASURED_CAP_PER_CONSTRAINT: u32 = 4;
 /// Solves per chunk: the unit of parallel work and of seeding.
 pub const CHUNK_SOLVES: usize = 500;
+/// Solves per parallel piece of a cold chunk (not a unit of seeding: the counts do not
+/// depend on it).
+pub const COLD_PIECE_SOLVES: usize = 50;
 /// Samples of one closed-loop sequence.
 pub const SEQUENCE_STEPS: usize = 100;
 /// Probability that a sample of a closed-loop sequence is lost.
@@ -70,6 +74,39 @@ pub fn host_iteration_limit(nz: usize, nc: usize) -> u32 {
     let limit = 10usize.saturating_mul(nz.saturating_add(nc));
     limit.clamp(1000, 100_000) as u32
 }
+
+/// Call the size-class generic `$go::<N, M>(args…)` for the tightest host size class
+/// (N ≥ NZ variables, M ≥ NC rows) of the QP, or give `None` when none fits. The solver's
+/// cost per iteration grows with N·(N + M), padded entries included, so the ladder is
+/// finer than the emitted controller's needs (the padding changes no result: padded
+/// variables are free with zero cost, padded rows are off, their terms add exact zeros at
+/// the end of each sum). Shipped design: NZ = 41, NC = 80 → (48, 80); IEEE 39 with two
+/// links: (81, 220) → (96, 256); IEEE 68 with three links: (121, 350) → (128, 384).
+macro_rules! size_class {
+    ($nz:expr, $nc:expr, $go:ident ( $($arg:expr),* $(,)? )) => {{
+        let (nz, nc): (usize, usize) = ($nz, $nc);
+        if nz <= 48 && nc <= 80 {
+            $go::<48, 80>($($arg),*)
+        } else if nz <= 48 && nc <= 96 {
+            $go::<48, 96>($($arg),*)
+        } else if nz <= 64 && nc <= 128 {
+            $go::<64, 128>($($arg),*)
+        } else if nz <= 64 && nc <= 256 {
+            $go::<64, 256>($($arg),*)
+        } else if nz <= 96 && nc <= 256 {
+            $go::<96, 256>($($arg),*)
+        } else if nz <= 128 && nc <= 384 {
+            $go::<128, 384>($($arg),*)
+        } else if nz <= 128 && nc <= 512 {
+            $go::<128, 512>($($arg),*)
+        } else if nz <= 256 && nc <= 1024 {
+            $go::<256, 1024>($($arg),*)
+        } else {
+            None
+        }
+    }};
+}
+pub(crate) use size_class;
 
 /// A family of sampled QPs (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -272,14 +309,38 @@ impl Context<'_> {
     }
 }
 
+/// The seeded generator of chunk `chunk`.
+fn chunk_rng(chunk: usize) -> SplitMix {
+    SplitMix(CERTIFICATE_SEED ^ (chunk as u64).wrapping_mul(0xA24B_AED4_963E_E407))
+}
+
+/// The parameters of the `solves` cold QPs of chunk `chunk` of the cold `family`, in the
+/// chunk's order.
+fn cold_states(ctx: &Context, family: Family, chunk: usize, solves: usize) -> Vec<DVector<f64>> {
+    let mut rng = chunk_rng(chunk);
+    (0..solves)
+        .map(|_| {
+            if family == Family::Interior {
+                ctx.interior(&mut rng)
+            } else {
+                ctx.boundary(&mut rng)
+            }
+        })
+        .collect()
+}
+
+/// The counts of chunk `chunk` (`solves` QPs), or, for a cold family with `piece` given,
+/// of the QPs of `piece` (a part of [`cold_states`] of the chunk: cold solves are
+/// independent).
 fn run_chunk<const N: usize, const M: usize>(
     ctx: &Context,
     padded: &Padded<N, M>,
     chunk: usize,
     solves: usize,
+    piece: Option<&[DVector<f64>]>,
 ) -> Counts {
     let family = Family::ALL[chunk % Family::ALL.len()];
-    let mut rng = SplitMix(CERTIFICATE_SEED ^ (chunk as u64).wrapping_mul(0xA24B_AED4_963E_E407));
+    let mut rng = chunk_rng(chunk);
     let mut counts = Counts {
         family,
         iterations: Vec::with_capacity(solves),
@@ -288,8 +349,9 @@ fn run_chunk<const N: usize, const M: usize>(
     };
     let mut ws: Box<Workspace<f64, N, M>> = Box::default();
     let nu = ctx.qp.nu;
-    let solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
-        let (status, iterations) = padded.solve(ctx.qp, p, ws);
+    let mut scratch = Scratch::new(ctx.qp);
+    let mut solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
+        let (status, iterations) = padded.solve_with(ctx.qp, p, ws, &mut scratch);
         counts.iterations.push(iterations);
         counts.max_active = counts.max_active.max(ws.active_len());
         let solved = status == qp::Status::Solved;
@@ -306,14 +368,17 @@ fn run_chunk<const N: usize, const M: usize>(
     };
     match family {
         Family::Interior | Family::Boundary => {
-            for _ in 0..solves {
-                let p = if family == Family::Interior {
-                    ctx.interior(&mut rng)
-                } else {
-                    ctx.boundary(&mut rng)
-                };
+            let drawn;
+            let states = match piece {
+                Some(states) => states,
+                None => {
+                    drawn = cold_states(ctx, family, chunk, solves);
+                    &drawn
+                }
+            };
+            for p in states {
                 ws.reset();
-                solve(&p, &mut ws, &mut counts);
+                solve(p, &mut ws, &mut counts);
             }
         }
         Family::Aged => {
@@ -390,21 +455,72 @@ fn run<const N: usize, const M: usize>(
     let padded = Padded::<N, M>::new(ctx.qp)?;
     let chunks = samples.div_ceil(CHUNK_SOLVES);
     let size = |k: usize| CHUNK_SOLVES.min(samples - k * CHUNK_SOLVES);
-    // Batches of chunks, so that the progress is reported from this thread.
-    let batch = 8 * rayon::current_num_threads().max(1);
-    let mut out = Vec::with_capacity(chunks);
-    let mut done = 0;
-    let mut start = 0;
-    while start < chunks {
-        let end = (start + batch).min(chunks);
-        let part: Vec<Counts> = (start..end)
+    // All chunks in one parallel pass (no barrier between batches).
+    // A cold chunk is solved in pieces of COLD_PIECE_SOLVES (its states drawn in its
+    // order first), so that a few chunks still load every thread; the pieces' counts are
+    // joined in order, the same counts as one pass over the chunk.
+    let mut tasks: Vec<(usize, Option<Vec<DVector<f64>>>)> = Vec::new();
+    for k in 0..chunks {
+        let family = Family::ALL[k % Family::ALL.len()];
+        if family.independent() {
+            let states = cold_states(ctx, family, k, size(k));
+            tasks.extend(
+                states
+                    .chunks(COLD_PIECE_SOLVES)
+                    .map(|piece| (k, Some(piece.to_vec()))),
+            );
+        } else {
+            tasks.push((k, None));
+        }
+    }
+    let solve_all = |tasks: Vec<(usize, Option<Vec<DVector<f64>>>)>,
+                     sender: Option<std::sync::mpsc::Sender<usize>>| {
+        tasks
             .into_par_iter()
-            .map(|k| run_chunk(ctx, &padded, k, size(k)))
-            .collect();
-        done += part.iter().map(|c| c.iterations.len()).sum::<usize>();
-        out.extend(part);
-        progress(done, samples);
-        start = end;
+            .with_max_len(1)
+            .map_with(sender, |sender, (k, piece)| {
+                let counts = run_chunk(ctx, &padded, k, size(k), piece.as_deref());
+                if let Some(sender) = sender {
+                    // The receiver outlives every sender; a failed send only loses a report.
+                    let _ = sender.send(counts.iterations.len());
+                }
+                (k, counts)
+            })
+            .collect::<Vec<(usize, Counts)>>()
+    };
+    let pieces = if rayon::current_thread_index().is_some() {
+        // Called inside a rayon pool (a caller's `install`): the pass runs in that pool,
+        // and the progress is reported once, at the end (this thread is one of the
+        // pool's workers and must not wait on a channel).
+        let pieces = solve_all(tasks, None);
+        progress(samples, samples);
+        pieces
+    } else {
+        // From outside any pool (the CLI): the pass runs in the global pool from a scoped
+        // thread, and each finished piece is reported here (`progress` is not `Sync`).
+        let (sender, receiver) = std::sync::mpsc::channel::<usize>();
+        std::thread::scope(|scope| {
+            let work = scope.spawn(|| solve_all(tasks, Some(sender)));
+            let mut done = 0;
+            for solved in receiver {
+                done += solved;
+                progress(done, samples);
+            }
+            work.join().ok()
+        })?
+    };
+    let mut out: Vec<Counts> = Vec::with_capacity(chunks);
+    let mut last = None;
+    for (k, counts) in pieces {
+        match out.last_mut() {
+            Some(c) if last == Some(k) => {
+                c.iterations.extend(counts.iterations);
+                c.max_active = c.max_active.max(counts.max_active);
+                c.unsolved += counts.unsolved;
+            }
+            _ => out.push(counts),
+        }
+        last = Some(k);
     }
     Some(out)
 }
@@ -491,6 +607,21 @@ fn exact<const N: usize, const M: usize>(
     Some(out)
 }
 
+/// Buffers of the per-sample maps f(p) (NZ) and w(p) (NC) of one worker.
+struct Scratch {
+    f: DVector<f64>,
+    w: DVector<f64>,
+}
+
+impl Scratch {
+    fn new(qp_data: &CondensedQp) -> Self {
+        Scratch {
+            f: DVector::zeros(qp_data.f.nrows()),
+            w: DVector::zeros(qp_data.s.nrows()),
+        }
+    }
+}
+
 /// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off.
 pub(crate) struct Padded<const N: usize, const M: usize> {
     r_inv: Box<[[f64; N]; N]>,
@@ -554,14 +685,31 @@ impl<const N: usize, const M: usize> Padded<N, M> {
         p: &DVector<f64>,
         ws: &mut Workspace<f64, N, M>,
     ) -> (qp::Status, u32) {
+        self.solve_with(qp_data, p, ws, &mut Scratch::new(qp_data))
+    }
+
+    /// [`Self::solve`] with the maps f(p), w(p) formed in `scratch` (no allocation; the
+    /// same operations as [`CondensedQp::linear_term`] and [`CondensedQp::rhs`], so the
+    /// same bits).
+    fn solve_with(
+        &self,
+        qp_data: &CondensedQp,
+        p: &DVector<f64>,
+        ws: &mut Workspace<f64, N, M>,
+        scratch: &mut Scratch,
+    ) -> (qp::Status, u32) {
         let data = QpData {
             r_inv: &self.r_inv,
             m: &self.m,
             n_eq: self.n_eq,
             gram: None,
         };
-        let fv = qp_data.linear_term(p);
-        let wv = qp_data.rhs(p);
+        // f = F p + f₀, w = w₀ + S p.
+        qp_data.f.mul_to(p, &mut scratch.f);
+        scratch.f += &qp_data.f0;
+        qp_data.s.mul_to(p, &mut scratch.w);
+        scratch.w += &qp_data.w0;
+        let (fv, wv) = (&scratch.f, &scratch.w);
         let mut f = [0.0; N];
         let mut w = [2.0 * NO_BOUND; M];
         for (i, v) in fv.iter().enumerate().take(N) {
@@ -591,7 +739,7 @@ pub fn certificate_work(samples: usize, nz: usize, nc: usize) -> f64 {
 /// [`DEFAULT_CERTIFICATE_WORK`].
 pub const DEFAULT_CERTIFICATE_SAMPLES: usize = 100_000;
 /// The time budget of the default certificate size, as work ([`certificate_work`]): 1e11,
-/// the work of 100,000 QPs of the first size class (NZ = 48, NC = 96). Measured CPU time:
+/// the work of 100,000 QPs of NZ = 48, NC = 96. Measured CPU time (before the size-class ladder):
 /// the shipped design's 6.0e10 (n = 100,000) 9.6 s; IEEE 39 with two links 8.8e10
 /// (n = 12,000) 25 s; IEEE 68 with three links 5.4e10 (n = 2,000) 5.9 s.
 pub const DEFAULT_CERTIFICATE_WORK: f64 = 1e11;
@@ -679,18 +827,8 @@ pub fn certify(
         u_hi: d.problem.u_upper.map(finite_or_zero),
     };
     let (nz, nc) = (qp_data.nz, qp_data.nc());
-    // The tightest size class (the shipped design, NZ = 41, NC = 80 or 90, fits the first).
-    let counts = if nz <= 48 && nc <= 96 {
-        run::<48, 96>(&ctx, samples, progress)
-    } else if nz <= 64 && nc <= 256 {
-        run::<64, 256>(&ctx, samples, progress)
-    } else if nz <= 128 && nc <= 512 {
-        run::<128, 512>(&ctx, samples, progress)
-    } else if fits_host(nz, nc) {
-        run::<256, 1024>(&ctx, samples, progress)
-    } else {
-        None
-    };
+    // The tightest size class (the shipped design, NZ = 41, NC = 80, fits the first).
+    let counts = size_class!(nz, nc, run(&ctx, samples, progress));
     let median = |v: &mut Vec<u32>| {
         v.sort_unstable();
         v.get(v.len() / 2).copied()
