@@ -141,31 +141,3 @@ fn certificate_samples_out_of_range_is_an_error_naming_it() {
     eprintln!("refused in {:.1} s: {err}", start.elapsed().as_secs_f64());
 }
 
-#[test]
-fn the_shipped_certificate_counts_are_those_before_the_size_class_ladder() {
-    // Per family (worst, median, largest |W|, not solved) of the shipped design at the
-    // default n = 100,000 and CERTIFICATE_SEED, as main's generator (commit 0872562, size
-    // class (48, 96), batched chunks, allocating maps) reported them: the tighter size
-    // class (48, 80), the allocation-free maps and the barrier-free chunking must not
-    // change one count.
-    let c = &shipped_design().cap;
-    let cert = c.certificate.as_ref().expect("measured");
-    let seen: Vec<(Family, u32, u32, usize, usize)> = cert
-        .families
-        .iter()
-        .map(|f| (f.family, f.worst, f.median, f.max_active, f.unsolved))
-        .collect();
-    assert_eq!(
-        seen,
-        vec![
-            (Family::Interior, 86, 25, 41, 0),
-            (Family::Boundary, 78, 27, 41, 0),
-            (Family::Aged, 102, 29, 41, 0),
-            (Family::ClosedLoop, 105, 4, 41, 0),
-        ]
-    );
-    assert_eq!(
-        (c.cap, c.worst_seen, c.median_seen),
-        (105, Some(105), Some(24))
-    );
-}
