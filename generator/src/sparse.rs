@@ -34,6 +34,11 @@ pub const DENSE_MAX_BUSES: usize = 100;
 /// sparse Kron solve; above it the eliminated network counts as singular.
 pub const MAX_RELATIVE_RESIDUAL: f64 = 1e-9;
 
+/// Columns of X = Y_rr⁻¹ [Y_rg | E_h] solved at a time in the Kron reduction ([`reduce`]):
+/// X is never held whole (a 10,000-bus grid with 1,937 machines: 310 MB), only an
+/// nr × 64 panel, its right-hand side and residual (10 MB each there).
+pub const KRON_PANEL_COLUMNS: usize = 64;
+
 /// A sparse complex matrix (compressed columns), pu admittance.
 #[derive(Clone, Debug)]
 pub struct SparseY {
@@ -110,11 +115,13 @@ pub fn bus_admittance(grid: &Grid, topology: &Topology) -> Result<SparseY, GenEr
     SparseY::from_entries(grid.buses.len(), &entries)
 }
 
-/// Solve `a x = rhs` (dense right-hand sides) by a sparse LU; the error names `what`.
-/// Like [`network::invert_checked`], a reciprocal 1-norm condition number below
-/// [`network::MIN_RCOND`] is an error; ‖A⁻¹‖₁ is estimated from the LU (Hager–Higham,
-/// a few solves) instead of forming the inverse.
-fn sparse_solve(a: &SparseY, rhs: &Mat<c64>, what: &str) -> Result<Mat<c64>, GenError> {
+/// A sparse LU of `a`, checked: like [`network::invert_checked`], a reciprocal 1-norm
+/// condition number below [`network::MIN_RCOND`] is an error (naming `what`); ‖A⁻¹‖₁ is
+/// estimated from the LU (Hager–Higham, a few solves) instead of forming the inverse.
+fn factor_checked(
+    a: &SparseY,
+    what: &str,
+) -> Result<faer::sparse::linalg::solvers::Lu<usize, c64>, GenError> {
     let singular = |rcond: f64, detail: String| GenError::Singular {
         stage: "Kron reduction",
         what: format!("{what} ({detail})"),
@@ -136,7 +143,7 @@ fn sparse_solve(a: &SparseY, rhs: &Mat<c64>, what: &str) -> Result<Mat<c64>, Gen
         let shown = if rcond.is_finite() { rcond } else { 0.0 };
         return Err(singular(shown, "sparse LU".into()));
     }
-    Ok(lu.solve(rhs))
+    Ok(lu)
 }
 
 /// Estimate ‖A⁻¹‖₁ from an LU of A (Higham's complex version of Hager's method, at most
@@ -267,6 +274,19 @@ impl NewtonAlgebra for SparseY {
 /// Errors: the eliminated network singular (the LU fails, or its solution is not finite
 /// or leaves a relative residual above [`MAX_RELATIVE_RESIDUAL`]).
 pub fn reduce(grid: &Grid, y_net: &SparseY) -> Result<ReducedNetwork, GenError> {
+    reduce_in_panels(grid, y_net, KRON_PANEL_COLUMNS)
+}
+
+/// [`reduce`] solving for `panel_columns` columns of X at a time (at least one; at least
+/// NG + NH holds X whole, the path before panels). The same reduced network whatever the
+/// width (`tests/tests/sparse_vs_dense.rs`).
+///
+/// Errors: those of [`reduce`].
+pub fn reduce_in_panels(
+    grid: &Grid,
+    y_net: &SparseY,
+    panel_columns: usize,
+) -> Result<ReducedNetwork, GenError> {
     let nb = grid.buses.len();
     let ng = grid.generators.len();
     let nh = grid.n_converters();
@@ -355,64 +375,117 @@ pub fn reduce(grid: &Grid, y_net: &SparseY) -> Result<ReducedNetwork, GenError> 
         });
     }
     let y_rr = SparseY::from_entries(nr, &rr)?;
-    // RHS = [Y_rg | E_h], nr × (NG + NH).
-    let mut rhs = Mat::<c64>::zeros(nr, ng + nh);
-    for &(ri, gj, v) in &rg {
-        rhs[(ri, gj)] += v;
-    }
-    for m in 0..nh {
-        rhs[(m, ng + m)] = C64::new(1.0, 0.0);
-    }
     let what = "Y of the eliminated buses (a bus whose self-admittance cancels, e.g. a capacitor resonating with its only line)";
-    let x = sparse_solve(&y_rr, &rhs, what)?;
-    check_residual(&y_rr, &x, &rhs, what)?;
-    // [V_h; V_l] = X ([I_h; 0] − ...): K⁻¹ Y_rg = X[:, ..NG], K⁻¹ E_h = X[:, NG..].
-    let mut y_gr_x = DMatrix::<C64>::zeros(ng, ng + nh);
-    for &(gi, rj, v) in &gr {
-        for c in 0..ng + nh {
-            y_gr_x[(gi, c)] += v * x[(rj, c)];
+    let lu = factor_checked(&y_rr, what)?;
+    // The right-hand side [Y_rg | E_h] (nr × (NG + NH)) by column: Y_rg's entries of each
+    // column in their order, then the converters' unit columns.
+    let mut rg_of_col: Vec<Vec<(usize, C64)>> = vec![Vec::new(); ng];
+    for &(ri, gj, v) in &rg {
+        if let Some(col) = rg_of_col.get_mut(gj) {
+            col.push((ri, v));
         }
     }
+    let n_cols = ng + nh;
+    let width = panel_columns.clamp(1, n_cols.max(1));
+    let mut residual = ResidualNorms::new(&y_rr);
+    // K⁻¹ Y_rg = X[:, ..NG], K⁻¹ E_h = X[:, NG..]; Y_gr X (NG × (NG + NH)) and the
+    // converter rows of X are all that is kept of each panel.
+    let mut y_gr_x = DMatrix::<C64>::zeros(ng, n_cols);
+    let mut x_h = DMatrix::<C64>::zeros(nh, n_cols);
+    let mut c0 = 0;
+    while c0 < n_cols {
+        let w = width.min(n_cols - c0);
+        let mut rhs = Mat::<c64>::zeros(nr, w);
+        for p in 0..w {
+            let c = c0 + p;
+            if let Some(col) = rg_of_col.get(c) {
+                for &(ri, v) in col {
+                    rhs[(ri, p)] += v;
+                }
+            } else {
+                rhs[(c - ng, p)] = C64::new(1.0, 0.0);
+            }
+        }
+        let x = lu.solve(&rhs);
+        residual.add_panel(&y_rr, &x, &rhs);
+        for p in 0..w {
+            let xc = x.col_as_slice(p);
+            for &(gi, rj, v) in &gr {
+                y_gr_x[(gi, c0 + p)] += v * xc[rj];
+            }
+            for m in 0..nh {
+                x_h[(m, c0 + p)] = xc[m];
+            }
+        }
+        c0 += w;
+    }
+    residual.check(what)?;
+    // [V_h; V_l] = X ([I_h; 0] − ...).
     let mg1 = &y_gg - y_gr_x.columns(0, ng);
     let mg2 = y_gr_x.columns(ng, nh).into_owned();
-    let mh1 = DMatrix::from_fn(nh, ng, |m, k| -x[(m, k)]);
-    let mh2 = DMatrix::from_fn(nh, nh, |m, k| x[(m, ng + k)]);
+    let mh1 = DMatrix::from_fn(nh, ng, |m, k| -x_h[(m, k)]);
+    let mh2 = DMatrix::from_fn(nh, nh, |m, k| x_h[(m, ng + k)]);
     Ok(ReducedNetwork { mg1, mg2, mh1, mh2 })
 }
 
-fn check_residual(a: &SparseY, x: &Mat<c64>, rhs: &Mat<c64>, what: &str) -> Result<(), GenError> {
-    let (n, c) = (x.nrows(), x.ncols());
-    let mut res = Mat::<c64>::zeros(n, c);
-    let mut row_norm = vec![0.0f64; n];
-    for (i, j, v) in a.entries() {
-        row_norm[i] += v.norm();
-        for k in 0..c {
-            res[(i, k)] += v * x[(j, k)];
+/// The relative residual ‖A X − RHS‖∞ / (‖A‖∞ ‖X‖∞ + ‖RHS‖∞) of a solve done in column
+/// panels: the row sums of |X|, |RHS| and |A X − RHS| (length n, summed over the columns in
+/// order, so the result is the same as for the whole X at once).
+struct ResidualNorms {
+    a_norm: f64,
+    x_rows: Vec<f64>,
+    rhs_rows: Vec<f64>,
+    res_rows: Vec<f64>,
+}
+
+impl ResidualNorms {
+    fn new(a: &SparseY) -> ResidualNorms {
+        let n = a.n();
+        let mut row_norm = vec![0.0f64; n];
+        for (i, _, v) in a.entries() {
+            row_norm[i] += v.norm();
+        }
+        ResidualNorms {
+            a_norm: row_norm.iter().copied().fold(0.0, f64::max),
+            x_rows: vec![0.0; n],
+            rhs_rows: vec![0.0; n],
+            res_rows: vec![0.0; n],
         }
     }
-    let a_norm = row_norm.iter().copied().fold(0.0, f64::max);
-    let mut x_norm = 0.0f64;
-    let mut b_norm = 0.0f64;
-    let mut r_norm = 0.0f64;
-    for i in 0..n {
-        let (mut xs, mut bs, mut rs) = (0.0, 0.0, 0.0);
-        for k in 0..c {
-            xs += x[(i, k)].norm();
-            bs += rhs[(i, k)].norm();
-            rs += (res[(i, k)] - rhs[(i, k)]).norm();
+
+    /// Add the columns of one panel: `x`, `rhs` n × w with `a x ≈ rhs`.
+    fn add_panel(&mut self, a: &SparseY, x: &Mat<c64>, rhs: &Mat<c64>) {
+        let m = a.mat.as_ref();
+        let n = a.n();
+        let mut res = vec![C64::new(0.0, 0.0); n];
+        for k in 0..x.ncols() {
+            let (xk, bk) = (x.col_as_slice(k), rhs.col_as_slice(k));
+            res.fill(C64::new(0.0, 0.0));
+            for (j, &xj) in xk.iter().enumerate() {
+                for (i, v) in m.row_idx_of_col(j).zip(m.val_of_col(j).iter()) {
+                    res[i] += v * xj;
+                }
+            }
+            for i in 0..n {
+                self.x_rows[i] += xk[i].norm();
+                self.rhs_rows[i] += bk[i].norm();
+                self.res_rows[i] += (res[i] - bk[i]).norm();
+            }
         }
-        x_norm = x_norm.max(xs);
-        b_norm = b_norm.max(bs);
-        r_norm = r_norm.max(rs);
     }
-    let rel = r_norm / (a_norm * x_norm + b_norm);
-    if rel.is_finite() && rel <= MAX_RELATIVE_RESIDUAL {
-        Ok(())
-    } else {
-        Err(GenError::Singular {
-            stage: "Kron reduction",
-            what: format!("{what} (sparse LU relative residual {rel:e})"),
-            rcond: 0.0,
-        })
+
+    /// Errors: the relative residual above [`MAX_RELATIVE_RESIDUAL`] or not finite.
+    fn check(&self, what: &str) -> Result<(), GenError> {
+        let max = |v: &[f64]| v.iter().copied().fold(0.0f64, f64::max);
+        let rel = max(&self.res_rows) / (self.a_norm * max(&self.x_rows) + max(&self.rhs_rows));
+        if rel.is_finite() && rel <= MAX_RELATIVE_RESIDUAL {
+            Ok(())
+        } else {
+            Err(GenError::Singular {
+                stage: "Kron reduction",
+                what: format!("{what} (sparse LU relative residual {rel:e})"),
+                rcond: 0.0,
+            })
+        }
     }
 }
