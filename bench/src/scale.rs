@@ -120,16 +120,18 @@ pub fn child(args: &[String]) -> Result<(), String> {
     let e = |e: generator::GenError| e.to_string();
     let mut times = Vec::new();
     let mut cpu: Vec<(&str, f64)> = Vec::new();
-    let (grid, t_parse) = time(|| Grid::from_json(&text));
+    let (grid, t_parse, c_parse) = time_cpu(|| Grid::from_json(&text));
     let grid = grid.map_err(e)?;
+    cpu.push(("parse + validate", c_parse));
     let large = grid.buses.len() > sparse::DENSE_MAX_BUSES;
     times.push(("parse + validate", t_parse));
     // The stages of the operating point one by one (the same calls as
     // operating_point::compute_with).
-    let (ybus, t_y) = time(|| sparse::bus_admittance(&grid, &Topology::default()));
+    let (ybus, t_y, c_y) = time_cpu(|| sparse::bus_admittance(&grid, &Topology::default()));
     let ybus = ybus.map_err(e)?;
+    cpu.push(("Y (sparse)", c_y));
     times.push(("Y (sparse)", t_y));
-    let (pf, t_pf) = time(|| {
+    let (pf, t_pf, c_pf) = time_cpu(|| {
         if use_sparse && large {
             powerflow_limits::solve(&grid, &ybus)
         } else {
@@ -138,7 +140,18 @@ pub fn child(args: &[String]) -> Result<(), String> {
     });
     let pf = pf.map_err(e)?;
     times.push(("power flow", t_pf));
-    let (red, t_kron) = time(|| {
+    cpu.push(("power flow", c_pf));
+    println!(
+        "power flow\t{} Newton iterations in the last PV→PQ round, {} buses switched in {} rounds",
+        pf.iterations,
+        pf.switched_to_pq.len(),
+        pf.switched_to_pq
+            .iter()
+            .map(|s| s.iteration)
+            .max()
+            .map_or(1, |r| r + 1)
+    );
+    let (red, t_kron, c_kron) = time_cpu(|| {
         let load_y = operating_point::load_admittances(&grid, &pf);
         if use_sparse && large {
             ybus.with_diagonal(&load_y)
@@ -150,14 +163,19 @@ pub fn child(args: &[String]) -> Result<(), String> {
     });
     red.map_err(e)?;
     times.push(("Kron reduction", t_kron));
-    let (op, t_op) = time(|| operating_point::compute_with(&grid, path));
+    cpu.push(("Kron reduction", c_kron));
+    let (op, t_op, c_op) = time_cpu(|| operating_point::compute_with(&grid, path));
     let op = op.map_err(e)?;
     times.push(("operating point (all)", t_op));
-    let (cont, t_lin) = time(|| linearise::linearise(&op));
+    cpu.push(("operating point (all)", c_op));
+    let (cont, t_lin, c_lin) = time_cpu(|| linearise::linearise(&op));
     times.push(("linearisation", t_lin));
-    let (modes, t_modes) = time(|| linearise::modes(&cont.a));
-    modes.map_err(e)?;
+    cpu.push(("linearisation", c_lin));
+    let (modes, t_modes, c_modes) = time_cpu(|| linearise::modes(&cont.a));
+    let modes = modes.map_err(e)?;
     times.push(("modes", t_modes));
+    cpu.push(("modes", c_modes));
+    modes_check(&cont.a, &op.plant.inertia_pu_s2, &modes)?;
     // The modes as computed before (nalgebra's Schur form of the 2NG × 2NG Â), for the
     // ratio in the same run; skipped above NALGEBRA_MAX_STATES states (minutes).
     if cont.a.nrows() <= NALGEBRA_MAX_STATES {
@@ -165,11 +183,14 @@ pub fn child(args: &[String]) -> Result<(), String> {
         old.map_err(|e| e.to_string())?;
         times.push(("modes (nalgebra Schur, 2NG)", t_old));
     }
-    let (rep, t_rep) = time(|| report::model_report(&grid, &op, &cont).map(|r| r.to_text()));
+    let (rep, t_rep, c_rep) =
+        time_cpu(|| report::model_report(&grid, &op, &cont).map(|r| r.to_text()));
     let text_len = rep.map_err(e)?.len();
     times.push(("report text", t_rep));
+    cpu.push(("report text", c_rep));
     // `inspect` = parse + operating point + linearisation + report (which computes the modes).
     times.push(("inspect (total)", t_parse + t_op + t_lin + t_rep));
+    cpu.push(("inspect (total)", c_parse + c_op + c_lin + c_rep));
     if !grid.hvdc.is_empty() {
         let spec = &grid.controller;
         let (disc, t_disc) = time(|| discretise::discretise(&cont, spec));
@@ -296,6 +317,37 @@ pub fn child(args: &[String]) -> Result<(), String> {
         grid.generators.len(),
         grid.hvdc.len(),
         text_len
+    );
+    Ok(())
+}
+
+/// Whether the least-damped modes' real parts are rounding or the model's: for Â with
+/// uniform damping α (D = 0: α = 0, where λ and −λ are both eigenvalues, so any ν = λ² off
+/// the negative real axis gives one Re λ > 0), prints the largest Re λ, the same from the
+/// eigenvalues of A₂₁ᵀ (the same spectrum, other rounding), ε‖A₂₁‖_F (the eigenvalue
+/// solver's backward error scale), and the asymmetry ‖K − Kᵀ‖_F / ‖K‖_F of
+/// K = −M A₂₁ = ∂P_e/∂θ (zero for a lossless reduced network, where every ν is real).
+fn modes_check(a: &DMatrix<f64>, inertia: &[f64], modes: &[linearise::Mode]) -> Result<(), String> {
+    let Some(alpha) = generator::swing_modes::uniform_damping(a) else {
+        return Ok(());
+    };
+    let ng = a.nrows() / 2;
+    let a21 = a.view((ng, 0), (ng, ng)).into_owned();
+    let k = DMatrix::from_fn(ng, ng, |i, j| -inertia[i] * a21[(i, j)]);
+    let asym = (&k - k.transpose()).norm() / k.norm();
+    let nu_t = generator::swing_modes::eigenvalues(&a21.transpose(), "A21^T")
+        .map_err(|e| e.to_string())?;
+    let max_re_t = nu_t
+        .iter()
+        .map(|v| {
+            let d = (v * 4.0 + alpha * alpha).sqrt();
+            ((d - alpha) * 0.5).re.max(((-d - alpha) * 0.5).re)
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
+    let max_re = modes.first().map_or(f64::NAN, |m| m.re);
+    println!(
+        "modes check\talpha = {alpha:e} 1/s; max Re lambda {max_re:e} (A21), {max_re_t:e} (A21^T); eps*|A21|_F = {:e}; |K - K^T|_F/|K|_F = {asym:e}",
+        f64::EPSILON * a21.norm()
     );
     Ok(())
 }

@@ -11,11 +11,16 @@
 //! Kron reduction (paper (3), (25)): with the kept machine EMF nodes g and the eliminated
 //! nodes r = h ∪ l (converter buses first), `Y_rr X = [Y_rg | E_h]` is solved for the
 //! NG + NH columns only (E_h: the unit columns of the converter nodes in r), so the cost
-//! is one sparse LU of Y_rr and NG + NH sparse triangular solves.
+//! is one sparse LU of Y_rr and NG + NH sparse triangular solves, done in panels of
+//! [`KRON_PANEL_COLUMNS`] columns of which only Y_gr X and the converter
+//! rows are kept: memory O(nr · panel + NG (NG + NH)), never the nr × (NG + NH) X.
+//! The Newton Jacobian's symbolic LU is computed once per PV/PQ pattern and reused.
 
 use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
 
 use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, c64};
 use nalgebra::{DMatrix, DVector};
@@ -44,6 +49,20 @@ pub const KRON_PANEL_COLUMNS: usize = 64;
 pub struct SparseY {
     /// The matrix.
     pub mat: SparseColMat<usize, c64>,
+    /// The symbolic LU (fill-reducing order, elimination structure) of the last Newton
+    /// Jacobian built from this Y, with its pattern (column pointers, row indices): the
+    /// Jacobian's pattern depends only on Y's and on the PV/PQ sets, so the iterations of
+    /// one power flow reuse it. Numerically the same as a fresh `sp_lu` (which is
+    /// `SymbolicLu::try_new` then `Lu::try_new_with_symbolic`).
+    jacobian_symbolic: Arc<Mutex<Option<JacobianSymbolic>>>,
+}
+
+/// A cached symbolic LU and the pattern it was computed for.
+#[derive(Debug)]
+struct JacobianSymbolic {
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    symbolic: SymbolicLu<usize>,
 }
 
 impl PartialEq for SparseY {
@@ -70,7 +89,10 @@ impl SparseY {
                 message: format!("{e:?}"),
             }
         })?;
-        Ok(SparseY { mat })
+        Ok(SparseY {
+            mat,
+            jacobian_symbolic: Arc::default(),
+        })
     }
 
     /// Dimension n.
@@ -197,6 +219,36 @@ fn inverse_norm1_estimate(lu: &faer::sparse::linalg::solvers::Lu<usize, c64>, n:
     estimate
 }
 
+impl SparseY {
+    /// The LU of a Newton Jacobian, reusing the cached symbolic factorisation when the
+    /// pattern is the one it was computed for. `None` when the LU fails.
+    fn jacobian_lu(&self, jac: &SparseColMat<usize, f64>) -> Option<Lu<usize, f64>> {
+        let pattern = jac.symbolic();
+        let (col_ptr, row_idx) = (pattern.col_ptr(), pattern.row_idx());
+        // A poisoned lock only loses the cache.
+        let mut cache = self.jacobian_symbolic.lock().ok();
+        let cached = cache.as_deref().and_then(Option::as_ref).and_then(|c| {
+            (c.col_ptr == col_ptr && c.row_idx == row_idx).then(|| c.symbolic.clone())
+        });
+        let symbolic = match cached {
+            Some(s) => s,
+            None => {
+                let s = SymbolicLu::try_new(pattern).ok()?;
+                if let Some(slot) = cache.as_deref_mut() {
+                    *slot = Some(JacobianSymbolic {
+                        col_ptr: col_ptr.to_vec(),
+                        row_idx: row_idx.to_vec(),
+                        symbolic: s.clone(),
+                    });
+                }
+                s
+            }
+        };
+        drop(cache);
+        Lu::try_new_with_symbolic(symbolic, jac.as_ref()).ok()
+    }
+}
+
 impl NewtonAlgebra for SparseY {
     fn current(&self, v: &DVector<C64>) -> DVector<C64> {
         let mut i_bus = DVector::<C64>::zeros(v.len());
@@ -260,7 +312,7 @@ impl NewtonAlgebra for SparseY {
         }
         let jac =
             SparseColMat::<usize, f64>::try_new_from_triplets(n_unknown, n_unknown, &trip).ok()?;
-        let lu = jac.sp_lu().ok()?;
+        let lu = self.jacobian_lu(&jac)?;
         let rhs = Mat::<f64>::from_fn(n_unknown, 1, |r, _| f[r]);
         let dx = lu.solve(&rhs);
         let out = DVector::from_fn(n_unknown, |r, _| dx[(r, 0)]);
@@ -279,7 +331,8 @@ pub fn reduce(grid: &Grid, y_net: &SparseY) -> Result<ReducedNetwork, GenError> 
 
 /// [`reduce`] solving for `panel_columns` columns of X at a time (at least one; at least
 /// NG + NH holds X whole, the path before panels). The same reduced network whatever the
-/// width (`tests/tests/sparse_vs_dense.rs`).
+/// width, to rounding
+/// (`tests/tests/sparse_vs_dense.rs`: ≤ 1e-12 relative to X held whole).
 ///
 /// Errors: those of [`reduce`].
 pub fn reduce_in_panels(
@@ -387,15 +440,26 @@ pub fn reduce_in_panels(
     }
     let n_cols = ng + nh;
     let width = panel_columns.clamp(1, n_cols.max(1));
-    let mut residual = ResidualNorms::new(&y_rr);
     // K⁻¹ Y_rg = X[:, ..NG], K⁻¹ E_h = X[:, NG..]; Y_gr X (NG × (NG + NH)) and the
-    // converter rows of X are all that is kept of each panel.
+    // converter rows of X are all that is kept of each panel, written in place into the
+    // panel's columns (column-major: disjoint slices).
     let mut y_gr_x = DMatrix::<C64>::zeros(ng, n_cols);
     let mut x_h = DMatrix::<C64>::zeros(nh, n_cols);
-    let mut c0 = 0;
-    while c0 < n_cols {
+    // One right-hand side and one solution buffer for all panels. (The panels on the
+    // rayon pool instead: the same CPU time, but 710 MB peak RSS on case_ACTIVSg10k
+    // instead of 310 MB, the worker threads' malloc arenas keeping the freed panels.)
+    let mut panel_rows: Vec<PanelRows> = Vec::new();
+    let ng_chunk = (ng * width).max(1);
+    let nh_chunk = (nh * width).max(1);
+    let mut h_chunks = x_h.as_mut_slice().chunks_mut(nh_chunk);
+    let mut rhs = Mat::<c64>::zeros(nr, width);
+    let mut x = Mat::<c64>::zeros(nr, width);
+    for (panel, y_out) in y_gr_x.as_mut_slice().chunks_mut(ng_chunk).enumerate() {
+        let mut no_converters: [C64; 0] = [];
+        let h_out = h_chunks.next().unwrap_or(&mut no_converters);
+        let c0 = panel * width;
         let w = width.min(n_cols - c0);
-        let mut rhs = Mat::<c64>::zeros(nr, w);
+        rhs.fill(C64::new(0.0, 0.0));
         for p in 0..w {
             let c = c0 + p;
             if let Some(col) = rg_of_col.get(c) {
@@ -406,20 +470,37 @@ pub fn reduce_in_panels(
                 rhs[(c - ng, p)] = C64::new(1.0, 0.0);
             }
         }
-        let x = lu.solve(&rhs);
-        residual.add_panel(&y_rr, &x, &rhs);
+        x.copy_from(&rhs);
+        let mut xw = x.as_mut().subcols_mut(0, w);
+        lu.solve_in_place(xw.as_mut());
+        panel_rows.push(PanelRows::new(
+            &y_rr,
+            xw.as_ref(),
+            rhs.as_ref().subcols(0, w),
+        ));
         for p in 0..w {
             let xc = x.col_as_slice(p);
             for &(gi, rj, v) in &gr {
-                y_gr_x[(gi, c0 + p)] += v * xc[rj];
+                if let Some(out) = y_out.get_mut(p * ng + gi) {
+                    *out += v * xc[rj];
+                }
             }
             for m in 0..nh {
-                x_h[(m, c0 + p)] = xc[m];
+                if let Some(out) = h_out.get_mut(p * nh + m) {
+                    *out = xc[m];
+                }
             }
         }
-        c0 += w;
     }
-    residual.check(what)?;
+    let mut rows = PanelRows {
+        x_rows: vec![0.0; nr],
+        rhs_rows: vec![0.0; nr],
+        res_rows: vec![0.0; nr],
+    };
+    for p in &panel_rows {
+        rows.add(p);
+    }
+    rows.check(&y_rr, what)?;
     // [V_h; V_l] = X ([I_h; 0] − ...).
     let mg1 = &y_gg - y_gr_x.columns(0, ng);
     let mg2 = y_gr_x.columns(ng, nh).into_owned();
@@ -428,56 +509,64 @@ pub fn reduce_in_panels(
     Ok(ReducedNetwork { mg1, mg2, mh1, mh2 })
 }
 
-/// The relative residual ‖A X − RHS‖∞ / (‖A‖∞ ‖X‖∞ + ‖RHS‖∞) of a solve done in column
-/// panels: the row sums of |X|, |RHS| and |A X − RHS| (length n, summed over the columns in
-/// order, so the result is the same as for the whole X at once).
-struct ResidualNorms {
-    a_norm: f64,
+/// For the relative residual ‖A X − RHS‖∞ / (‖A‖∞ ‖X‖∞ + ‖RHS‖∞) of a solve done in column
+/// panels: the row sums of |X|, |RHS| and |A X − RHS| (length n) over a panel's columns,
+/// then added up over the panels.
+struct PanelRows {
     x_rows: Vec<f64>,
     rhs_rows: Vec<f64>,
     res_rows: Vec<f64>,
 }
 
-impl ResidualNorms {
-    fn new(a: &SparseY) -> ResidualNorms {
+impl PanelRows {
+    /// The row sums of one panel: `x`, `rhs` n × w with `a x ≈ rhs`.
+    fn new(a: &SparseY, x: faer::MatRef<'_, c64>, rhs: faer::MatRef<'_, c64>) -> PanelRows {
+        let m = a.mat.as_ref();
         let n = a.n();
-        let mut row_norm = vec![0.0f64; n];
-        for (i, _, v) in a.entries() {
-            row_norm[i] += v.norm();
-        }
-        ResidualNorms {
-            a_norm: row_norm.iter().copied().fold(0.0, f64::max),
+        let mut out = PanelRows {
             x_rows: vec![0.0; n],
             rhs_rows: vec![0.0; n],
             res_rows: vec![0.0; n],
-        }
-    }
-
-    /// Add the columns of one panel: `x`, `rhs` n × w with `a x ≈ rhs`.
-    fn add_panel(&mut self, a: &SparseY, x: &Mat<c64>, rhs: &Mat<c64>) {
-        let m = a.mat.as_ref();
-        let n = a.n();
+        };
         let mut res = vec![C64::new(0.0, 0.0); n];
         for k in 0..x.ncols() {
-            let (xk, bk) = (x.col_as_slice(k), rhs.col_as_slice(k));
+            let (xk, bk) = (x.col(k), rhs.col(k));
             res.fill(C64::new(0.0, 0.0));
-            for (j, &xj) in xk.iter().enumerate() {
+            for j in 0..n {
+                let xj = xk[j];
                 for (i, v) in m.row_idx_of_col(j).zip(m.val_of_col(j).iter()) {
                     res[i] += v * xj;
                 }
             }
             for i in 0..n {
-                self.x_rows[i] += xk[i].norm();
-                self.rhs_rows[i] += bk[i].norm();
-                self.res_rows[i] += (res[i] - bk[i]).norm();
+                out.x_rows[i] += xk[i].norm();
+                out.rhs_rows[i] += bk[i].norm();
+                out.res_rows[i] += (res[i] - bk[i]).norm();
+            }
+        }
+        out
+    }
+
+    fn add(&mut self, other: &PanelRows) {
+        for (mine, theirs) in [
+            (&mut self.x_rows, &other.x_rows),
+            (&mut self.rhs_rows, &other.rhs_rows),
+            (&mut self.res_rows, &other.res_rows),
+        ] {
+            for (a, b) in mine.iter_mut().zip(theirs) {
+                *a += b;
             }
         }
     }
 
     /// Errors: the relative residual above [`MAX_RELATIVE_RESIDUAL`] or not finite.
-    fn check(&self, what: &str) -> Result<(), GenError> {
+    fn check(&self, a: &SparseY, what: &str) -> Result<(), GenError> {
+        let mut row_norm = vec![0.0f64; a.n()];
+        for (i, _, v) in a.entries() {
+            row_norm[i] += v.norm();
+        }
         let max = |v: &[f64]| v.iter().copied().fold(0.0f64, f64::max);
-        let rel = max(&self.res_rows) / (self.a_norm * max(&self.x_rows) + max(&self.rhs_rows));
+        let rel = max(&self.res_rows) / (max(&row_norm) * max(&self.x_rows) + max(&self.rhs_rows));
         if rel.is_finite() && rel <= MAX_RELATIVE_RESIDUAL {
             Ok(())
         } else {

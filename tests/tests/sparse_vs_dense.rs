@@ -129,3 +129,49 @@ fn both_paths_report_a_singular_eliminated_network() {
         assert!(ed.to_string().contains("Kron reduction"), "{name}: {ed}");
     }
 }
+
+#[test]
+fn kron_in_column_panels_gives_the_network_of_x_held_whole() {
+    // case118 (MATPOWER's, 118 buses, 54 machines with the stated default data) and IEEE 68
+    // with three links (16 machines, 6 converter columns): X = Y_rr⁻¹ [Y_rg | E_h] solved
+    // one column, 7 columns (a last panel narrower than the others) and the default 64 at
+    // a time, against X held whole (the path before panels) and the dense inverse.
+    let case118 = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/matpower/case118.m");
+    let imported = generator::import::matpower::import(&case118, None, &Default::default())
+        .expect("case118 imports");
+    let ieee68 = Grid::from_json(&repo_file("scenarios/ieee68_3links/grid.json")).expect("grid");
+    for (grid, name) in [(imported, "case118"), (ieee68, "IEEE 68, 3 links")] {
+        let op = operating_point::compute_with(&grid, Path::Sparse).expect("operating point");
+        let load_y = operating_point::load_admittances(&grid, &op.power_flow);
+        let y = sparse::bus_admittance(&grid, &Topology::default())
+            .and_then(|y| y.with_diagonal(&load_y))
+            .expect("Y with loads");
+        let whole = sparse::reduce_in_panels(&grid, &y, usize::MAX).expect("X whole");
+        let dense = generator::network::reduce(&grid, &y.to_dense()).expect("dense");
+        assert_same_network(&dense, &whole, name);
+        let columns = grid.generators.len() + grid.n_converters();
+        assert!(columns > 7, "{name}: {columns} columns");
+        for width in [1, 7, sparse::KRON_PANEL_COLUMNS] {
+            let panels = sparse::reduce_in_panels(&grid, &y, width).expect("panels");
+            for (what, a, b) in [
+                ("M_g1", &whole.mg1, &panels.mg1),
+                ("M_g2", &whole.mg2, &panels.mg2),
+                ("M_h1", &whole.mh1, &panels.mh1),
+                ("M_h2", &whole.mh2, &panels.mh2),
+            ] {
+                let d = rel_diff(a, b);
+                assert!(
+                    d <= 1e-12,
+                    "{name}, panels of {width}: {what} differs by {d:e}"
+                );
+            }
+        }
+        // The panels run on the rayon pool: two runs give the same bits.
+        let (a, b) = (sparse::reduce(&grid, &y), sparse::reduce(&grid, &y));
+        assert_eq!(
+            a.expect("reduce"),
+            b.expect("reduce"),
+            "{name}: not deterministic"
+        );
+    }
+}
