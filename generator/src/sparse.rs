@@ -485,10 +485,8 @@ pub fn reduce_in_panels(
                     *out += v * xc[rj];
                 }
             }
-            for m in 0..nh {
-                if let Some(out) = h_out.get_mut(p * nh + m) {
-                    *out = xc[m];
-                }
+            if let (Some(out), Some(h)) = (h_out.get_mut(p * nh..(p + 1) * nh), xc.get(..nh)) {
+                out.copy_from_slice(h);
             }
         }
     }
