@@ -20,6 +20,10 @@
 //! the grid asks for it) and the emission of the crate's files; then the full design
 //! (`pipeline::design`) and their totals with and without the certificate.
 //!
+//! Each stage of `inspect` also has its process CPU time (the `CPU s` column), and the
+//! child prints the power flow's PV→PQ rounds and a `modes check` (whether the largest
+//! Re λ is rounding: the same from A₂₁ᵀ, ε‖A₂₁‖, and the asymmetry of ∂P_e/∂θ).
+//!
 //! `--baseline EXE` also runs another build's bench (e.g. main's, built in another folder)
 //! as `EXE --scale-child auto GRID` and shows its times of the same stages, and their ratio
 //! to this build's, in the same run.
