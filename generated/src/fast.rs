@@ -16,7 +16,7 @@
 //! step then costs (NZ − |P| + NC + |P|)·NX multiply-adds and the comparisons, and no
 //! solver iteration. The first failed comparison ends the check (the solver takes over).
 
-use crate::qp::{Real, Settings};
+use crate::qp::{Real, Settings, Setup};
 
 /// The precomputed fast law of one controller (see the module docs).
 #[derive(Clone, Copy, Debug)]
@@ -98,6 +98,72 @@ pub fn solve_on_base<T: Real, const NX: usize, const NZ: usize, const NC: usize>
         *m = lam.max(T::ZERO);
     }
     Some(z)
+}
+
+/// The solver's per-solve setup as maps affine in the parameter p, precomputed by the
+/// generator (`generator/src/setup_maps.rs`; the emitted `SETUP_*` items): with
+/// f = F p + f₀ the linear term of the QP,
+///
+/// ```text
+/// v = R⁻ᵀ f = V p + v₀,     A v = [R⁻¹; M] v = P p + π₀,
+/// ```
+///
+/// so that the solver's v and A v cost (2·NZ + NC)·NX multiply-adds instead of
+/// NZ² + NC·NZ (v by back substitution, then every row), and the row weights 1/‖aₖ‖²
+/// are constants instead of NZ + NC divisions per solve.
+#[derive(Clone, Copy, Debug)]
+pub struct SetupMaps<'a, T, const NX: usize, const NZ: usize, const NC: usize> {
+    /// V = R⁻ᵀ F, NZ × NX (√cost per rad, per rad/s).
+    pub v_gain: &'a [[T; NX]; NZ],
+    /// v₀ = R⁻ᵀ f₀, NZ.
+    pub v_offset: &'a [T; NZ],
+    /// R⁻¹ V = H⁻¹ F, NZ × NX: A v of the bound rows per unit parameter (pu per rad, per rad/s).
+    pub bound_gain: &'a [[T; NX]; NZ],
+    /// R⁻¹ v₀ = H⁻¹ f₀, NZ, pu.
+    pub bound_offset: &'a [T; NZ],
+    /// M V = G H⁻¹ F, NC × NX: A v of the general rows per unit parameter (units of w).
+    pub row_gain: &'a [[T; NX]; NC],
+    /// M v₀ = G H⁻¹ f₀, NC.
+    pub row_offset: &'a [T; NC],
+    /// 1/‖rₖ‖², rₖ row k of R⁻¹, NZ, dimensionless (`Real::MAX` for a zero row).
+    pub bound_weight: &'a [T; NZ],
+    /// 1/‖mᵢ‖², mᵢ row i of M = G R⁻¹, NC, dimensionless (`Real::MAX` for a zero row).
+    pub row_weight: &'a [T; NC],
+}
+
+impl<'a, T: Real, const NX: usize, const NZ: usize, const NC: usize> SetupMaps<'a, T, NX, NZ, NC> {
+    /// The solver's setup at parameter `p` (for [`crate::qp::solve_with_setup`]).
+    pub fn at(&self, p: &[T; NX]) -> Setup<'a, T, NZ, NC> {
+        let mut v = [T::ZERO; NZ];
+        let mut av_bound = [T::ZERO; NZ];
+        let mut av_row = [T::ZERO; NC];
+        for (o, (row, off)) in v
+            .iter_mut()
+            .zip(self.v_gain.iter().zip(self.v_offset.iter()))
+        {
+            *o = affine(row, p, *off);
+        }
+        for (o, (row, off)) in av_bound
+            .iter_mut()
+            .zip(self.bound_gain.iter().zip(self.bound_offset.iter()))
+        {
+            *o = affine(row, p, *off);
+        }
+        for (o, (row, off)) in av_row
+            .iter_mut()
+            .zip(self.row_gain.iter().zip(self.row_offset.iter()))
+        {
+            *o = affine(row, p, *off);
+        }
+        Setup {
+            v,
+            av_bound,
+            av_row,
+            av_kept: true,
+            bound_weight: self.bound_weight,
+            row_weight: self.row_weight,
+        }
+    }
 }
 
 /// x ≥ lo, and `false` if either is NaN.

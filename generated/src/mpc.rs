@@ -43,7 +43,7 @@
 //!    or with no state estimate at all, the steady-state input u_ss. The command is always
 //!    finite and inside the box.
 
-use crate::fast::{self, FastLaw};
+use crate::fast::{self, FastLaw, SetupMaps};
 use crate::qp::{self, QpData, Real, Settings, Workspace};
 
 /// The constants of one generated controller (see the emitted module for their values).
@@ -122,6 +122,8 @@ pub struct ControllerData<
     /// The fast common path: the solution and margins on the base working set, affine
     /// in p (see [`crate::fast`]).
     pub fast: FastLaw<'a, T, NX, NZ, NC>,
+    /// The solver's per-solve setup (v, A v, row weights) as maps of p (`fast.rs`).
+    pub setup: SetupMaps<'a, T, NX, NZ, NC>,
     /// Solver settings (tolerances and the iteration cap).
     pub settings: Settings<T>,
 }
@@ -384,13 +386,15 @@ pub fn solve_qp<
         }
     }
     let (f, w) = qp_vectors(data, p);
-    qp::solve(
+    let setup = data.setup.at(p);
+    qp::solve_with_setup(
         &data.qp,
         &f,
         &w,
         data.z_lower,
         data.z_upper,
         &data.settings,
+        &setup,
         ws,
     )
 }

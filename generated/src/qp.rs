@@ -1149,45 +1149,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         worst
     }
 
-    /// 1/‖aᵢ‖² of every constraint row in the transformed space (bounds: row i of the
-    /// upper-triangular R⁻¹; rows: row i of M), into `bound_weight` and `row_weight`; a
-    /// zero row gets `T::MAX` (chosen first when violated: the infeasibility test runs).
-    /// With a Gram table the squared norms are its diagonal (N + M divisions once per
-    /// solve); without, they are formed from the rows (N² / 2 + M·N multiply-adds more).
-    fn set_row_weights(&mut self, data: &QpData<'_, T, N, M>) {
-        let weight = |nrm2: T| {
-            if nrm2 > T::ZERO && nrm2.is_finite() {
-                T::ONE / nrm2
-            } else {
-                T::MAX
-            }
-        };
-        if let Some(g) = data.gram {
-            let width = N.saturating_add(M);
-            let diag = |k: usize| {
-                g.get(k.saturating_mul(width).saturating_add(k))
-                    .copied()
-                    .unwrap_or(T::ZERO)
-            };
-            for (i, wi) in self.bound_weight.iter_mut().enumerate() {
-                *wi = weight(diag(i));
-            }
-            for (i, wi) in self.row_weight.iter_mut().enumerate() {
-                *wi = weight(diag(N.saturating_add(i)));
-            }
-            return;
-        }
-        for (i, (wi, ri)) in self
-            .bound_weight
-            .iter_mut()
-            .zip(data.r_inv.iter())
-            .enumerate()
-        {
-            *wi = weight(dot_from(ri, ri, i));
-        }
-        for (wi, mi) in self.row_weight.iter_mut().zip(data.m.iter()) {
-            *wi = weight(dot(mi, mi));
-        }
+    /// The weights 1/‖aᵢ‖² of every constraint row in the transformed space (bounds: row i
+    /// of the upper-triangular R⁻¹; rows: row i of M) into `bound_weight` and `row_weight`,
+    /// from the setup (formed by [`solve`] from the Gram diagonal or the rows, or emitted as
+    /// constants by the generator): a copy, N + M values, set at the start of every solve.
+    fn set_row_weights(&mut self, setup: &Setup<'_, T, N, M>) {
+        self.bound_weight = *setup.bound_weight;
+        self.row_weight = *setup.row_weight;
     }
 
     /// Unit weights: the choice of the constraint to add by absolute violation (the rule
@@ -1348,10 +1316,12 @@ struct Problem<'p, T, const N: usize, const M: usize> {
     lb: &'p [T; N],
     ub: &'p [T; N],
     set: &'p Settings<T>,
-    /// A v of every constraint row (bounds `pv_b`, rows `pv_g`), v = R⁻ᵀ f, when the data
-    /// has a Gram table (zeros otherwise).
-    pv_b: [T; N],
-    pv_g: [T; M],
+    /// A v of every constraint row (bounds `pv_b`, rows `pv_g`), v = R⁻ᵀ f, when
+    /// `pv_kept` (always with a Gram table; zeros otherwise).
+    pv_b: &'p [T; N],
+    pv_g: &'p [T; M],
+    /// Whether `pv_b`/`pv_g` hold A v ([`Setup::av_kept`]).
+    pv_kept: bool,
 }
 
 impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
@@ -1360,9 +1330,9 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
     }
 
     /// aᵢ·v for constraint `idx` with row `a`: from `pv_b`/`pv_g` (the same dot product,
-    /// formed once per solve) when there is a Gram table.
+    /// formed once per solve, or supplied by [`solve_with_setup`]) when `pv_kept`.
     fn row_dot_v(&self, idx: usize, a: &[T; N], v: &[T; N]) -> T {
-        if self.data.gram.is_some() {
+        if self.pv_kept {
             let kept = if idx < N {
                 self.pv_b.get(idx)
             } else {
@@ -1476,15 +1446,140 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     settings: &Settings<T>,
     ws: &mut Workspace<T, N, M>,
 ) -> SolveInfo<T> {
-    let mut p = Problem {
+    // Invalid inputs are rejected by `solve_with_setup` before anything is touched.
+    // v = R⁻ᵀ f (row i of R⁻¹ is zero before its diagonal).
+    let mut v = [T::ZERO; N];
+    for (i, (ri, fi)) in data.r_inv.iter().zip(f.iter()).enumerate() {
+        for j in i..N {
+            v[j] += ri[j] * *fi;
+        }
+    }
+    let mut av_bound = [T::ZERO; N];
+    let mut av_row = [T::ZERO; M];
+    if data.gram.is_some() {
+        for (k, (pk, rk)) in av_bound.iter_mut().zip(data.r_inv.iter()).enumerate() {
+            *pk = dot_from(rk, &v, k);
+        }
+        for (pi, mi) in av_row.iter_mut().zip(data.m.iter()) {
+            *pi = dot(mi, &v);
+        }
+    }
+    let (bound_weight, row_weight) = row_weights(data);
+    let setup = Setup {
+        v,
+        av_bound,
+        av_row,
+        av_kept: data.gram.is_some(),
+        bound_weight: &bound_weight,
+        row_weight: &row_weight,
+    };
+    solve_with_setup(data, f, w, lb, ub, settings, &setup, ws)
+}
+
+/// The per-solve quantities [`solve`] forms before its first iteration, supplied by a
+/// caller that has them cheaper (the generated controller forms them from maps affine in
+/// its parameter, `fast::SetupMaps`, precomputed by the generator).
+#[derive(Clone, Copy, Debug)]
+pub struct Setup<'a, T, const N: usize, const M: usize> {
+    /// v = R⁻ᵀ f (N), in the units of u (√cost).
+    pub v: [T; N],
+    /// A v of the bound rows: (R⁻¹ v)ₖ = (H⁻¹ f)ₖ (N), units of z.
+    pub av_bound: [T; N],
+    /// A v of the general rows: (M v)ᵢ = (G H⁻¹ f)ᵢ (M), units of w.
+    pub av_row: [T; M],
+    /// Whether `av_bound`/`av_row` hold A v (then every aₖ·v of the solve, the Gram scan's
+    /// seed and each d_W entry, is read from them); `false`: formed from the rows.
+    pub av_kept: bool,
+    /// 1/‖aₖ‖² of the bound rows (row k of R⁻¹), N, dimensionless, finite and > 0
+    /// (`T::MAX` for a zero row): the weights of the normalised choice of the
+    /// constraint to add (see `Workspace::set_row_weights`).
+    pub bound_weight: &'a [T; N],
+    /// 1/‖mᵢ‖² of the general rows, M, as `bound_weight`.
+    pub row_weight: &'a [T; M],
+}
+
+/// The weights 1/‖aₖ‖² of every constraint row of `data` (bounds, rows), as
+/// [`Setup::bound_weight`] and [`Setup::row_weight`]: from the Gram table's diagonal when
+/// there is one (N + M divisions), otherwise from the rows.
+fn row_weights<T: Real, const N: usize, const M: usize>(
+    data: &QpData<'_, T, N, M>,
+) -> ([T; N], [T; M]) {
+    let weight = |nrm2: T| {
+        if nrm2 > T::ZERO && nrm2.is_finite() {
+            T::ONE / nrm2
+        } else {
+            T::MAX
+        }
+    };
+    let mut bound_weight = [T::ZERO; N];
+    let mut row_weight = [T::ZERO; M];
+    if let Some(g) = data.gram {
+        let width = N.saturating_add(M);
+        let diag = |k: usize| {
+            g.get(k.saturating_mul(width).saturating_add(k))
+                .copied()
+                .unwrap_or(T::ZERO)
+        };
+        for (i, wi) in bound_weight.iter_mut().enumerate() {
+            *wi = weight(diag(i));
+        }
+        for (i, wi) in row_weight.iter_mut().enumerate() {
+            *wi = weight(diag(N.saturating_add(i)));
+        }
+    } else {
+        for (i, (wi, ri)) in bound_weight.iter_mut().zip(data.r_inv.iter()).enumerate() {
+            *wi = weight(dot_from(ri, ri, i));
+        }
+        for (wi, mi) in row_weight.iter_mut().zip(data.m.iter()) {
+            *wi = weight(dot(mi, mi));
+        }
+    }
+    (bound_weight, row_weight)
+}
+
+/// [`solve`] with its per-solve setup (v = R⁻ᵀ f, A v and the row weights) supplied by the
+/// caller in `setup`, which must hold those quantities for this `data` and `f` (to
+/// rounding): only the choice of the constraints to add and the working set's right-hand
+/// sides rest on them; the status behind [`Status::Solved`] is still verified from the
+/// rows at the final z. A non-finite entry of `setup` ends as [`Status::NumericalError`]
+/// (the scans' finiteness checks), never as a wrong `Solved`.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_with_setup<T: Real, const N: usize, const M: usize>(
+    data: &QpData<'_, T, N, M>,
+    f: &[T; N],
+    w: &[T; M],
+    lb: &[T; N],
+    ub: &[T; N],
+    settings: &Settings<T>,
+    setup: &Setup<'_, T, N, M>,
+    ws: &mut Workspace<T, N, M>,
+) -> SolveInfo<T> {
+    // The Gram scan is seeded from A v: without it in the setup, form it from the rows.
+    let mut formed = None;
+    if !setup.av_kept && data.gram.is_some() {
+        let (mut av_bound, mut av_row) = ([T::ZERO; N], [T::ZERO; M]);
+        for (k, (pk, rk)) in av_bound.iter_mut().zip(data.r_inv.iter()).enumerate() {
+            *pk = dot_from(rk, &setup.v, k);
+        }
+        for (pi, mi) in av_row.iter_mut().zip(data.m.iter()) {
+            *pi = dot(mi, &setup.v);
+        }
+        formed = Some((av_bound, av_row));
+    }
+    let (pv_b, pv_g, pv_kept) = match &formed {
+        Some((b, g)) => (b, g, true),
+        None => (&setup.av_bound, &setup.av_row, setup.av_kept),
+    };
+    let p = Problem {
         data,
         f,
         w,
         lb,
         ub,
         set: settings,
-        pv_b: [T::ZERO; N],
-        pv_g: [T::ZERO; M],
+        pv_b,
+        pv_g,
+        pv_kept,
     };
     let mut info = SolveInfo {
         status: Status::InvalidInput,
@@ -1497,24 +1592,9 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     if !ws.is_sane() {
         ws.reset();
     }
-    // v = R⁻ᵀ f (row i of R⁻¹ is zero before its diagonal).
-    let mut v = [T::ZERO; N];
-    for (i, (ri, fi)) in data.r_inv.iter().zip(f.iter()).enumerate() {
-        for j in i..N {
-            v[j] += ri[j] * *fi;
-        }
-    }
+    let v = setup.v;
     ws.v = v;
-    if data.gram.is_some() {
-        for (k, (pk, rk)) in p.pv_b.iter_mut().zip(data.r_inv.iter()).enumerate() {
-            *pk = dot_from(rk, &v, k);
-        }
-        for (pi, mi) in p.pv_g.iter_mut().zip(data.m.iter()) {
-            *pi = dot(mi, &v);
-        }
-    }
-    ws.set_row_weights(data);
-    let p = p;
+    ws.set_row_weights(setup);
 
     let mut warm = ws.active_len() > 0;
     let mut budget = settings.max_iter;
@@ -1543,7 +1623,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
                 ws.reset();
                 ws.v = v;
                 if normalised {
-                    ws.set_row_weights(data);
+                    ws.set_row_weights(setup);
                 } else {
                     ws.set_unit_weights();
                 }

@@ -364,7 +364,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #![doc = #pre4]
         #(#![doc = ""] #![doc = #notes])*
 
-        use crate::fast::FastLaw;
+        use crate::fast::{FastLaw, SetupMaps};
         use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
         use crate::mpc::{self, ControllerData, Output};
         use crate::qp::{QpData, Settings};
@@ -434,6 +434,16 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
                 pinned_first: FAST_PINNED_FIRST,
                 dual_gain: &FAST_DUAL_GAIN,
                 dual_offset: &FAST_DUAL_OFFSET,
+            },
+            setup: SetupMaps {
+                v_gain: &SETUP_V_GAIN,
+                v_offset: &SETUP_V_OFFSET,
+                bound_gain: &SETUP_BOUND_GAIN,
+                bound_offset: &SETUP_BOUND_OFFSET,
+                row_gain: &SETUP_ROW_GAIN,
+                row_offset: &SETUP_ROW_OFFSET,
+                bound_weight: &SETUP_BOUND_WEIGHT,
+                row_weight: &SETUP_ROW_WEIGHT,
             },
             settings: SETTINGS,
         };

@@ -723,8 +723,8 @@ pub struct SolverSpec {
     /// Clock of the target CPU, Hz, for the certified worst-case time (`cost.rs`; default
     /// 168e6, the Cortex-M4F of the cost model).
     pub cpu_hz: f64,
-    /// The step's time budget as a fraction of T. `null` (default): the worst case is
-    /// reported against 1.0·T; a number makes a worst case above it an error.
+    /// The step's time budget as a fraction of T (default 1.0): a certified worst case
+    /// above it is an error saying what to change. `null`: reported against 1.0·T only.
     pub budget_fraction: Option<f64>,
 }
 
@@ -736,7 +736,7 @@ impl Default for SolverSpec {
             region_samples: 300,
             certificate_samples: None,
             cpu_hz: 168e6,
-            budget_fraction: None,
+            budget_fraction: Some(1.0),
         }
     }
 }

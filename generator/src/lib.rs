@@ -45,6 +45,7 @@ pub mod powerflow_start;
 pub use mpc_core::qp;
 pub mod reference;
 pub mod report;
+pub mod setup_maps;
 pub mod sparse;
 pub mod swing_modes;
 

@@ -121,7 +121,7 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 29] = [
+pub const USED_ONLINE: [&str; 37] = [
     "X_SS",
     "U_SS",
     "U_MIN",
@@ -149,6 +149,14 @@ pub const USED_ONLINE: [&str; 29] = [
     "FAST_ROW_MARGIN_OFFSET",
     "FAST_DUAL_GAIN",
     "FAST_DUAL_OFFSET",
+    "SETUP_V_GAIN",
+    "SETUP_V_OFFSET",
+    "SETUP_BOUND_GAIN",
+    "SETUP_BOUND_OFFSET",
+    "SETUP_ROW_GAIN",
+    "SETUP_ROW_OFFSET",
+    "SETUP_BOUND_WEIGHT",
+    "SETUP_ROW_WEIGHT",
     "HESSIAN",
     "CONSTRAINT_MATRIX",
 ];
@@ -241,6 +249,8 @@ pub fn emit(
     let law = crate::fast_law::fast_law(&designed.design.qp)?;
     let mut emitted = emit_input(&designed.design, &designed.cap, grid_text, options);
     crate::fast_law::add_items(&mut emitted, &law);
+    let maps = crate::setup_maps::setup_maps(&designed.design.qp, options.scalar);
+    crate::setup_maps::add_items(&mut emitted, &maps);
     crate::gram::add_gram(
         &mut emitted,
         &designed.design.qp.r_inv,

@@ -3,7 +3,7 @@
 //! design), for designs other than the shipped one (another δ_max, horizon or d_max). Used by
 //! the runtime's controllers and by the benchmarks.
 
-use generated::fast::FastLaw;
+use generated::fast::{FastLaw, SetupMaps};
 use generated::mpc::ControllerData;
 use generated::qp::{QpData, Real, Settings};
 use generator::grid::Scalar;
@@ -153,6 +153,7 @@ pub fn build_sized<
         })
         .collect();
     let dual_offset: Vec<T> = law.dual_offset.iter().map(|v| t(*v)).collect();
+    let maps = generator::setup_maps::setup_maps(qp, scalar);
     let data = SizedData::<T, NX, NU, NZ, NC, NP, NS> {
         dt_s: t(disc.dt_s),
         horizon: qp.horizon,
@@ -196,6 +197,16 @@ pub fn build_sized<
             dual_gain: Box::leak(dual_gain.into_boxed_slice()),
             dual_offset: Box::leak(dual_offset.into_boxed_slice()),
         },
+        setup: SetupMaps {
+            v_gain: matrix::<T, NZ, NX>(&maps.v_gain, "V")?,
+            v_offset: leak(vector::<T, NZ>(&maps.v_offset, "v0")?),
+            bound_gain: matrix::<T, NZ, NX>(&maps.bound_gain, "H^-1 F")?,
+            bound_offset: leak(vector::<T, NZ>(&maps.bound_offset, "H^-1 f0")?),
+            row_gain: matrix::<T, NC, NX>(&maps.row_gain, "G H^-1 F")?,
+            row_offset: leak(vector::<T, NC>(&maps.row_offset, "G H^-1 f0")?),
+            bound_weight: leak(vector::<T, NZ>(&maps.bound_weight, "bound weights")?),
+            row_weight: leak(vector::<T, NC>(&maps.row_weight, "row weights")?),
+        },
         settings: Settings {
             primal_tol: t(tol.0),
             dual_tol: t(tol.1),
@@ -220,6 +231,8 @@ pub const fn constant_bytes(scalar_bytes: usize, nz: usize, nc: usize, np: usize
         + nz * nz + nc * nz // R^-1, M
         + nz * NX + nz + nc * NX + nc // FAST_GAIN, FAST_OFFSET, FAST_ROW_MARGIN_*
         + NX + 1 // FAST_DUAL_GAIN, FAST_DUAL_OFFSET (one slack)
+        + 2 * (nz * NX + nz) + nc * NX + nc // SETUP_V_*, SETUP_BOUND_GAIN/OFFSET, SETUP_ROW_*
+        + nz + nc // SETUP_BOUND_WEIGHT, SETUP_ROW_WEIGHT
         + nz * nz + nc * nz; // H, G (the cap-reached command)
     entries * scalar_bytes
 }

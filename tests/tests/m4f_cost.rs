@@ -94,3 +94,30 @@ fn cpu_hz_and_budget_fraction_are_range_checked() {
         );
     }
 }
+
+#[test]
+fn the_default_budget_is_one_period_and_null_only_reports() {
+    // Without the key the budget is 1.0·T (the default): on a CPU at 100 MHz the
+    // shipped design's certified worst case (≈ 3.3e6 cycles, 33 ms) exceeds T = 20 ms.
+    let mut v: Value = serde_json::from_str(SHIPPED).expect("json");
+    let solver = v["controller"]["solver"]
+        .as_object_mut()
+        .expect("controller.solver");
+    solver.remove("budget_fraction");
+    solver.insert("certificate_samples".into(), json!(1000));
+    solver.insert("cpu_hz".into(), json!(100e6));
+    let slow = v.to_string();
+    let grid = generator::grid::Grid::from_json(&slow).expect("grid");
+    assert_eq!(grid.controller.solver.budget_fraction, Some(1.0));
+    let err = generator::pipeline::design(&slow)
+        .expect_err("over the default budget")
+        .to_string();
+    eprintln!("{err}");
+    for needle in ["budget_fraction", "= 1", "cpu_hz", "horizon", "20.00 ms"] {
+        assert!(err.contains(needle), "{needle}: {err}");
+    }
+    // `null`: reported, not gated.
+    v["controller"]["solver"]["budget_fraction"] = Value::Null;
+    let ok = generator::pipeline::design(&v.to_string());
+    assert!(ok.is_ok(), "{:?}", ok.err());
+}
