@@ -444,6 +444,9 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
                 row_offset: &SETUP_ROW_OFFSET,
                 bound_weight: &SETUP_BOUND_WEIGHT,
                 row_weight: &SETUP_ROW_WEIGHT,
+                bound_norm: &SETUP_BOUND_NORM,
+                row_norm: &SETUP_ROW_NORM,
+                v_gain_abs_colsum: &SETUP_V_ABS_COLSUM,
             },
             settings: SETTINGS,
         };

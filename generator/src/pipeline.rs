@@ -121,7 +121,7 @@ pub fn state_bytes(designed: &Designed, scalar: Scalar) -> usize {
 }
 
 /// The emitted arrays that `step` reads (the others are for review and tests).
-pub const USED_ONLINE: [&str; 37] = [
+pub const USED_ONLINE: [&str; 40] = [
     "X_SS",
     "U_SS",
     "U_MIN",
@@ -157,6 +157,9 @@ pub const USED_ONLINE: [&str; 37] = [
     "SETUP_ROW_OFFSET",
     "SETUP_BOUND_WEIGHT",
     "SETUP_ROW_WEIGHT",
+    "SETUP_BOUND_NORM",
+    "SETUP_ROW_NORM",
+    "SETUP_V_ABS_COLSUM",
     "HESSIAN",
     "CONSTRAINT_MATRIX",
 ];

@@ -42,6 +42,26 @@ pub struct SetupMaps {
     pub bound_weight: DVector<f64>,
     /// 1/‖mᵢ‖² of the rows of M, NC.
     pub row_weight: DVector<f64>,
+    /// ‖rₖ‖₂ of the rows of R⁻¹, NZ, rounded up (times 1 + 4ε of the scalar).
+    pub bound_norm: DVector<f64>,
+    /// ‖mᵢ‖₂ of the rows of M, NC, rounded up.
+    pub row_norm: DVector<f64>,
+    /// Σₖ|Vₖⱼ| of each column of V, NX, rounded up.
+    pub v_gain_abs_colsum: DVector<f64>,
+}
+
+/// 1 + 4ε of `scalar`: a stored norm times it is not below the exact one after rounding.
+fn round_up_factor(scalar: Scalar) -> f64 {
+    match scalar {
+        Scalar::F64 => 1.0 + 4.0 * f64::EPSILON,
+        Scalar::F32 => 1.0 + 4.0 * f64::from(f32::EPSILON),
+    }
+}
+
+/// ‖row‖₂ of every row of `a`, rounded up.
+fn norms(a: &DMatrix<f64>, scalar: Scalar) -> DVector<f64> {
+    let up = round_up_factor(scalar);
+    DVector::from_iterator(a.nrows(), a.row_iter().map(|r| r.norm() * up))
 }
 
 fn rounded(m: &DMatrix<f64>, scalar: Scalar) -> DMatrix<f64> {
@@ -83,6 +103,14 @@ pub fn setup_maps(qp: &CondensedQp, scalar: Scalar) -> SetupMaps {
         row_offset: &m * &v_offset,
         bound_weight: weights(&r_inv, scalar),
         row_weight: weights(&m, scalar),
+        bound_norm: norms(&r_inv, scalar),
+        row_norm: norms(&m, scalar),
+        v_gain_abs_colsum: DVector::from_iterator(
+            v_gain.ncols(),
+            v_gain
+                .column_iter()
+                .map(|c| c.iter().map(|x| x.abs()).sum::<f64>() * round_up_factor(scalar)),
+        ),
         v_gain,
         v_offset,
     }
@@ -143,6 +171,24 @@ pub fn add_items(emitted: &mut EmitInput, maps: &SetupMaps) {
             "NC",
             &maps.row_weight,
         ),
+        Item::vector(
+            "SETUP_BOUND_NORM",
+            &format!(" ‖rₖ‖₂ of the rows of R⁻¹ (NZ, dimensionless, rounded up): the final check's Gram proof (qp::RowProof).{stage}"),
+            "NZ",
+            &maps.bound_norm,
+        ),
+        Item::vector(
+            "SETUP_ROW_NORM",
+            &format!(" ‖mᵢ‖₂ of the rows of M (NC, dimensionless, rounded up): the final check's Gram proof.{stage}"),
+            "NC",
+            &maps.row_norm,
+        ),
+        Item::vector(
+            "SETUP_V_ABS_COLSUM",
+            &format!(" Σₖ|Vₖⱼ| of each column of V (NX, rounded up): bounds ‖|V||p|‖ for the rounding of v and A v.{stage}"),
+            "NX",
+            &maps.v_gain_abs_colsum,
+        ),
     ]);
 }
 
@@ -186,6 +232,15 @@ mod tests {
             let diag = gram[k * width + k];
             assert!(diag > 0.0);
             assert!((w * diag - 1.0).abs() < 1e-12, "weight {k}");
+            let norm = if k < qp.nz {
+                maps.bound_norm[k]
+            } else {
+                maps.row_norm[k - qp.nz]
+            };
+            assert!(
+                norm * norm >= diag && norm * norm <= diag * (1.0 + 1e-14),
+                "norm {k}"
+            );
         }
     }
 

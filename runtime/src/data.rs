@@ -206,6 +206,9 @@ pub fn build_sized<
             row_offset: leak(vector::<T, NC>(&maps.row_offset, "G H^-1 f0")?),
             bound_weight: leak(vector::<T, NZ>(&maps.bound_weight, "bound weights")?),
             row_weight: leak(vector::<T, NC>(&maps.row_weight, "row weights")?),
+            bound_norm: leak(vector::<T, NZ>(&maps.bound_norm, "bound norms")?),
+            row_norm: leak(vector::<T, NC>(&maps.row_norm, "row norms")?),
+            v_gain_abs_colsum: leak(vector::<T, NX>(&maps.v_gain_abs_colsum, "|V| column sums")?),
         },
         settings: Settings {
             primal_tol: t(tol.0),
@@ -232,7 +235,7 @@ pub const fn constant_bytes(scalar_bytes: usize, nz: usize, nc: usize, np: usize
         + nz * NX + nz + nc * NX + nc // FAST_GAIN, FAST_OFFSET, FAST_ROW_MARGIN_*
         + NX + 1 // FAST_DUAL_GAIN, FAST_DUAL_OFFSET (one slack)
         + 2 * (nz * NX + nz) + nc * NX + nc // SETUP_V_*, SETUP_BOUND_GAIN/OFFSET, SETUP_ROW_*
-        + nz + nc // SETUP_BOUND_WEIGHT, SETUP_ROW_WEIGHT
+        + 2 * (nz + nc) + NX // SETUP_*_WEIGHT, SETUP_*_NORM, SETUP_V_ABS_COLSUM
         + nz * nz + nc * nz; // H, G (the cap-reached command)
     entries * scalar_bytes
 }
