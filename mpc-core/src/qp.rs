@@ -60,7 +60,12 @@
 //! * when the scan outside W finds nothing violated and the working set's residual is
 //!   already at rounding level, the final refinement is skipped and W itself is checked
 //!   at z (n dot products): the whole point is then verified at no extra cost (the common
-//!   case; the scan outside W ran at this very u);
+//!   case; the scan outside W ran at this very u). With a Gram table and a [`RowProof`]
+//!   in the setup ([`solve_with_setup`], the generated controllers), a row outside W whose
+//!   Gram value clears its bound by more than a rounding bound δᵢ is taken as proven
+//!   (mᵢ·(u − v) ≤ wᵢ + `primal_tol` in exact arithmetic on the stored u, v, *given* a
+//!   table and setup consistent with the rows to rounding), and only the others are
+//!   evaluated from their rows (`Workspace::rows_proven_by_gram` states δᵢ);
 //! * otherwise the refined z is checked against every constraint, with the rounding bound
 //!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
 //!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
@@ -1067,10 +1072,14 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 
     /// Every working-set constraint holds at z to `primal_tol` (bounds as zₖ, rows as
     /// mₖ(u − v), both sides of an equality), z as computed by [`Self::primal_z`].
-    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>) -> bool {
+    /// `au[k]` = aₖ·u of entry k (formed by `refine`): with A v kept (`pv_kept`) a row's
+    /// value is aₖ·u − (A v)ₖ, without another dot product.
+    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>, au: &[T; N]) -> bool {
         let mut y = [T::ZERO; N];
-        for i in 0..N {
-            y[i] = self.u[i] - self.v[i];
+        if !p.pv_kept {
+            for i in 0..N {
+                y[i] = self.u[i] - self.v[i];
+            }
         }
         let n = self.active_len();
         for k in 0..N {
@@ -1081,7 +1090,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             let (Some(lim), Some(a)) = (p.limits(idx), p.row(idx)) else {
                 return false;
             };
-            let value = if idx < N { self.z[idx] } else { dot(a, &y) };
+            let value = if idx < N {
+                self.z[idx]
+            } else if p.pv_kept {
+                au[k] - p.pv_g.get(idx - N).copied().unwrap_or(T::NAN)
+            } else {
+                dot(a, &y)
+            };
             let ok_hi = lim.hi.is_none_or(|hi| value - hi <= p.set.primal_tol);
             let ok_lo = lim.lo.is_none_or(|lo| lo - value <= p.set.primal_tol);
             if !(ok_hi && ok_lo && value.is_finite()) {
@@ -1206,6 +1221,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// which also covers the rounding of δᵢ itself and of the stored norms): then eᵢ ≤
     /// wᵢ + `primal_tol` holds exactly. A non-finite value proves nothing (the
     /// comparison fails) and the row is evaluated from its row.
+    #[inline(never)]
     fn rows_proven_by_gram(&self, p: &Problem<'_, T, N, M>, gz: &mut [T; M]) -> [bool; M] {
         let mut proven = [false; M];
         let (Some(g), Some(proof), true) = (p.data.gram, p.proof, p.pv_kept) else {
@@ -2341,6 +2357,7 @@ fn refine<T: Real, const N: usize, const M: usize>(
     let n = ws.active_len();
     // δ solves A_W A_Wᵀ δ = A_W u − d_W.
     let mut r = [T::ZERO; N];
+    let mut au_w = [T::ZERO; N];
     let mut at_rounding = true;
     let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
     for k in 0..N {
@@ -2355,10 +2372,11 @@ fn refine<T: Real, const N: usize, const M: usize>(
             au += a[j] * ws.u[j];
             mag += (a[j] * ws.u[j]).abs();
         }
+        au_w[k] = au;
         r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
         at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
     }
-    if at_rounding && ws.working_set_feasible(p) {
+    if at_rounding && ws.working_set_feasible(p, &au_w) {
         return false;
     }
     ws.ldl_solve(&mut r);
