@@ -16,7 +16,7 @@
 //! step then costs (NZ − |P| + NC + |P|)·NX multiply-adds and the comparisons, and no
 //! solver iteration. The first failed comparison ends the check (the solver takes over).
 
-use crate::qp::{Real, Settings, Setup};
+use crate::qp::{Real, RowProof, Settings, Setup};
 
 /// The precomputed fast law of one controller (see the module docs).
 #[derive(Clone, Copy, Debug)]
@@ -129,6 +129,12 @@ pub struct SetupMaps<'a, T, const NX: usize, const NZ: usize, const NC: usize> {
     pub bound_weight: &'a [T; NZ],
     /// 1/‖mᵢ‖², mᵢ row i of M = G R⁻¹, NC, dimensionless (`Real::MAX` for a zero row).
     pub row_weight: &'a [T; NC],
+    /// ‖rₖ‖₂, NZ, rounded up: the norms of the final check's Gram proof ([`RowProof`]).
+    pub bound_norm: &'a [T; NZ],
+    /// ‖mᵢ‖₂, NC, rounded up.
+    pub row_norm: &'a [T; NC],
+    /// Σₖ|Vₖⱼ| of each column j of V, NX, rounded up: ‖|V||p|‖₂ ≤ Σⱼ (Σₖ|Vₖⱼ|)|pⱼ|.
+    pub v_gain_abs_colsum: &'a [T; NX],
 }
 
 impl<'a, T: Real, const NX: usize, const NZ: usize, const NC: usize> SetupMaps<'a, T, NX, NZ, NC> {
@@ -155,6 +161,20 @@ impl<'a, T: Real, const NX: usize, const NZ: usize, const NC: usize> SetupMaps<'
         {
             *o = affine(row, p, *off);
         }
+        // q ≥ ‖|V||p| + |v₀|‖₂ (both 1-norms), and the rounding bound of RowProof.
+        let mut q = T::ZERO;
+        for (c, pj) in self.v_gain_abs_colsum.iter().zip(p.iter()) {
+            q += *c * pj.abs();
+        }
+        for v0 in self.v_offset.iter() {
+            q += v0.abs();
+        }
+        let factor = T::from_usize(
+            2usize
+                .saturating_mul(NX)
+                .saturating_add(NZ)
+                .saturating_add(8),
+        );
         Setup {
             v,
             av_bound,
@@ -162,6 +182,11 @@ impl<'a, T: Real, const NX: usize, const NZ: usize, const NC: usize> SetupMaps<'
             av_kept: true,
             bound_weight: self.bound_weight,
             row_weight: self.row_weight,
+            proof: Some(RowProof {
+                bound_norm: self.bound_norm,
+                row_norm: self.row_norm,
+                v_error: factor * q,
+            }),
         }
     }
 }

@@ -61,7 +61,12 @@
 //! * when the scan outside W finds nothing violated and the working set's residual is
 //!   already at rounding level, the final refinement is skipped and W itself is checked
 //!   at z (n dot products): the whole point is then verified at no extra cost (the common
-//!   case; the scan outside W ran at this very u);
+//!   case; the scan outside W ran at this very u). With a Gram table and a [`RowProof`]
+//!   in the setup ([`solve_with_setup`], the generated controllers), a row outside W whose
+//!   Gram value clears its bound by more than a rounding bound δᵢ is taken as proven
+//!   (mᵢ·(u − v) ≤ wᵢ + `primal_tol` in exact arithmetic on the stored u, v, *given* a
+//!   table and setup consistent with the rows to rounding), and only the others are
+//!   evaluated from their rows (`Workspace::rows_proven_by_gram` states δᵢ);
 //! * otherwise the refined z is checked against every constraint, with the rounding bound
 //!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
 //!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
@@ -1068,10 +1073,14 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 
     /// Every working-set constraint holds at z to `primal_tol` (bounds as zₖ, rows as
     /// mₖ(u − v), both sides of an equality), z as computed by [`Self::primal_z`].
-    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>) -> bool {
+    /// `au[k]` = aₖ·u of entry k (formed by `refine`): with A v kept (`pv_kept`) a row's
+    /// value is aₖ·u − (A v)ₖ, without another dot product.
+    fn working_set_feasible(&self, p: &Problem<'_, T, N, M>, au: &[T; N]) -> bool {
         let mut y = [T::ZERO; N];
-        for i in 0..N {
-            y[i] = self.u[i] - self.v[i];
+        if !p.pv_kept {
+            for i in 0..N {
+                y[i] = self.u[i] - self.v[i];
+            }
         }
         let n = self.active_len();
         for k in 0..N {
@@ -1082,7 +1091,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             let (Some(lim), Some(a)) = (p.limits(idx), p.row(idx)) else {
                 return false;
             };
-            let value = if idx < N { self.z[idx] } else { dot(a, &y) };
+            let value = if idx < N {
+                self.z[idx]
+            } else if p.pv_kept {
+                au[k] - p.pv_g.get(idx - N).copied().unwrap_or(T::NAN)
+            } else {
+                dot(a, &y)
+            };
             let ok_hi = lim.hi.is_none_or(|hi| value - hi <= p.set.primal_tol);
             let ok_lo = lim.lo.is_none_or(|lo| lo - value <= p.set.primal_tol);
             if !(ok_hi && ok_lo && value.is_finite()) {
@@ -1182,12 +1197,91 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             y[i] = self.u[i] - self.v[i];
         }
         let mut gz = [T::ZERO; M];
+        let proven = self.rows_proven_by_gram(p, &mut gz);
         for i in 0..M {
-            if !self.in_g[i] {
+            if !self.in_g[i] && !proven[i] {
                 gz[i] = dot(&p.data.m[i], &y);
             }
         }
         self.pick_violated(p, &self.z, &gz)
+    }
+
+    /// The rows outside W that the Gram table proves satisfied at u (= −A_Wᵀσλ*, as
+    /// formed by `primal_from_lam_star`), with their Gram values in `gz`; all `false`
+    /// without a [`RowProof`] (or a Gram table).
+    ///
+    /// The Gram value of row i is ĝᵢ = −π̃ᵢ − Σ_W cₖ G̃ᵢₖ (cₖ = σₖλ*ₖ, π̃ = A v from the
+    /// setup's maps, G̃ the table; M·|W| multiply-adds). Against the exact value
+    /// eᵢ = mᵢ·(u − v) of the stored u and v (real arithmetic), with S = Σ_W |cₖ|‖aₖ‖,
+    /// q the setup's bound of ‖|V||p| + |v₀|‖ ([`RowProof::v_error`]), ε the unit roundoff and standard
+    /// (Higham) bounds of sums and dot products: u's rounding contributes
+    /// ≤ |W|ε‖mᵢ‖S, the table's ≤ (N + 2)ε‖mᵢ‖S (entries rounded from f64 sums of N
+    /// products), the sum ĝᵢ ≤ (|W| + 2)ε(|π̃ᵢ| + ‖mᵢ‖S), v's and π̃'s ≤ (2·NX + N + 8)ε‖mᵢ‖q.
+    /// Row i counts as proven when ĝᵢ + δᵢ ≤ wᵢ + `primal_tol` with
+    /// δᵢ = 2ε[(2|W| + N + 6)‖mᵢ‖S + (2·NX + N + 8)‖mᵢ‖q + (|W| + 2)|π̃ᵢ|] (twice the sum,
+    /// which also covers the rounding of δᵢ itself and of the stored norms): then eᵢ ≤
+    /// wᵢ + `primal_tol` holds exactly. A non-finite value proves nothing (the
+    /// comparison fails) and the row is evaluated from its row.
+    #[inline(never)]
+    fn rows_proven_by_gram(&self, p: &Problem<'_, T, N, M>, gz: &mut [T; M]) -> [bool; M] {
+        let mut proven = [false; M];
+        let (Some(g), Some(proof), true) = (p.data.gram, p.proof, p.pv_kept) else {
+            return proven;
+        };
+        let width = N.saturating_add(M);
+        let n = self.active_len();
+        for i in 0..M {
+            gz[i] = -p.pv_g[i];
+        }
+        let mut s = T::ZERO;
+        for w in 0..N {
+            if w >= n {
+                break;
+            }
+            let col = self.act[w];
+            let c = sign::<T>(self.upper[w]) * self.lam_star[w];
+            let norm = if col < N {
+                proof.bound_norm.get(col)
+            } else {
+                proof.row_norm.get(col - N)
+            };
+            let Some(norm) = norm else { return proven };
+            s += c.abs() * *norm;
+            let start = col.saturating_mul(width).saturating_add(N);
+            let Some(row_g) = g.get(start..start.saturating_add(M)) else {
+                return proven;
+            };
+            for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
+                *gi -= c * *gk;
+            }
+        }
+        let two_eps = T::from_f64(2.0) * T::EPS;
+        let n_t = T::from_usize(n);
+        let n_dim = T::from_usize(N);
+        let k_s = two_eps * (T::from_f64(2.0) * n_t + n_dim + T::from_f64(6.0)) * s;
+        let k_q = two_eps * proof.v_error;
+        let k_pi = two_eps * (n_t + T::from_f64(2.0));
+        let tol = p.set.primal_tol;
+        let inf = p.set.inf_bound;
+        let n_eq = p.data.n_eq.min(M);
+        for i in 0..M {
+            if self.in_g[i] || i < n_eq {
+                continue;
+            }
+            let wi = p.w[i];
+            if wi >= inf {
+                // No upper side: nothing to check (the scan skips it as well).
+                proven[i] = true;
+                continue;
+            }
+            let delta = proof.row_norm[i] * (k_s + k_q) + k_pi * p.pv_g[i].abs();
+            proven[i] = gz[i] + delta - wi <= tol;
+            #[cfg(test)]
+            if proven[i] {
+                tests::PROVEN_ROWS.with(|c| c.set(c.get() + 1));
+            }
+        }
+        proven
     }
 
     /// [`Self::most_violated`] from the Gram table `g` (see [`QpData::gram`]): the values
@@ -1322,6 +1416,8 @@ struct Problem<'p, T, const N: usize, const M: usize> {
     pv_g: &'p [T; M],
     /// Whether `pv_b`/`pv_g` hold A v ([`Setup::av_kept`]).
     pv_kept: bool,
+    /// [`Setup::proof`], kept only with `pv_kept` from the setup.
+    proof: Option<RowProof<'p, T, N, M>>,
 }
 
 impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
@@ -1472,6 +1568,7 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
         av_kept: data.gram.is_some(),
         bound_weight: &bound_weight,
         row_weight: &row_weight,
+        proof: None,
     };
     solve_with_setup(data, f, w, lb, ub, settings, &setup, ws)
 }
@@ -1496,6 +1593,24 @@ pub struct Setup<'a, T, const N: usize, const M: usize> {
     pub bound_weight: &'a [T; N],
     /// 1/‖mᵢ‖² of the general rows, M, as `bound_weight`.
     pub row_weight: &'a [T; M],
+    /// The data of the cheaper final check (see [`RowProof`]); `None`: every row outside
+    /// W is checked from its row at z.
+    pub proof: Option<RowProof<'a, T, N, M>>,
+}
+
+/// What lets the final check behind [`Status::Solved`] take a row's value from the Gram
+/// table instead of its dot product with u − v (see `Workspace::most_violated`): the row
+/// norms and a bound on the rounding of v and A v. Requires `av_kept` and a Gram table.
+#[derive(Clone, Copy, Debug)]
+pub struct RowProof<'a, T, const N: usize, const M: usize> {
+    /// ‖rₖ‖₂ of the rows of R⁻¹, N, rounded up (dimensionless).
+    pub bound_norm: &'a [T; N],
+    /// ‖mᵢ‖₂ of the rows of M, M, rounded up.
+    pub row_norm: &'a [T; M],
+    /// (2·NX + N + 8)·q with q ≥ ‖|V| |p| + |v₀|‖₂ (units of v), NX the parameter's
+    /// length: with v = V p + v₀ and A v formed from the maps, their rounding changes
+    /// row k's value by at most ε·‖aₖ‖ times this (see `Workspace::rows_proven_by_gram`).
+    pub v_error: T,
 }
 
 /// The weights 1/‖aₖ‖² of every constraint row of `data` (bounds, rows), as
@@ -1580,6 +1695,11 @@ pub fn solve_with_setup<T: Real, const N: usize, const M: usize>(
         pv_b,
         pv_g,
         pv_kept,
+        proof: if pv_kept && formed.is_none() {
+            setup.proof
+        } else {
+            None
+        },
     };
     let mut info = SolveInfo {
         status: Status::InvalidInput,
@@ -2238,6 +2358,7 @@ fn refine<T: Real, const N: usize, const M: usize>(
     let n = ws.active_len();
     // δ solves A_W A_Wᵀ δ = A_W u − d_W.
     let mut r = [T::ZERO; N];
+    let mut au_w = [T::ZERO; N];
     let mut at_rounding = true;
     let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
     for k in 0..N {
@@ -2252,10 +2373,11 @@ fn refine<T: Real, const N: usize, const M: usize>(
             au += a[j] * ws.u[j];
             mag += (a[j] * ws.u[j]).abs();
         }
+        au_w[k] = au;
         r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
         at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
     }
-    if at_rounding && ws.working_set_feasible(p) {
+    if at_rounding && ws.working_set_feasible(p, &au_w) {
         return false;
     }
     ws.ldl_solve(&mut r);
@@ -2435,6 +2557,7 @@ mod tests {
     std::thread_local! {
         /// Scans from the rows (`most_violated`) in this test thread.
         pub(super) static DIRECT_SCANS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
+        pub(super) static PROVEN_ROWS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
         /// (solves, row scans, iterations) of the Gram solves in this test thread.
         static SCANS: core::cell::Cell<(u32, u32, u32)> = const { core::cell::Cell::new((0, 0, 0)) };
     }
@@ -3421,5 +3544,93 @@ mod tests {
         assert!(info.status.is_solved());
         assert!(close(ws.z(), &[-1.0, 0.5], 1e-14));
         check_kkt(&p, &ws, 1e-12);
+    }
+
+    /// The final check with a Gram proof (`solve_with_setup` with a [`RowProof`], the
+    /// generated controllers' path) gives the same status, iterations and z, bit for bit,
+    /// as the full check of `solve` on random f32 problems, while most rows outside W
+    /// are proven from the table. A row wrongly proven satisfied would end a solve early
+    /// (a `Solved` with a violated row, or fewer iterations) and fail the comparison; the
+    /// proof's premise is a setup consistent with the rows (to rounding), which the
+    /// generator's `setup_maps` test checks for the emitted maps.
+    #[test]
+    fn gram_proof_of_the_final_check_changes_nothing() {
+        const N: usize = 6;
+        const M: usize = 10;
+        let mut rng = XorShift(77);
+        let (mut compared, mut solved) = (0, 0);
+        PROVEN_ROWS.with(|c| c.set(0));
+        for _case in 0..300 {
+            let p = random_problem::<N, M>(&mut rng, false);
+            let pre = precompute::<f32, N, M>(&p.h, &p.g);
+            let table = gram_vec(&pre);
+            let data = QpData {
+                r_inv: &pre.r_inv,
+                m: &pre.m,
+                n_eq: p.n_eq,
+                gram: Some(&table),
+            };
+            let c = |a: &[f64; N]| a.map(|x| x.clamp(-1e35, 1e35) as f32);
+            let (f, w, lb, ub) = (c(&p.f), p.w.map(|x| x as f32), c(&p.lb), c(&p.ub));
+            let set = Settings::<f32>::default();
+            let mut ws_full = Workspace::<f32, N, M>::new();
+            let full = solve(&data, &f, &w, &lb, &ub, &set, &mut ws_full);
+            // The setup as `solve` forms it, with the proof's norms and a v bound
+            // (v formed by R⁻ᵀ f directly: its error is within N·ε·‖f‖₁·max|R⁻¹|,
+            // covered by taking q = N·‖f‖₁·max|R⁻¹| + ‖v‖₁).
+            let mut v = [0f32; N];
+            for i in 0..N {
+                for j in i..N {
+                    v[j] += pre.r_inv[i][j] * f[i];
+                }
+            }
+            let mut av_bound = [0f32; N];
+            let mut av_row = [0f32; M];
+            for k in 0..N {
+                av_bound[k] = dot_from(&pre.r_inv[k], &v, k);
+            }
+            for i in 0..M {
+                av_row[i] = dot(&pre.m[i], &v);
+            }
+            let (bw, rw) = row_weights(&data);
+            let norm = |r: &[f32; N]| {
+                let s: f64 = r.iter().map(|x| f64::from(*x) * f64::from(*x)).sum();
+                (s.sqrt() * (1.0 + 1e-6)) as f32
+            };
+            let bound_norm = pre.r_inv.map(|r| norm(&r));
+            let row_norm = pre.m.map(|r| norm(&r));
+            let rmax = pre.r_inv.iter().flatten().fold(0f32, |a, x| a.max(x.abs()));
+            let q = N as f32 * f.iter().map(|x| x.abs()).sum::<f32>() * rmax
+                + v.iter().map(|x| x.abs()).sum::<f32>();
+            let setup = Setup {
+                v,
+                av_bound,
+                av_row,
+                av_kept: true,
+                bound_weight: &bw,
+                row_weight: &rw,
+                proof: Some(RowProof {
+                    bound_norm: &bound_norm,
+                    row_norm: &row_norm,
+                    v_error: (N + 8) as f32 * q,
+                }),
+            };
+            let mut ws_proof = Workspace::<f32, N, M>::new();
+            let proof = solve_with_setup(&data, &f, &w, &lb, &ub, &set, &setup, &mut ws_proof);
+            assert_eq!(proof.status, full.status, "case {_case}");
+            assert_eq!(proof.iterations, full.iterations, "case {_case}");
+            assert_eq!(
+                ws_proof.z().map(f32::to_bits),
+                ws_full.z().map(f32::to_bits)
+            );
+            compared += 1;
+            solved += usize::from(full.status == Status::Solved);
+        }
+        let proven = PROVEN_ROWS.with(|c| c.get());
+        std::eprintln!("{compared} compared, {solved} solved, {proven} rows proven");
+        assert!(
+            solved > 100 && proven as usize > 2 * solved,
+            "{solved} solved, {proven} proven"
+        );
     }
 }
