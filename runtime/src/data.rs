@@ -91,6 +91,27 @@ fn stack<T: Real, const K: usize, const R: usize, const C: usize>(
     Ok(Box::leak(out))
 }
 
+/// The Gram table of the rows [R⁻¹; M] as the emitter prints it (`generator::gram`, formed
+/// in f64 from the rows rounded to `scalar`, then rounded once to `T`), leaked:
+/// (NZ + NC)² entries, dimensionless.
+fn gram<T: Real + 'static>(
+    r_inv: &DMatrix<f64>,
+    m: &DMatrix<f64>,
+    scalar: Scalar,
+    nz: usize,
+    nc: usize,
+) -> Result<&'static [T], String> {
+    let table = generator::gram::gram_table(r_inv, m, scalar);
+    if table.len() != generated::qp::gram_len(nz, nc) {
+        return Err(format!(
+            "Gram table has {} entries, expected ({nz} + {nc})²",
+            table.len()
+        ));
+    }
+    let v: Vec<T> = table.iter().map(|x| T::from_f64(*x)).collect();
+    Ok(Vec::leak(v))
+}
+
 /// Build (and leak) the controller data of `designed` in scalar `T`, exactly as the
 /// emitter prints it (f32 values are `as f32` of the f64 design).
 pub fn build<T: Real + 'static, const NZ: usize, const NC: usize, const NP: usize>(
@@ -185,7 +206,8 @@ pub fn build_sized<
             r_inv: matrix::<T, NZ, NZ>(&qp.r_inv, "R^-1")?,
             m: matrix::<T, NC, NZ>(&qp.m, "M")?,
             n_eq: qp.n_eq,
-            gram: None,
+            // The emitted controller's `CONSTRAINT_GRAM` (same stage, same rounding).
+            gram: Some(gram::<T>(&qp.r_inv, &qp.m, scalar, NZ, NC)?),
         },
         fast: FastLaw {
             gain: matrix::<T, NZ, NX>(&law.gain, "K")?,
