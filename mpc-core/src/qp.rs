@@ -753,11 +753,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if k >= n {
                 break;
             }
-            let mut yk = self.t1[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                yk -= lk[j] * self.t1[j];
-            }
+            let yk = self.t1[k] - dot_prefix(&self.l[k], &self.t1, k);
             self.t1[k] = yk;
             let lk = yk / self.d[k];
             self.t2[k] = lk;
@@ -958,19 +954,17 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         self.mark(idx, false);
     }
 
-    /// x ← (LDLᵀ)⁻¹ x on the first n entries.
+    /// x ← (LDLᵀ)⁻¹ x on the first n entries. The forward solve L y = x takes row k of L
+    /// as an inner product ([`dot_prefix`]); the backward solve Lᵀ x = D⁻¹ y walks the rows
+    /// of L too (row k, once xₖ is final, is subtracted from x₀ … xₖ₋₁: contiguous and
+    /// independent, not a strided column sum).
     fn ldl_solve(&self, x: &mut [T; N]) {
         let n = self.active_len();
         for k in 0..N {
             if k >= n {
                 break;
             }
-            let mut s = x[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                s -= lk[j] * x[j];
-            }
-            x[k] = s;
+            x[k] -= dot_prefix(&self.l[k], x, k);
         }
         for k in 0..N {
             if k >= n {
@@ -982,14 +976,11 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if k >= n {
                 continue;
             }
-            let mut s = x[k];
-            for j in k + 1..N {
-                if j >= n {
-                    break;
-                }
-                s -= self.l[j][k] * x[j];
+            let xk = x[k];
+            let lk = &self.l[k];
+            for j in 0..k {
+                x[j] -= lk[j] * xk;
             }
-            x[k] = s;
         }
     }
 
@@ -1238,26 +1229,40 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         for i in 0..M {
             gz[i] = -p.pv_g[i];
         }
-        let n = self.active_len();
-        for w in 0..N {
-            if w >= n {
-                break;
-            }
-            let col = self.act[w];
-            let c = sign::<T>(self.upper[w]) * self.lam_star[w];
-            // Row `col` of G_all, contiguous: the bounds' entries, then the rows'.
-            let width = N.saturating_add(M);
+        let n = self.active_len().min(N);
+        let width = N.saturating_add(M);
+        // Row `act[w]` of G_all (contiguous: the bounds' entries, then the rows') split
+        // there, and its coefficient σ_w λ*_w.
+        let entry = |w: usize| -> Result<(&[T], &[T], T), ()> {
+            let col = *self.act.get(w).ok_or(())?;
+            let c = sign::<T>(*self.upper.get(w).ok_or(())?) * *self.lam_star.get(w).ok_or(())?;
             let start = col.saturating_mul(width);
-            let Some(row) = g.get(start..start.saturating_add(width)) else {
-                return Err(());
-            };
+            let row = g.get(start..start.saturating_add(width)).ok_or(())?;
             let (row_b, row_g) = row.split_at(N.min(row.len()));
+            Ok((row_b, row_g, c))
+        };
+        // Four working-set rows per pass over the values (one load and store of each
+        // value per four rows), then the remaining ones singly.
+        let mut w = 0usize;
+        while w + 4 <= n {
+            let (b0, g0, c0) = entry(w)?;
+            let (b1, g1, c1) = entry(w + 1)?;
+            let (b2, g2, c2) = entry(w + 2)?;
+            let (b3, g3, c3) = entry(w + 3)?;
+            let c = [c0, c1, c2, c3];
+            sub_combination4(&mut zb, [b0, b1, b2, b3], c);
+            sub_combination4(&mut gz, [g0, g1, g2, g3], c);
+            w += 4;
+        }
+        while w < n {
+            let (row_b, row_g, c) = entry(w)?;
             for (zk, gk) in zb.iter_mut().zip(row_b.iter()) {
                 *zk -= c * *gk;
             }
             for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
                 *gi -= c * *gk;
             }
+            w += 1;
         }
         self.pick_violated(p, &zb, &gz)
     }
@@ -1444,6 +1449,45 @@ fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T 
         s += a[j] * b[j];
     }
     s
+}
+
+/// Σⱼ aⱼbⱼ over j < `len` (clamped to N) with four independent partial sums (entries
+/// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail): the inner products of
+/// the triangular solves, where one running sum would be bound by the latency of the
+/// addition (each add waiting for the previous) instead of its throughput.
+#[inline]
+fn dot_prefix<T: Real, const N: usize>(a: &[T; N], b: &[T; N], len: usize) -> T {
+    let len = len.min(N);
+    let (Some(a), Some(b)) = (a.get(..len), b.get(..len)) else {
+        return T::NAN;
+    };
+    let (mut s0, mut s1, mut s2, mut s3) = (T::ZERO, T::ZERO, T::ZERO, T::ZERO);
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        if let ([x0, x1, x2, x3], [y0, y1, y2, y3]) = (x, y) {
+            s0 += *x0 * *y0;
+            s1 += *x1 * *y1;
+            s2 += *x2 * *y2;
+            s3 += *x3 * *y3;
+        }
+    }
+    let mut s = (s0 + s1) + (s2 + s3);
+    for (x, y) in ra.iter().zip(rb.iter()) {
+        s += *x * *y;
+    }
+    s
+}
+
+/// out ← out − Σ₀³ cᵢ rᵢ (entry by entry, as (c₀r₀ + c₁r₁) + (c₂r₂ + c₃r₃)), over the
+/// shortest of the five slices.
+#[inline]
+fn sub_combination4<T: Real>(out: &mut [T], r: [&[T]; 4], c: [T; 4]) {
+    let [r0, r1, r2, r3] = r;
+    let [c0, c1, c2, c3] = c;
+    for ((((o, a0), a1), a2), a3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+        *o -= (c0 * *a0 + c1 * *a1) + (c2 * *a2 + c3 * *a3);
+    }
 }
 
 #[inline]
@@ -1698,14 +1742,19 @@ fn run<T: Real, const N: usize, const M: usize>(
     max_iter: u32,
 ) -> (Status, u32, bool) {
     let mut warm = warm;
-    if warm && !refactor && ws.updates == 0 && ws.factor_reusable(p) {
+    if warm && !refactor && ws.factor_reusable(p) {
+        // Decide on the kept factor (|W|² multiply-adds) whether the warm start is stale,
+        // before paying for a rebuild (Σₖ k·N, the bulk of a refused warm start's cost
+        // otherwise): a factor updated recursively since it was built is still one of
+        // A_W A_Wᵀ, to its drift, which only matters at the threshold of the test.
         if !ws.refresh_rhs(p) {
             return (Status::NumericalError, 0, true);
         }
-        if !ws.warm_start_stale(p) {
+        if ws.warm_start_stale(p) {
+            warm = false;
+        } else if ws.updates == 0 {
             return iterate(p, ws, max_iter);
         }
-        warm = false;
     }
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
