@@ -506,6 +506,12 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     /// Current dual iterate λ and the subspace minimiser λ*.
     lam: [T; N],
     lam_star: [T; N],
+    /// The forward half of the λ* solve, y = L⁻¹(−d_W) (first `fwd_valid` entries valid):
+    /// adding a constraint appends a row to L and removing entry p changes only rows ≥ p,
+    /// so each iteration completes y from the first changed entry on instead of solving
+    /// from scratch (bit for bit the same y).
+    fwd: [T; N],
+    fwd_valid: usize,
     /// Scratch vectors.
     t1: [T; N],
     t2: [T; N],
@@ -557,6 +563,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             dw: [T::ZERO; N],
             lam: [T::ZERO; N],
             lam_star: [T::ZERO; N],
+            fwd: [T::ZERO; N],
+            fwd_valid: 0,
             t1: [T::ZERO; N],
             t2: [T::ZERO; N],
             v: [T::ZERO; N],
@@ -638,6 +646,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             && fin(&self.dw)
             && fin(&self.lam)
             && fin(&self.lam_star)
+            && fin(&self.fwd)
             && fin(&self.t1)
             && fin(&self.t2)
             && fin(&self.v)
@@ -672,6 +681,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// Empty working set (keeps the numeric scratch).
     fn clear_working_set(&mut self) {
         self.n = 0;
+        self.fwd_valid = 0;
         self.in_b = [false; N];
         self.in_g = [false; M];
     }
@@ -820,6 +830,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// one is not finite.
     fn refresh_rhs(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
+        self.fwd_valid = 0;
         for k in 0..N {
             if k >= n {
                 break;
@@ -903,6 +914,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let n1 = n - 1;
         let idx = self.act[pos];
         let dp = self.d[pos];
+        self.fwd_valid = self.fwd_valid.min(pos);
         // Column `pos` below the diagonal, re-indexed to the new positions (t1[r-1]).
         for r in 1..N {
             if r > pos && r < n {
@@ -983,6 +995,37 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 x[j] -= lk[j] * xk;
             }
         }
+    }
+
+    /// λ* = −(A_W A_Wᵀ)⁻¹ d_W on the first n entries (the rest 0): [`Self::ldl_solve`] of
+    /// −d_W, its forward half completed from `fwd` (see there) rather than redone.
+    fn solve_lam_star(&mut self) -> [T; N] {
+        let n = self.active_len();
+        for k in self.fwd_valid.min(n)..N {
+            if k >= n {
+                break;
+            }
+            self.fwd[k] = -self.dw[k] - dot_prefix(&self.l[k], &self.fwd, k);
+        }
+        self.fwd_valid = n;
+        let mut x = [T::ZERO; N];
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            x[k] = self.fwd[k] / self.d[k];
+        }
+        for k in (0..N).rev() {
+            if k >= n {
+                continue;
+            }
+            let xk = x[k];
+            let lk = &self.l[k];
+            for j in 0..k {
+                x[j] -= lk[j] * xk;
+            }
+        }
+        x
     }
 
     /// u ← −A_Wᵀ λ*.
@@ -1294,10 +1337,11 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 }
             }
         };
-        let mut probe = T::ZERO;
+        // Σ x·0 over every value (0 unless one is not finite), in four partial sums, apart
+        // from the scan so that the scan carries no chain of dependent additions.
+        let probe = dot_prefix(zb, &[T::ZERO; N], N) + dot_prefix(gz, &[T::ZERO; M], M);
         for i in 0..N {
             let zi = zb[i];
-            probe += zi * T::ZERO;
             if self.in_b[i] {
                 continue;
             }
@@ -1313,7 +1357,6 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let n_eq = p.data.n_eq.min(M);
         for i in 0..M {
             let gi = gz[i];
-            probe += gi * T::ZERO;
             if self.in_g[i] {
                 continue;
             }
@@ -1808,16 +1851,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// against about |W| additions from a cold start. A working set with fewer wrong signs
     /// (the common warm start along a closed loop) is kept. Cost: one LDLᵀ solve (|W|²
     /// multiply-adds).
-    fn warm_start_stale(&self, p: &Problem<'_, T, N, M>) -> bool {
+    fn warm_start_stale(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
-        let mut ls = [T::ZERO; N];
-        for k in 0..N {
-            if k >= n {
-                break;
-            }
-            ls[k] = -self.dw[k];
-        }
-        self.ldl_solve(&mut ls);
+        let ls = self.solve_lam_star();
         let mut negative = 0usize;
         for k in 0..N {
             if k >= n {
@@ -1898,14 +1934,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
 
         // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
         let n = ws.active_len();
-        let mut ls = [T::ZERO; N];
-        for k in 0..N {
-            if k >= n {
-                break;
-            }
-            ls[k] = -ws.dw[k];
-        }
-        ws.ldl_solve(&mut ls);
+        let ls = ws.solve_lam_star();
         ws.lam_star = ls;
         if !ls.iter().all(|x| x.is_finite()) {
             return (Status::NumericalError, iter, true);
