@@ -763,7 +763,11 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if k >= n {
                 break;
             }
-            let yk = self.t1[k] - dot_prefix(&self.l[k], &self.t1, k);
+            let mut yk = self.t1[k];
+            let lk = &self.l[k];
+            for j in 0..k {
+                yk -= lk[j] * self.t1[j];
+            }
             self.t1[k] = yk;
             let lk = yk / self.d[k];
             self.t2[k] = lk;
@@ -966,17 +970,19 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         self.mark(idx, false);
     }
 
-    /// x ← (LDLᵀ)⁻¹ x on the first n entries. The forward solve L y = x takes row k of L
-    /// as an inner product ([`dot_prefix`]); the backward solve Lᵀ x = D⁻¹ y walks the rows
-    /// of L too (row k, once xₖ is final, is subtracted from x₀ … xₖ₋₁: contiguous and
-    /// independent, not a strided column sum).
+    /// x ← (LDLᵀ)⁻¹ x on the first n entries.
     fn ldl_solve(&self, x: &mut [T; N]) {
         let n = self.active_len();
         for k in 0..N {
             if k >= n {
                 break;
             }
-            x[k] -= dot_prefix(&self.l[k], x, k);
+            let mut s = x[k];
+            let lk = &self.l[k];
+            for j in 0..k {
+                s -= lk[j] * x[j];
+            }
+            x[k] = s;
         }
         for k in 0..N {
             if k >= n {
@@ -984,15 +990,24 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             x[k] = x[k] / self.d[k];
         }
+        self.back_solve(x);
+    }
+
+    /// x ← L⁻ᵀ x on the first n entries.
+    fn back_solve(&self, x: &mut [T; N]) {
+        let n = self.active_len();
         for k in (0..N).rev() {
             if k >= n {
                 continue;
             }
-            let xk = x[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                x[j] -= lk[j] * xk;
+            let mut s = x[k];
+            for j in k + 1..N {
+                if j >= n {
+                    break;
+                }
+                s -= self.l[j][k] * x[j];
             }
+            x[k] = s;
         }
     }
 
@@ -1004,7 +1019,12 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if k >= n {
                 break;
             }
-            self.fwd[k] = -self.dw[k] - dot_prefix(&self.l[k], &self.fwd, k);
+            let mut s = -self.dw[k];
+            let lk = &self.l[k];
+            for j in 0..k {
+                s -= lk[j] * self.fwd[j];
+            }
+            self.fwd[k] = s;
         }
         self.fwd_valid = n;
         let mut x = [T::ZERO; N];
@@ -1014,16 +1034,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             x[k] = self.fwd[k] / self.d[k];
         }
-        for k in (0..N).rev() {
-            if k >= n {
-                continue;
-            }
-            let xk = x[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                x[j] -= lk[j] * xk;
-            }
-        }
+        self.back_solve(&mut x);
         x
     }
 
@@ -1495,9 +1506,10 @@ fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T 
 }
 
 /// Σⱼ aⱼbⱼ over j < `len` (clamped to N) with four independent partial sums (entries
-/// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail): the inner products of
-/// the triangular solves, where one running sum would be bound by the latency of the
-/// addition (each add waiting for the previous) instead of its throughput.
+/// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail), where one running sum
+/// would be bound by the latency of the addition instead of its throughput. Used for the
+/// scan's finiteness probe only: in the triangular solves the changed rounding turned
+/// QADLITTL at cond(H) = 1e7 (`tests/tests/maros_meszaros.rs`) into a `NumericalError`.
 #[inline]
 fn dot_prefix<T: Real, const N: usize>(a: &[T; N], b: &[T; N], len: usize) -> T {
     let len = len.min(N);
