@@ -511,6 +511,12 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     /// Current dual iterate λ and the subspace minimiser λ*.
     lam: [T; N],
     lam_star: [T; N],
+    /// The forward half of the λ* solve, y = L⁻¹(−d_W) (first `fwd_valid` entries valid):
+    /// adding a constraint appends a row to L and removing entry p changes only rows ≥ p,
+    /// so each iteration completes y from the first changed entry on instead of solving
+    /// from scratch (bit for bit the same y).
+    fwd: [T; N],
+    fwd_valid: usize,
     /// Scratch vectors.
     t1: [T; N],
     t2: [T; N],
@@ -562,6 +568,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             dw: [T::ZERO; N],
             lam: [T::ZERO; N],
             lam_star: [T::ZERO; N],
+            fwd: [T::ZERO; N],
+            fwd_valid: 0,
             t1: [T::ZERO; N],
             t2: [T::ZERO; N],
             v: [T::ZERO; N],
@@ -643,6 +651,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             && fin(&self.dw)
             && fin(&self.lam)
             && fin(&self.lam_star)
+            && fin(&self.fwd)
             && fin(&self.t1)
             && fin(&self.t2)
             && fin(&self.v)
@@ -677,6 +686,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// Empty working set (keeps the numeric scratch).
     fn clear_working_set(&mut self) {
         self.n = 0;
+        self.fwd_valid = 0;
         self.in_b = [false; N];
         self.in_g = [false; M];
     }
@@ -829,6 +839,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// one is not finite.
     fn refresh_rhs(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
+        self.fwd_valid = 0;
         for k in 0..N {
             if k >= n {
                 break;
@@ -912,6 +923,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let n1 = n - 1;
         let idx = self.act[pos];
         let dp = self.d[pos];
+        self.fwd_valid = self.fwd_valid.min(pos);
         // Column `pos` below the diagonal, re-indexed to the new positions (t1[r-1]).
         for r in 1..N {
             if r > pos && r < n {
@@ -984,6 +996,12 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             x[k] = x[k] / self.d[k];
         }
+        self.back_solve(x);
+    }
+
+    /// x ← L⁻ᵀ x on the first n entries.
+    fn back_solve(&self, x: &mut [T; N]) {
+        let n = self.active_len();
         for k in (0..N).rev() {
             if k >= n {
                 continue;
@@ -997,6 +1015,33 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             x[k] = s;
         }
+    }
+
+    /// λ* = −(A_W A_Wᵀ)⁻¹ d_W on the first n entries (the rest 0): [`Self::ldl_solve`] of
+    /// −d_W, its forward half completed from `fwd` (see there) rather than redone.
+    fn solve_lam_star(&mut self) -> [T; N] {
+        let n = self.active_len();
+        for k in self.fwd_valid.min(n)..N {
+            if k >= n {
+                break;
+            }
+            let mut s = -self.dw[k];
+            let lk = &self.l[k];
+            for j in 0..k {
+                s -= lk[j] * self.fwd[j];
+            }
+            self.fwd[k] = s;
+        }
+        self.fwd_valid = n;
+        let mut x = [T::ZERO; N];
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            x[k] = self.fwd[k] / self.d[k];
+        }
+        self.back_solve(&mut x);
+        x
     }
 
     /// u ← −A_Wᵀ λ*.
@@ -1301,26 +1346,40 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         for i in 0..M {
             gz[i] = -p.pv_g[i];
         }
-        let n = self.active_len();
-        for w in 0..N {
-            if w >= n {
-                break;
-            }
-            let col = self.act[w];
-            let c = sign::<T>(self.upper[w]) * self.lam_star[w];
-            // Row `col` of G_all, contiguous: the bounds' entries, then the rows'.
-            let width = N.saturating_add(M);
+        let n = self.active_len().min(N);
+        let width = N.saturating_add(M);
+        // Row `act[w]` of G_all (contiguous: the bounds' entries, then the rows') split
+        // there, and its coefficient σ_w λ*_w.
+        let entry = |w: usize| -> Result<(&[T], &[T], T), ()> {
+            let col = *self.act.get(w).ok_or(())?;
+            let c = sign::<T>(*self.upper.get(w).ok_or(())?) * *self.lam_star.get(w).ok_or(())?;
             let start = col.saturating_mul(width);
-            let Some(row) = g.get(start..start.saturating_add(width)) else {
-                return Err(());
-            };
+            let row = g.get(start..start.saturating_add(width)).ok_or(())?;
             let (row_b, row_g) = row.split_at(N.min(row.len()));
+            Ok((row_b, row_g, c))
+        };
+        // Four working-set rows per pass over the values (one load and store of each
+        // value per four rows), then the remaining ones singly.
+        let mut w = 0usize;
+        while w + 4 <= n {
+            let (b0, g0, c0) = entry(w)?;
+            let (b1, g1, c1) = entry(w + 1)?;
+            let (b2, g2, c2) = entry(w + 2)?;
+            let (b3, g3, c3) = entry(w + 3)?;
+            let c = [c0, c1, c2, c3];
+            sub_combination4(&mut zb, [b0, b1, b2, b3], c);
+            sub_combination4(&mut gz, [g0, g1, g2, g3], c);
+            w += 4;
+        }
+        while w < n {
+            let (row_b, row_g, c) = entry(w)?;
             for (zk, gk) in zb.iter_mut().zip(row_b.iter()) {
                 *zk -= c * *gk;
             }
             for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
                 *gi -= c * *gk;
             }
+            w += 1;
         }
         self.pick_violated(p, &zb, &gz)
     }
@@ -1351,10 +1410,11 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 }
             }
         };
-        let mut probe = T::ZERO;
+        // Σ x·0 over every value (0 unless one is not finite), in four partial sums, apart
+        // from the scan so that the scan carries no chain of dependent additions.
+        let probe = dot_prefix(zb, &[T::ZERO; N], N) + dot_prefix(gz, &[T::ZERO; M], M);
         for i in 0..N {
             let zi = zb[i];
-            probe += zi * T::ZERO;
             if self.in_b[i] {
                 continue;
             }
@@ -1370,7 +1430,6 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let n_eq = p.data.n_eq.min(M);
         for i in 0..M {
             let gi = gz[i];
-            probe += gi * T::ZERO;
             if self.in_g[i] {
                 continue;
             }
@@ -1511,6 +1570,46 @@ fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T 
         s += a[j] * b[j];
     }
     s
+}
+
+/// Σⱼ aⱼbⱼ over j < `len` (clamped to N) with four independent partial sums (entries
+/// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail), where one running sum
+/// would be bound by the latency of the addition instead of its throughput. Used for the
+/// scan's finiteness probe only: in the triangular solves the changed rounding turned
+/// QADLITTL at cond(H) = 1e7 (`tests/tests/maros_meszaros.rs`) into a `NumericalError`.
+#[inline]
+fn dot_prefix<T: Real, const N: usize>(a: &[T; N], b: &[T; N], len: usize) -> T {
+    let len = len.min(N);
+    let (Some(a), Some(b)) = (a.get(..len), b.get(..len)) else {
+        return T::NAN;
+    };
+    let (mut s0, mut s1, mut s2, mut s3) = (T::ZERO, T::ZERO, T::ZERO, T::ZERO);
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        if let ([x0, x1, x2, x3], [y0, y1, y2, y3]) = (x, y) {
+            s0 += *x0 * *y0;
+            s1 += *x1 * *y1;
+            s2 += *x2 * *y2;
+            s3 += *x3 * *y3;
+        }
+    }
+    let mut s = (s0 + s1) + (s2 + s3);
+    for (x, y) in ra.iter().zip(rb.iter()) {
+        s += *x * *y;
+    }
+    s
+}
+
+/// out ← out − Σ₀³ cᵢ rᵢ (entry by entry, as (c₀r₀ + c₁r₁) + (c₂r₂ + c₃r₃)), over the
+/// shortest of the five slices.
+#[inline]
+fn sub_combination4<T: Real>(out: &mut [T], r: [&[T]; 4], c: [T; 4]) {
+    let [r0, r1, r2, r3] = r;
+    let [c0, c1, c2, c3] = c;
+    for ((((o, a0), a1), a2), a3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+        *o -= (c0 * *a0 + c1 * *a1) + (c2 * *a2 + c3 * *a3);
+    }
 }
 
 #[inline]
@@ -1899,14 +1998,19 @@ fn run<T: Real, const N: usize, const M: usize>(
     max_iter: u32,
 ) -> (Status, u32, bool) {
     let mut warm = warm;
-    if warm && !refactor && ws.updates == 0 && ws.factor_reusable(p) {
+    if warm && !refactor && ws.factor_reusable(p) {
+        // Decide on the kept factor (|W|² multiply-adds) whether the warm start is stale,
+        // before paying for a rebuild (Σₖ k·N, the bulk of a refused warm start's cost
+        // otherwise): a factor updated recursively since it was built is still one of
+        // A_W A_Wᵀ, to its drift, which only matters at the threshold of the test.
         if !ws.refresh_rhs(p) {
             return (Status::NumericalError, 0, true);
         }
-        if !ws.warm_start_stale(p) {
+        if ws.warm_start_stale(p) {
+            warm = false;
+        } else if ws.updates == 0 {
             return iterate(p, ws, max_iter);
         }
-        warm = false;
     }
     let n_prev = if warm { ws.active_len() } else { 0 };
     let prev_act = ws.act;
@@ -1959,16 +2063,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// against about |W| additions from a cold start. A working set with fewer wrong signs
     /// (the common warm start along a closed loop) is kept. Cost: one LDLᵀ solve (|W|²
     /// multiply-adds).
-    fn warm_start_stale(&self, p: &Problem<'_, T, N, M>) -> bool {
+    fn warm_start_stale(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
-        let mut ls = [T::ZERO; N];
-        for k in 0..N {
-            if k >= n {
-                break;
-            }
-            ls[k] = -self.dw[k];
-        }
-        self.ldl_solve(&mut ls);
+        let ls = self.solve_lam_star();
         let mut negative = 0usize;
         for k in 0..N {
             if k >= n {
@@ -2049,14 +2146,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
 
         // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
         let n = ws.active_len();
-        let mut ls = [T::ZERO; N];
-        for k in 0..N {
-            if k >= n {
-                break;
-            }
-            ls[k] = -ws.dw[k];
-        }
-        ws.ldl_solve(&mut ls);
+        let ls = ws.solve_lam_star();
         ws.lam_star = ls;
         if !ls.iter().all(|x| x.is_finite()) {
             return (Status::NumericalError, iter, true);
