@@ -105,44 +105,103 @@ impl NewtonAlgebra for DMatrix<C64> {
         pq: &[usize],
         f: &DVector<f64>,
     ) -> Option<DVector<f64>> {
-        let ybus = self;
         let nb = v.len();
-        let n_ang = pvpq.len();
-        let n_unknown = n_ang + pq.len();
-        // MATPOWER's dSbus_dV in polar form.
-        let v_norm: Vec<C64> = (0..nb).map(|i| v[i] / v[i].norm()).collect();
-        let mut ds_dva = DMatrix::<C64>::zeros(nb, nb);
-        let mut ds_dvm = DMatrix::<C64>::zeros(nb, nb);
+        let layout = JacobianLayout::new(nb, pvpq, pq);
+        let v_norm = unit_voltages(v);
+        let mut jac = DMatrix::<f64>::zeros(layout.n_unknown, layout.n_unknown);
         for i in 0..nb {
             for k in 0..nb {
-                let yik = ybus[(i, k)];
-                let diag_i = if i == k { i_bus[i] } else { C64::new(0.0, 0.0) };
-                ds_dva[(i, k)] = C64::new(0.0, 1.0) * v[i] * (diag_i - yik * v[k]).conj();
-                let mut dm = v[i] * (yik * v_norm[k]).conj();
-                if i == k {
-                    dm += i_bus[i].conj() * v_norm[i];
-                }
-                ds_dvm[(i, k)] = dm;
-            }
-        }
-        let mut jac = DMatrix::<f64>::zeros(n_unknown, n_unknown);
-        for (r, &i) in pvpq.iter().enumerate() {
-            for (c, &k) in pvpq.iter().enumerate() {
-                jac[(r, c)] = ds_dva[(i, k)].re;
-            }
-            for (c, &k) in pq.iter().enumerate() {
-                jac[(r, n_ang + c)] = ds_dvm[(i, k)].re;
-            }
-        }
-        for (r, &i) in pq.iter().enumerate() {
-            for (c, &k) in pvpq.iter().enumerate() {
-                jac[(n_ang + r, c)] = ds_dva[(i, k)].im;
-            }
-            for (c, &k) in pq.iter().enumerate() {
-                jac[(n_ang + r, n_ang + c)] = ds_dvm[(i, k)].im;
+                let ds = jacobian_entry(v, &v_norm, i_bus, i, k, self[(i, k)]);
+                layout.place(i, k, ds, &mut |r, c, x| jac[(r, c)] = x);
             }
         }
         jac.lu().solve(f)
+    }
+}
+
+/// V_k / |V_k|, pu (nb): the unit phasors the Jacobian's ∂/∂|V| entries use.
+pub(crate) fn unit_voltages(v: &DVector<C64>) -> Vec<C64> {
+    v.iter().map(|x| x / x.norm()).collect()
+}
+
+/// The polar Jacobian's contribution of one entry `y_ik` of Y_bus (MATPOWER's dSbus_dV):
+/// (∂S_i/∂θ_k, ∂S_i/∂|V_k|), pu per rad and pu per pu. On the diagonal (i = k) the bus
+/// current `i_bus[i]` enters as well, so a bus's diagonal is complete in one call (a bus
+/// without a diagonal entry in Y is called with y_ii = 0). `v`, `i_bus`: nb, pu;
+/// `v_norm`: [`unit_voltages`]. The one formula of both the dense and the sparse path.
+pub(crate) fn jacobian_entry(
+    v: &DVector<C64>,
+    v_norm: &[C64],
+    i_bus: &DVector<C64>,
+    i: usize,
+    k: usize,
+    yik: C64,
+) -> (C64, C64) {
+    let diag_i = if i == k { i_bus[i] } else { C64::new(0.0, 0.0) };
+    let ds_dva = C64::new(0.0, 1.0) * v[i] * (diag_i - yik * v[k]).conj();
+    let mut ds_dvm = v[i] * (yik * v_norm[k]).conj();
+    if i == k {
+        ds_dvm += i_bus[i].conj() * v_norm[i];
+    }
+    (ds_dva, ds_dvm)
+}
+
+/// Where the complex derivatives of [`jacobian_entry`] go in the real Newton Jacobian:
+/// rows and columns ∂P/∂θ of the buses `pvpq`, then ∂Q/∂|V| of the buses `pq`.
+pub(crate) struct JacobianLayout {
+    /// Row/column of θ_i (P_i), if bus i is in `pvpq`.
+    ang_pos: Vec<Option<usize>>,
+    /// Row/column of |V_i| (Q_i), if bus i is in `pq`.
+    mag_pos: Vec<Option<usize>>,
+    /// Dimension of the Jacobian, |pvpq| + |pq|.
+    pub(crate) n_unknown: usize,
+}
+
+impl JacobianLayout {
+    /// The layout for `nb` buses.
+    pub(crate) fn new(nb: usize, pvpq: &[usize], pq: &[usize]) -> JacobianLayout {
+        let n_ang = pvpq.len();
+        let mut ang_pos = vec![None; nb];
+        for (r, &i) in pvpq.iter().enumerate() {
+            ang_pos[i] = Some(r);
+        }
+        let mut mag_pos = vec![None; nb];
+        for (r, &i) in pq.iter().enumerate() {
+            mag_pos[i] = Some(n_ang + r);
+        }
+        JacobianLayout {
+            ang_pos,
+            mag_pos,
+            n_unknown: n_ang + pq.len(),
+        }
+    }
+
+    /// Hand the real entries of `(ds_dva, ds_dvm)` = [`jacobian_entry`] (i, k) to
+    /// `put(row, column, value)`: Re into the P row of bus i, Im into its Q row.
+    pub(crate) fn place(
+        &self,
+        i: usize,
+        k: usize,
+        (ds_dva, ds_dvm): (C64, C64),
+        put: &mut impl FnMut(usize, usize, f64),
+    ) {
+        let (ca, cm) = (self.ang_pos[k], self.mag_pos[k]);
+        if let Some(r) = self.ang_pos[i] {
+            if let Some(c) = ca {
+                put(r, c, ds_dva.re);
+            }
+            if let Some(c) = cm {
+                put(r, c, ds_dvm.re);
+            }
+        }
+        if let Some(r) = self.mag_pos[i] {
+            if let Some(c) = ca {
+                put(r, c, ds_dva.im);
+            }
+            if let Some(c) = cm {
+                put(r, c, ds_dvm.im);
+            }
+        }
     }
 }
 

@@ -23,7 +23,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::error::GenError;
 use crate::grid::Grid;
 use crate::network::{self, C64, ReducedNetwork, Topology};
-use crate::powerflow::NewtonAlgebra;
+use crate::powerflow::{JacobianLayout, NewtonAlgebra, jacobian_entry, unit_voltages};
 
 /// Grids with more buses than this take the sparse path in
 /// [`crate::operating_point::compute`] (measured by `bench --scale`: below about a hundred
@@ -208,48 +208,21 @@ impl NewtonAlgebra for SparseY {
         f: &DVector<f64>,
     ) -> Option<DVector<f64>> {
         let nb = v.len();
-        let n_ang = pvpq.len();
-        let n_unknown = n_ang + pq.len();
-        let mut ang_pos = vec![None; nb];
-        for (r, &i) in pvpq.iter().enumerate() {
-            ang_pos[i] = Some(r);
-        }
-        let mut mag_pos = vec![None; nb];
-        for (r, &i) in pq.iter().enumerate() {
-            mag_pos[i] = Some(n_ang + r);
-        }
-        let v_norm: Vec<C64> = (0..nb).map(|i| v[i] / v[i].norm()).collect();
+        let layout = JacobianLayout::new(nb, pvpq, pq);
+        let n_unknown = layout.n_unknown;
+        let v_norm = unit_voltages(v);
         let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::new();
-        // dS_i/dθ_k and dS_i/d|V|_k (MATPOWER's dSbus_dV), into the P rows (pvpq) and
-        // the Q rows (pq).
-        let mut push = |i: usize, k: usize, dva: C64, dvm: C64| {
-            if let Some(r) = ang_pos[i] {
-                if let Some(c) = ang_pos[k] {
-                    trip.push(Triplet::new(r, c, dva.re));
-                }
-                if let Some(c) = mag_pos[k] {
-                    trip.push(Triplet::new(r, c, dvm.re));
-                }
-            }
-            if let Some(r) = mag_pos[i] {
-                if let Some(c) = ang_pos[k] {
-                    trip.push(Triplet::new(r, c, dva.im));
-                }
-                if let Some(c) = mag_pos[k] {
-                    trip.push(Triplet::new(r, c, dvm.im));
-                }
-            }
-        };
-        let j_unit = C64::new(0.0, 1.0);
+        let mut put = |r: usize, c: usize, x: f64| trip.push(Triplet::new(r, c, x));
+        let mut has_diagonal = vec![false; nb];
         for (i, k, yik) in self.entries() {
-            let dva = -(j_unit * v[i] * (yik * v[k]).conj());
-            let dvm = v[i] * (yik * v_norm[k]).conj();
-            push(i, k, dva, dvm);
+            if i == k {
+                has_diagonal[i] = true;
+            }
+            layout.place(i, k, jacobian_entry(v, &v_norm, i_bus, i, k, yik), &mut put);
         }
-        for i in 0..nb {
-            let dva = j_unit * v[i] * i_bus[i].conj();
-            let dvm = i_bus[i].conj() * v_norm[i];
-            push(i, i, dva, dvm);
+        for i in (0..nb).filter(|&i| !has_diagonal[i]) {
+            let ds = jacobian_entry(v, &v_norm, i_bus, i, i, C64::new(0.0, 0.0));
+            layout.place(i, i, ds, &mut put);
         }
         let jac =
             SparseColMat::<usize, f64>::try_new_from_triplets(n_unknown, n_unknown, &trip).ok()?;
