@@ -5,8 +5,14 @@
 //! output of the voltage-regulating units at a PV bus leaves the sum of their
 //! `q_min_mvar`…`q_max_mvar`, every such bus is switched to PQ with each unit at its
 //! violated limit, and the power flow is solved again, until no limit is violated
-//! (MATPOWER's `enforce_q_lims = 1`; buses are not switched back; the slack's bus is never
-//! switched). The switched buses are returned in [`PowerFlow::switched_to_pq`].
+//! (MATPOWER's `enforce_q_lims = 1`; the slack's bus is never switched). Unlike MATPOWER,
+//! a switched bus whose voltage ends on the wrong side of its set-point (above it at
+//! `q_max`, below it at `q_min`: its units would regulate with Q inside their range) is
+//! switched back to PV in the same pass, as PSS/E and PowerWorld do; each bus returns at
+//! most once, so the loop ends. The solution is then normally complementary at every PV
+//! bus: |V| at the set-point with Q within the limits, or Q at a limit with |V| on that
+//! limit's side (a bus that returned once and violated again stays at its limit).
+//! The buses at a limit are returned in [`PowerFlow::switched_to_pq`].
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -20,6 +26,9 @@ use crate::powerflow::{self, NewtonAlgebra, PowerFlow};
 /// A reactive output beyond its limit by more than this, pu on the system base, switches
 /// the bus (MATPOWER's default `opf.violation` is 5e-6).
 pub const Q_LIMIT_TOLERANCE_PU: f64 = 1e-6;
+
+/// A switched bus returns to PV when its |V| is beyond its set-point by more than this, pu.
+pub const V_SET_TOLERANCE_PU: f64 = 1e-8;
 
 /// Which limit a switched bus sits at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -46,7 +55,7 @@ pub struct SwitchedBus {
     pub v_pu: f64,
     /// The set-point it no longer holds, pu.
     pub v_set_pu: f64,
-    /// The outer iteration (1-based) at which it was switched.
+    /// The outer iteration (1-based) at which it was (last) switched.
     pub iteration: usize,
 }
 
@@ -148,11 +157,14 @@ pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenErr
         )
         .collect();
     let mut switched: BTreeMap<u32, QLimit> = BTreeMap::new();
+    // Buses switched back to PV once: they do not return again.
+    let mut returned: BTreeSet<u32> = BTreeSet::new();
     let mut report: Vec<SwitchedBus> = Vec::new();
-    // Every outer iteration switches at least one bus, so this bounds the loop.
+    // Every outer iteration switches at least one bus, and a bus switches at most three
+    // times (PV→PQ, back, PV→PQ), so this bounds the loop.
     // Once a flat start diverged, the later solves start from the DC angles directly.
     let mut start = powerflow::Start::Flat;
-    for iteration in 1..=limits.len() + 1 {
+    for iteration in 1..=3 * limits.len() + 1 {
         let g2 = with_switched(grid, &switched);
         let pf = powerflow::solve_from(&g2, ybus, start)?;
         if pf.dc_start {
@@ -180,8 +192,30 @@ pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenErr
                 new.push((bus, QLimit::Min, q, lo));
             }
         }
-        if new.is_empty() {
+        // Back to PV: a switched bus whose |V| is on the wrong side of its set-point.
+        let mut back = Vec::new();
+        for (&bus, &lim) in &switched {
+            let (Some(v_pu), Some(&v_set_pu)) = (
+                index.get(&bus).and_then(|&i| pf.v.get(i)).map(|v| v.norm()),
+                v_set.get(&bus),
+            ) else {
+                continue;
+            };
+            let wrong_side = match lim {
+                QLimit::Max => v_pu > v_set_pu + V_SET_TOLERANCE_PU,
+                QLimit::Min => v_pu < v_set_pu - V_SET_TOLERANCE_PU,
+            };
+            if wrong_side && !returned.contains(&bus) {
+                back.push(bus);
+            }
+        }
+        if new.is_empty() && back.is_empty() {
             return Ok(map_back(grid, &g2, pf, report, &index));
+        }
+        for bus in back {
+            switched.remove(&bus);
+            returned.insert(bus);
+            report.retain(|r| r.bus != bus);
         }
         for (bus, lim, q, at) in new {
             switched.insert(bus, lim);
@@ -196,7 +230,7 @@ pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenErr
             });
         }
     }
-    // Not reached: each iteration switches a new bus out of finitely many.
+    // Not reached: each iteration switches a bus, at most three times each.
     Err(GenError::Numerical {
         stage: "power flow with reactive limits",
         message: format!("{} buses switched without settling", switched.len()),

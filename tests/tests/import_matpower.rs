@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 use generator::grid::Grid;
 use generator::import::{self, MachineTable, Settings, matpower};
 use generator::network::{Topology, bus_admittance};
-use generator::powerflow::{self, PowerFlow};
+use generator::powerflow::{self, NewtonAlgebra, PowerFlow};
+use generator::{powerflow_limits, sparse};
+use nalgebra::DVector;
+use num_complex::Complex64 as C64;
 
 const TOL_VM_PU: f64 = 1e-4;
 const TOL_VA_DEG: f64 = 0.01;
@@ -52,6 +55,17 @@ fn compare(reference: &[(u32, f64, f64)], grid: &Grid, pf: &PowerFlow) -> ((f64,
     (worst_vm, worst_va)
 }
 
+/// The power flow without reactive limits, on the path `inspect` takes (sparse above
+/// `sparse::DENSE_MAX_BUSES` buses).
+fn limit_free_power_flow(grid: &Grid) -> PowerFlow {
+    if grid.buses.len() > sparse::DENSE_MAX_BUSES {
+        let ybus = sparse::bus_admittance(grid, &Topology::default()).expect("sparse Y");
+        powerflow::solve_with(grid, &ybus).expect("power flow")
+    } else {
+        powerflow::solve(grid, &bus_admittance(grid, &Topology::default())).expect("power flow")
+    }
+}
+
 /// The stored solutions were made with MATPOWER's default `pf.enforce_q_lims = 0`, so the
 /// comparison uses the Newton power flow without reactive limits (with limits, case39's
 /// bus 37 switches to PQ and moves 5e-4 pu).
@@ -75,8 +89,7 @@ fn check_stored_solution(name: &str) {
 /// stored values are checked to be as far off as PYPOWER finds them.
 fn check_against_pypower(name: &str, csv: &str, stored_off_vm_pu: f64) {
     let (case, grid) = import_roundtrip(name);
-    let ybus = bus_admittance(&grid, &Topology::default());
-    let pf = powerflow::solve(&grid, &ybus).expect("power flow");
+    let pf = limit_free_power_flow(&grid);
     let text = std::fs::read_to_string(data(csv)).expect("reference csv");
     let reference: Vec<(u32, f64, f64)> = text
         .lines()
@@ -122,16 +135,100 @@ fn case39_matches_its_stored_solution() {
 
 /// case_ACTIVSg2000's stored VM/VA are not a limit-free Newton solution: PYPOWER's runpf
 /// (ENFORCE_Q_LIMS = 0) on the same bus/gen/branch data is 3.52e-2 pu off them at bus 4195,
-/// as this project's power flow is (measured: the same maximum at the same bus). They were
-/// presumably made with reactive limits or another program; not verified (PYPOWER's
-/// Q-limit path fails on current numpy). The case is checked against PYPOWER's solution.
+/// as this project's power flow is (the same maximum at the same bus). The limit-free
+/// power flow is checked against PYPOWER's; the stored solution is the one with reactive
+/// limits (`case_activsg2000_with_q_limits_matches_its_stored_solution`).
 #[test]
-#[ignore = "2000-bus dense power flow: 763 s on a loaded 2-core machine; run: cargo test -p e2e --test import_matpower -- --ignored"]
 fn case_activsg2000_matches_pypower() {
     check_against_pypower(
         "case_ACTIVSg2000.m",
         "pypower_case_ACTIVSg2000.csv",
         3.523e-2,
+    );
+}
+
+/// Largest |ΔP| (pu) at a non-slack bus and the sum of ΔP over them, of the grid at the
+/// file's stored voltages: the residual of the stored solution with respect to the data.
+fn stored_p_residual(grid: &Grid, stored: &[(u32, f64, f64)]) -> (f64, f64) {
+    let base = grid.system.base_mva;
+    let index = grid.bus_index();
+    let mut v = DVector::<C64>::zeros(grid.buses.len());
+    for &(bus, vm, va) in stored {
+        if let Some(&i) = index.get(&bus) {
+            v[i] = C64::from_polar(vm, va.to_radians());
+        }
+    }
+    let ybus = sparse::bus_admittance(grid, &Topology::default()).expect("sparse Y");
+    let i_bus = ybus.current(&v);
+    let mut p_spec = vec![0.0; v.len()];
+    let mut slack = vec![false; v.len()];
+    for g in &grid.generators {
+        p_spec[index[&g.bus]] += g.p_mw / base;
+        slack[index[&g.bus]] |= g.slack;
+    }
+    for l in &grid.loads {
+        p_spec[index[&l.bus]] -= l.p_mw / base;
+    }
+    let (mut worst, mut sum) = (0.0f64, 0.0);
+    for i in (0..v.len()).filter(|&i| !slack[i]) {
+        let dp = (v[i] * i_bus[i].conj()).re - p_spec[i];
+        worst = worst.max(dp.abs());
+        sum += dp;
+    }
+    (worst, sum)
+}
+
+/// With reactive limits (PV→PQ switching, and back: `powerflow_limits`) the power flow
+/// reproduces the stored VM of case_ACTIVSg2000 to the 1e-4 pu, and the stored
+/// angles to 0.046°, not 0.01°: the stored solution is converged only to about
+/// PowerWorld's default 0.1 MVA (its P residual at the stored voltages is up to
+/// 5.7e-4 pu at a PV bus, 1.57 MW summed over the non-slack buses), so the slack's bus
+/// here produces 1.67 MW more than the stored PG and every other angle sits 0.031–0.046°
+/// below the stored one (a common offset, not a local error: within ±0.012° of its
+/// median). MATPOWER's rule alone (no switching back) is 3.6e-2 pu off.
+#[test]
+fn case_activsg2000_with_q_limits_matches_its_stored_solution() {
+    let (case, grid) = import_roundtrip("case_ACTIVSg2000.m");
+    let ybus = sparse::bus_admittance(&grid, &Topology::default()).expect("sparse Y");
+    let pf = powerflow_limits::solve(&grid, &ybus).expect("power flow with limits");
+    let stored = case.stored_voltages().expect("stored voltages");
+    let ((dvm, bvm), (dva, bva)) = compare(&stored, &grid, &pf);
+    println!(
+        "case_ACTIVSg2000 with Q limits: max |ΔVM| = {dvm:.2e} pu at bus {bvm}, max |ΔVA| = {dva:.2e}° at bus {bva}, {} buses at a limit",
+        pf.switched_to_pq.len()
+    );
+    assert!(dvm <= TOL_VM_PU, "|ΔVM| = {dvm:e} pu at bus {bvm}");
+    assert!(dva <= 0.05, "|ΔVA| = {dva:e}° at bus {bva}");
+    // The angle deviation is one common offset (the slack bus is the reference).
+    let index = grid.bus_index();
+    let slack_bus = grid.generators.iter().find(|g| g.slack).expect("slack").bus;
+    let mut offsets: Vec<f64> = stored
+        .iter()
+        .filter(|s| s.0 != slack_bus)
+        .map(|&(bus, _, va)| pf.v[index[&bus]].arg().to_degrees() - va)
+        .collect();
+    offsets.sort_by(f64::total_cmp);
+    let median = offsets[offsets.len() / 2];
+    let spread = offsets
+        .iter()
+        .map(|d| (d - median).abs())
+        .fold(0.0, f64::max);
+    println!("  ΔVA: median {median:.4}°, spread about it {spread:.4}°");
+    assert!((-0.05..-0.03).contains(&median), "median ΔVA {median}°");
+    assert!(spread <= 0.012, "ΔVA spread {spread}° about {median}°");
+    // Its cause: the stored solution's residual, and the slack's output that balances it.
+    let (p_worst, p_sum) = stored_p_residual(&grid, &stored);
+    let k_slack = grid.generators.iter().position(|g| g.slack).expect("slack");
+    let slack_extra_mw =
+        pf.gen_p_pu[k_slack] * grid.system.base_mva - grid.generators[k_slack].p_mw;
+    println!(
+        "  stored solution's P residual: max {p_worst:.2e} pu, sum {:.2} MW; slack here {slack_extra_mw:.2} MW above its stored PG",
+        p_sum * grid.system.base_mva
+    );
+    assert!((1e-4..1e-3).contains(&p_worst), "{p_worst}");
+    assert!(
+        (slack_extra_mw - p_sum * grid.system.base_mva).abs() < 0.2,
+        "{slack_extra_mw} MW vs {p_sum} pu"
     );
 }
 

@@ -293,11 +293,12 @@ fn case14_zero_impedance_branch_matches_the_stored_solution() {
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
 }
 
-/// Phase shifters of X = 1e-4 pu with 50°–150° shifts whose impedances are scaled by
-/// impedance correction tables (TAB1 = 1, 2, 3), which the importer skips; a two-terminal
-/// (LCC) DC line, not modelled. The power flow diverges.
+/// Phase shifters of X = 1e-4 pu with 50°–150° shifts and a two-terminal (LCC) DC line
+/// (SETVL 500), which is skipped; the power flow diverges. The windings' TAB1 = 1…9 name
+/// impedance correction tables the file does not have (its IMPEDANCE CORRECTION DATA
+/// section is empty), so no correction applies here.
 #[test]
-#[ignore = "needs impedance correction tables and two-terminal DC lines, which are skipped (the power flow diverges)"]
+#[ignore = "needs two-terminal DC lines, which are skipped (the power flow diverges); the impedance correction tables its TAB1 fields name are not in the file"]
 fn case14_with_pst3w_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("case14_with_pst3w.raw", None);
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
@@ -313,9 +314,13 @@ fn case25_v35_matches_the_stored_solution() {
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
 }
 
-/// ACTIVSg2000 with its DYR (435 machines, the other units static generators).
+/// ACTIVSg2000 with its DYR (435 machines, the other units static generators), on the
+/// sparse path with reactive limits: the stored solution (PowerWorld Simulator's) has 176
+/// of the 432 in-service units at a reactive limit (their buses off the set-point, on the
+/// limit's side), and the power flow reproduces it to 1.0e-5 pu and 4.9e-4° once a
+/// switched bus can return to PV (`powerflow_limits`). With MATPOWER's rule alone (no
+/// return) it was 1.69e-2 pu at bus 7370 and 0.68° off (the former ignore reason).
 #[test]
-#[ignore = "off the stored solution: max |ΔVM| 1.69e-2 pu at bus 7370, max |ΔVA| 0.68° at bus 2059 (sparse path with PV→PQ switching, 3.2 s; median 2.5e-4 pu, 0.08°); the cause (limit handling or skipped records of the RAW) is not found"]
 fn activsg2000_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("ACTIVSg2000.RAW", Some("ACTIVSg2000_dynamics.dyr"));
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
