@@ -316,8 +316,8 @@ fn case25_v35_matches_the_stored_solution() {
 
 /// ACTIVSg2000 with its DYR (435 machines, the other units static generators), on the
 /// sparse path with reactive limits: the stored solution (PowerWorld Simulator's) has 176
-/// of the 432 in-service units at a reactive limit (their buses off the set-point, on the
-/// limit's side), and the power flow reproduces it to 1.0e-5 pu and 4.9e-4° once a
+/// of the 432 in-service units at a reactive limit (their buses on that limit's side of the
+/// set-point or at it), and the power flow reproduces it to 1.0e-5 pu and 4.9e-4° once a
 /// switched bus can return to PV (`powerflow_limits`). With MATPOWER's rule alone (no
 /// return) it was 1.69e-2 pu at bus 7370 and 0.68° off (the former ignore reason).
 #[test]
