@@ -140,4 +140,3 @@ fn certificate_samples_out_of_range_is_an_error_naming_it() {
     );
     eprintln!("refused in {:.1} s: {err}", start.elapsed().as_secs_f64());
 }
-
