@@ -97,7 +97,8 @@ pub fn run_designed_pmu(
 }
 
 /// The design for a scenario: the shipped grid's, or one with the overrides applied
-/// (`true` if anything was overridden).
+/// (`true` if anything was overridden). An overridden design gets `budget_fraction = null`
+/// (its M4F time reported, not enforced) unless the grid file sets `budget_fraction`.
 pub fn design_for(
     grid_text: &str,
     overrides: &scenario::DesignOverrides,
@@ -116,6 +117,17 @@ pub fn design_for(
     if let Some(c) = overrides.control_delay_samples {
         value["controller"]["delay"]["control_delay_samples"] = serde_json::json!(c);
         changed = true;
+    }
+    if changed
+        && value["controller"]["solver"]
+            .get("budget_fraction")
+            .is_none()
+    {
+        // An overridden design is a host study (the paper's δ_max sweep, the control-delay
+        // variants), not the firmware the grid file ships: its certified M4F time is
+        // reported, not enforced (a tighter δ_max needs more iterations, e.g. 274 at
+        // δ_max = 0.1 rad, 2.2 × T). A `budget_fraction` the grid file sets is kept.
+        value["controller"]["solver"]["budget_fraction"] = serde_json::Value::Null;
     }
     let text = if changed {
         value.to_string()
