@@ -35,6 +35,10 @@ fn quick_grid(dir: &Path) -> PathBuf {
     // Wide enough that some of the 20 states reach the angle bound (else the exact
     // penalty is not established, an error).
     v["controller"]["solver"]["region_speed_rad_s"] = serde_json::json!(3.0);
+    // The 3× wider region needs more iterations (cap 127, 20.2 ms on the M4F at 168 MHz):
+    // over the default budget of one period. These tests are about the command line, so
+    // the budget is only reported (tests/tests/m4f_cost.rs tests the gate).
+    v["controller"]["solver"]["budget_fraction"] = serde_json::Value::Null;
     let path = dir.join("grid.json");
     write(&path, &v.to_string());
     path

@@ -623,14 +623,22 @@ fn qp_failures_fall_back_to_the_plan_then_to_steady_state() {
     data.s = s;
     fallback_sequence(&data, "inconsistent equalities");
 
-    // (b) A NaN in the constraint matrix of every row.
+    // (b) A NaN in the constraint matrix of every row and in the setup maps derived from it
+    // (A v = M V p + M v₀): the solver reads M itself only for the working set and the rows
+    // the Gram table does not prove, so a NaN in M alone can go unread.
     let mut m_nan = Box::new(c::CONSTRAINT_MATRIX_SCALED);
     for row in m_nan.iter_mut() {
         row[0] = f64::NAN;
     }
     let m_nan: &'static [[f64; c::NZ]; c::NC] = Box::leak(m_nan);
+    let mut offset_nan = Box::new(*c::DATA.setup.row_offset);
+    for x in offset_nan.iter_mut() {
+        *x = f64::NAN;
+    }
+    let offset_nan: &'static [f64; c::NC] = Box::leak(offset_nan);
     let mut data = c::DATA;
     data.qp.m = m_nan;
+    data.setup.row_offset = offset_nan;
     fallback_sequence(&data, "NaN in M");
 }
 

@@ -97,15 +97,16 @@ fn cpu_hz_and_budget_fraction_are_range_checked() {
 
 #[test]
 fn the_default_budget_is_one_period_and_null_only_reports() {
-    // Without the key the budget is 1.0·T (the default): on a CPU at 100 MHz the
-    // shipped design's certified worst case (≈ 3.3e6 cycles, 33 ms) exceeds T = 20 ms.
+    // Without the key the budget is 1.0·T (the default): on a CPU at 50 MHz the
+    // certified worst case of this 1,000-sample design (cap ≈ 70, ≈ 1.9e6 cycles, 38 ms)
+    // exceeds T = 20 ms.
     let mut v: Value = serde_json::from_str(SHIPPED).expect("json");
     let solver = v["controller"]["solver"]
         .as_object_mut()
         .expect("controller.solver");
     solver.remove("budget_fraction");
     solver.insert("certificate_samples".into(), json!(1000));
-    solver.insert("cpu_hz".into(), json!(100e6));
+    solver.insert("cpu_hz".into(), json!(50e6));
     let slow = v.to_string();
     let grid = generator::grid::Grid::from_json(&slow).expect("grid");
     assert_eq!(grid.controller.solver.budget_fraction, Some(1.0));
