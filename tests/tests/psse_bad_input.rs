@@ -248,3 +248,99 @@ fn a_vsc_record_becomes_a_link() {
         "{e}"
     );
 }
+
+/// A two-terminal DC record (v33 layout) from bus 7 to bus 9 of Kundur's file.
+const LCC_RECORD: [&str; 3] = [
+    "\"LCC 1\",1,   0.0000,  100.00,   100.00,     0.00,   0.0000,   0.00000,'I',      0.00,  20,   1.00000",
+    "     7, 1,60.00, 5.00, 0.0000, 1.0471975512,   100.0,1.00000,1.00000,1.50000,0.90000,0.00625,     0,     0,     0,'1 ', 0.0000",
+    "     9, 1,60.00,15.00, 0.0000, 1.0471975512,   100.0,1.00000,1.00000,1.50000,0.90000,0.00625,     0,     0,     0,'1 ', 0.0000",
+];
+
+fn with_lcc(lines: &[&str]) -> String {
+    let (text, _) = data("11BUS_KUNDUR.raw");
+    let mut rec = lines.join("\n");
+    rec.push('\n');
+    text.replacen(
+        "0 / END OF TWO-TERMINAL DC DATA",
+        &format!("{rec}0 / END OF TWO-TERMINAL DC DATA"),
+        1,
+    )
+}
+
+/// The record imports as a load at the rectifier's bus and a negative load at the
+/// inverter's (100 MW at VSCHD 100 kV: I_d = 1 kA, both ends 100 MW since RDC = 0).
+#[test]
+fn a_two_terminal_dc_record_becomes_converter_loads() {
+    let (base, _) = data("11BUS_KUNDUR.raw");
+    let n_loads = psse::import(&base, "k.raw", None, &Default::default())
+        .unwrap()
+        .loads
+        .len();
+    let grid = psse::import(&with_lcc(&LCC_RECORD), "k.raw", None, &Default::default()).unwrap();
+    assert_eq!(grid.loads.len(), n_loads + 2);
+    let (r, i) = (&grid.loads[n_loads], &grid.loads[n_loads + 1]);
+    assert_eq!((r.bus, i.bus), (7, 9));
+    assert!((r.p_mw - 100.0).abs() < 1e-9 && (i.p_mw + 100.0).abs() < 1e-9);
+    assert!(
+        r.q_mvar > 0.0 && i.q_mvar > 0.0,
+        "both converters consume Q"
+    );
+    let report = grid.import.as_ref().unwrap();
+    assert!(
+        report
+            .approximated
+            .iter()
+            .any(|a| a.contains("two-terminal DC line \"LCC 1\" 7-9")
+                && a.contains("I_d = 1.0000 kA")),
+        "{:?}",
+        report.approximated
+    );
+}
+
+#[test]
+fn a_truncated_two_terminal_dc_record_names_the_record() {
+    // The file ends after the rectifier's line.
+    let text = with_lcc(&LCC_RECORD[..2]);
+    let cut = text.find("0 / END OF TWO-TERMINAL DC DATA").unwrap();
+    let e = import_err(&text[..cut], None);
+    assert!(
+        e.contains("bad.raw") && e.contains("ends inside TWO-TERMINAL DC DATA record 1"),
+        "{e}"
+    );
+    // The inverter's line missing: the terminator is read as it and rejected by field.
+    let e = import_err(&with_lcc(&LCC_RECORD[..2]), None);
+    assert!(
+        e.contains("TWO-TERMINAL DC DATA record 1") && e.contains("field IPI = \"0\""),
+        "{e}"
+    );
+    // A converter line cut after NBR.
+    let e = import_err(
+        &with_lcc(&[LCC_RECORD[0], "     7, 1", LCC_RECORD[2]]),
+        None,
+    );
+    assert!(
+        e.contains("TWO-TERMINAL DC DATA record 1")
+            && e.contains("field ANMXR = \"\"")
+            && e.contains("missing"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_two_terminal_dc_record_at_a_missing_bus_names_field_and_value() {
+    let inv = LCC_RECORD[2].replacen("     9,", "    99,", 1);
+    let e = import_err(&with_lcc(&[LCC_RECORD[0], LCC_RECORD[1], &inv]), None);
+    assert!(
+        e.contains("bad.raw:")
+            && e.contains("TWO-TERMINAL DC DATA record 1")
+            && e.contains("field IPI = 99")
+            && e.contains("no such bus"),
+        "{e}"
+    );
+    let bad = LCC_RECORD[0].replacen("100.00,   100.00", "100.00,   -5.00", 1);
+    let e = import_err(&with_lcc(&[&bad, LCC_RECORD[1], LCC_RECORD[2]]), None);
+    assert!(
+        e.contains("field VSCHD = \"-5\"") && e.contains("> 0 kV"),
+        "{e}"
+    );
+}

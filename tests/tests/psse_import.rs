@@ -174,7 +174,23 @@ fn stored_deviation(file: &str, dyr: Option<&str>) -> (f64, u32, f64, u32) {
 /// |ΔP| at every non-swing bus, |ΔQ| at buses without a voltage-regulating unit. A stored
 /// solution of the data has a mismatch of the order of the file's rounding.
 fn stored_mismatch(file: &str) -> (f64, u32) {
-    use generator::network::C64;
+    let (grid, net) = imported(file);
+    let mut worst = (0.0, 0);
+    for (bus, (dp, dq)) in mismatches(&grid, &net) {
+        let m = dp.abs().max(dq.map_or(0.0, f64::abs));
+        if m > worst.0 {
+            worst = (m, bus);
+        }
+    }
+    eprintln!(
+        "{file}: mismatch at the stored voltages {:.2e} pu at bus {}",
+        worst.0, worst.1
+    );
+    worst
+}
+
+/// The in-service imported grid (without DYR) and the converted network.
+fn imported(file: &str) -> (generator::grid::Grid, psse::PsseNetwork) {
     let (text, name) = data(file);
     let grid = psse::import(&text, &name, None, &Default::default())
         .unwrap()
@@ -182,8 +198,20 @@ fn stored_mismatch(file: &str) -> (f64, u32) {
         .unwrap();
     let raw = psse_raw::parse(&text, &name).unwrap();
     let net = psse::convert(&raw, &name, None).unwrap();
+    (grid, net)
+}
+
+/// Power mismatch of `grid` at the voltages stored in the file, pu, by bus: ΔP at every
+/// non-swing bus, ΔQ (`None` at buses with a voltage-regulating unit). Computed − scheduled
+/// injection. Links are not counted (none of the files' links carries power in its stored
+/// solution).
+fn mismatches(
+    grid: &generator::grid::Grid,
+    net: &psse::PsseNetwork,
+) -> std::collections::BTreeMap<u32, (f64, Option<f64>)> {
+    use generator::network::C64;
     let base = grid.system.base_mva;
-    let ybus = generator::network::bus_admittance(&grid, &Default::default());
+    let ybus = generator::network::bus_admittance(grid, &Default::default());
     let v: Vec<C64> = grid
         .buses
         .iter()
@@ -211,25 +239,70 @@ fn stored_mismatch(file: &str) -> (f64, u32) {
     for l in &grid.loads {
         spec[index[&l.bus]] -= C64::new(l.p_mw / base, l.q_mvar / base);
     }
-    let mut worst = (0.0, 0);
+    let mut out = std::collections::BTreeMap::new();
     for i in 0..nb {
         if slack[i] {
             continue;
         }
         let s: C64 = v[i] * (0..nb).map(|k| ybus[(i, k)] * v[k]).sum::<C64>().conj();
-        let mut m = (s.re - spec[i].re).abs();
-        if !pv[i] {
-            m = m.max((s.im - spec[i].im).abs());
-        }
-        if m > worst.0 {
-            worst = (m, grid.buses[i].id);
-        }
+        let dq = (!pv[i]).then_some(s.im - spec[i].im);
+        out.insert(grid.buses[i].id, (s.re - spec[i].re, dq));
     }
-    eprintln!(
-        "{file}: mismatch at the stored voltages {:.2e} pu at bus {}",
-        worst.0, worst.1
+    out
+}
+
+/// PSS/E's zero-impedance transformers, shown by case14_with_pst3w.raw's stored solution:
+/// its transformers of X = 1e-4 pu (= THRSHZ) with ratios 0.85–1.05 and shifts of −120° to
+/// 150° have their buses within 0.05° of each other, so PSS/E applied neither. With the
+/// importer's rule (ratio 1, no shift, X = THRSHZ kept) the mismatch at the stored voltages
+/// at the buses they touch (106; the star points 602, 603 and bus 107 on the star 602) is
+/// at most 0.12 pu, the rounding of 5-decimal voltages across 1e-4 pu. Control: restoring
+/// the file's ratio 0.85 of 106-105 makes the mismatch at 106 thousands of pu.
+#[test]
+fn zero_impedance_transformers_apply_no_ratio_or_shift_as_in_the_stored_solution() {
+    let (mut grid, net) = imported("case14_with_pst3w.raw");
+    let m = mismatches(&grid, &net);
+    for bus in [106, 107, 602, 603] {
+        let (dp, dq) = m[&bus];
+        eprintln!("bus {bus}: dP {dp:.4} pu, dQ {dq:?} pu");
+        assert!(
+            dp.abs() < 0.05 && dq.unwrap().abs() < 0.15,
+            "bus {bus}: {dp} {dq:?}"
+        );
+    }
+    let t = grid
+        .transformers
+        .iter_mut()
+        .find(|t| (t.from, t.to) == (106, 104))
+        .unwrap();
+    assert_eq!((t.tap_pu, t.shift_deg, t.x_pu), (1.0, 0.0, 1e-4));
+    t.tap_pu = 0.85;
+    let (dp, dq) = mismatches(&grid, &net)[&106];
+    assert!(dp.abs().max(dq.unwrap().abs()) > 1e3, "{dp} {dq:?}");
+}
+
+/// PSS/E ignores a machine at a load bus (IDE 1): bus 111 of case14_with_pst3w.raw
+/// (PG 90 MW, QG 784.759 MVAr, IDE 1) is the rectifier of the DC line. At the stored
+/// voltages, without the unit and with the DC line's converter loads removed, the
+/// mismatch at 111 is 0.52 MW, 0.02 MVAr; with the unit injecting it would be its PG, QG.
+#[test]
+fn a_machine_at_a_load_bus_is_out_of_service_as_in_the_stored_solution() {
+    let (mut grid, net) = imported("case14_with_pst3w.raw");
+    assert!(grid.static_generators.iter().all(|u| u.bus != 111));
+    assert!(grid.generators.iter().all(|u| u.bus != 111));
+    let report = grid.import.as_ref().unwrap();
+    assert!(
+        report
+            .dropped
+            .iter()
+            .any(|d| d.contains("generator 111") && d.contains("IDE 1"))
     );
-    worst
+    // The converter loads of the two-terminal DC line (at 111 and 104) out, as in the
+    // stored solution (which carries no DC power).
+    let n = grid.loads.len();
+    grid.loads.truncate(n - 2);
+    let (dp, dq) = mismatches(&grid, &net)[&111];
+    assert!(dp.abs() < 0.01 && dq.unwrap().abs() < 0.01, "{dp} {dq:?}");
 }
 
 /// The tolerance against the stored solution.
@@ -274,9 +347,14 @@ fn case11_stored_solution_is_not_its_own() {
 /// Stored star point 1.011 pu ∠ −14.89° of W-LIBER3 (windings' ANG all 0, terminal buses
 /// within 0.07° of the swing): not consistent with the data (mismatch 26.9 pu at the star
 /// bus 105 at the stored voltages). Power flow of the import: |ΔVM| 1.4e-2 pu, |ΔVA| 14.8°
-/// at the star, 0.4° at bus 103.
+/// at the star. Re-checked (session 6) whether the real buses alone match: they do not.
+/// With the star solved from its own current balance at the stored voltages of buses
+/// 101–104, the mismatch is −6.0 MW at bus 103, +2.8 MW at 102, +3.2 MW at 104 (the loads
+/// are 5–10 MW), and the import's power flow differs by 0.375° at bus 103 and 2.5e-3 pu at
+/// bus 104. Winding 3's star branch is 0.01 + j0 pu (|Z| above THRSHZ, so not a
+/// zero-impedance branch); tying it to bus 104 instead changes bus 103 by < 0.001°.
 #[test]
-#[ignore = "the stored star-point voltage of the 3-winding transformer is inconsistent with its data (mismatch 26.9 pu at the stored voltages)"]
+#[ignore = "the stored solution is not one of its data at the real buses either (mismatch 6.0 MW at bus 103 with the star solved from the stored voltages; 0.375 deg at bus 103 in the power flow)"]
 fn case4_zero_impedance_3wt_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("case4_zero_impedance_3wt.raw", None);
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
@@ -284,31 +362,48 @@ fn case4_zero_impedance_3wt_matches_the_stored_solution() {
 
 /// Zero-impedance transformers 105-106 (WINDV1 1.5) and 109-110 (1.4 ∠ 5°) with MAG
 /// 0.6 − 0.6j and 0.7 − 0.7j pu: the stored solution has bus 106 within 3e-4 pu of 105, so
-/// PSS/E did not apply those ratios; the importer applies the documented model (ratio
-/// kept, X raised to THRSHZ = 1e-4) and differs by 0.32 pu.
+/// PSS/E did not apply those ratios. The importer now follows PSS/E (ratio, shift and MAG
+/// of a transformer with |Z| ≤ THRSHZ not applied; machines at IDE 1 buses out of service):
+/// |ΔVM| 0.324 pu (bus 106), |ΔVA| 2.87° before, 8.7e-3 pu (bus 103), 2.92° (bus 114) now.
+/// What remains is in the stored solution itself: the in-service branch 101-105 has
+/// R = X = 0 (a zero-impedance line by PSS/E's rule, so its buses tied) but its ends are
+/// stored 2.87° apart (1.0 ∠ 0 and 0.99362 ∠ −2.873°); with it open, the mismatch at the
+/// stored voltages at bus 104/105 is still +285 MW, −1965 MVAr (the inverter bus of the
+/// two-terminal DC line, whose record has NBR = NBI = 0 bridges and is dropped).
 #[test]
-#[ignore = "PSS/E's handling of zero-impedance transformers with off-nominal ratios is not the documented model (mismatch 3.3e3 pu at the stored voltages)"]
+#[ignore = "the stored solution has the in-service zero-impedance branch 101-105 (R = X = 0) 2.87 deg apart and 285 MW / 1965 MVAr unexplained at bus 104"]
 fn case14_zero_impedance_branch_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("case14_zero_impedance_branch.raw", None);
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
 }
 
-/// Phase shifters of X = 1e-4 pu with 50°–150° shifts and a two-terminal (LCC) DC line
-/// (SETVL 500), which is skipped; the power flow diverges. The windings' TAB1 = 1…9 name
-/// impedance correction tables the file does not have (its IMPEDANCE CORRECTION DATA
-/// section is empty), so no correction applies here.
+/// Phase shifters of X = 1e-4 pu with 50°–150° shifts (not applied, as PSS/E does for
+/// |Z| ≤ THRSHZ: see the test above) and a two-terminal (LCC) DC line 111 → 104. The
+/// windings' TAB1 = 1…9 name impedance correction tables the file does not have (its
+/// IMPEDANCE CORRECTION DATA section is empty), so no correction applies here. The stored
+/// solution is not one of this file's data: at the stored voltages the mismatch at bus 109
+/// is +228 MW, +312 MVAr and at bus 114 −233 MW, −299 MVAr, which is the flow at those
+/// voltages (230 MW, 295 MVAr) of a branch 109-114 with case14_zero_impedance_branch.raw's
+/// data (R 1.23e-3, X 1.6e-4, B 5.34e-3 pu) that this file does not have; and its DC line
+/// carries no power (0.52 MW mismatch at the rectifier bus 111 without it), while the
+/// record (SETVL 500 MW at VSCHD 7.5 kV, RDC 20 Ω) gives 500 MW and 5.8 GVAr by the LCC
+/// equations. Import: diverged before; now |ΔVM| 5.6e-2 pu, |ΔVA| 6.5° (bus 111).
 #[test]
-#[ignore = "needs two-terminal DC lines, which are skipped (the power flow diverges); the impedance correction tables its TAB1 fields name are not in the file"]
+#[ignore = "the stored solution has a branch 109-114 the file lacks (228 MW / 312 MVAr mismatch at bus 109) and no power on the DC line its record schedules at 500 MW"]
 fn case14_with_pst3w_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("case14_with_pst3w.raw", None);
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");
 }
 
-/// Two two-terminal (LCC) DC lines carrying several hundred MW, VSC lines in AC-voltage
-/// control and an impedance-correction table: none of them modelled (mismatch 36.8 pu at
-/// the stored voltages, bus 220); the power flow diverges.
+/// Two two-terminal (LCC) DC lines (SETVL 1490.65 and 1500 MW, now modelled as converter
+/// loads), VSC lines in AC-voltage control, FACTS devices, switched shunts under control
+/// and an impedance-correction table (the last four not modelled). The stored solution is
+/// not one of the data: it carries no power on either DC line (mismatch at the stored
+/// voltages 0.00 MW at the rectifier buses 101 and 107 without the lines, 1490.65 and
+/// 1500 MW with them), and the closed switching devices 220-222 and 219-213 (X = 1e-4,
+/// STAT 1) have their ends stored 16.0° and 14.7° apart. The power flow still diverges.
 #[test]
-#[ignore = "needs two-terminal DC lines, VSC voltage control and impedance correction, which are skipped (the power flow diverges)"]
+#[ignore = "the stored solution carries no power on the two DC lines (0.00 MW mismatch at buses 101, 107 without them) and has closed switching devices 16 deg apart; the power flow diverges"]
 fn case25_v35_matches_the_stored_solution() {
     let (dvm, _, dva, _) = stored_deviation("case25_v35_savnwb.raw", None);
     assert!(dvm <= VM_TOL_PU && dva <= VA_TOL_DEG, "{dvm} pu, {dva} deg");

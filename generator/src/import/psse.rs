@@ -595,6 +595,16 @@ pub fn convert(
             continue;
         }
         let bus_type = ide.get(&g.bus).copied().unwrap_or(1);
+        if bus_type == 1 {
+            // PSS/E's power flow ignores a machine at a load bus (IDE 1): the stored
+            // solutions of case14_with_pst3w.raw and case14_zero_impedance_branch.raw have
+            // bus 111's unit (90 MW, 785 MVAr) absent (mismatch < 0.6 MW without it).
+            net.dropped.push(format!(
+                "{what}: at a load bus (IDE 1), out of service in PSS/E's power flow (PG = {} MW, QG = {} MVAr not injected)",
+                g.pg_mw, g.qg_mvar
+            ));
+            continue;
+        }
         let bus = to(g.bus);
         let (vm_stored, va_stored) = stored.get(&g.bus).copied().unwrap_or((1.0, 0.0));
         let mut v_set_pu = g.vs_pu;
@@ -762,6 +772,7 @@ pub fn convert(
             r_dc_pu,
         });
     }
+    two_terminal_dc_lines(raw, raw_file, &live, &to, &stored, &mut net)?;
     let n_slack = net.units.iter().filter(|u| u.slack).count();
     if n_slack == 0 {
         return Err(PsseError::Case {
@@ -855,16 +866,37 @@ fn transformer(
             z
         }
     };
+    let zero_z = |z: (f64, f64)| z.0.hypot(z.1) <= ZERO_IMPEDANCE_PU;
     if n_w == 2 {
         let (r, x) = pair(0);
         let t2 = ratio[1];
-        let (r, x) = raise((r * t2 * t2, x * t2 * t2), net, "");
         let (i, j) = (to(t.buses[0]), to(t.buses[1]));
         if i == j {
             net.approximated
                 .push(format!("{what}: both ends merged by jumpers; dropped"));
             return Ok(());
         }
+        if zero_z((r, x)) {
+            // PSS/E's zero-impedance transformer (see `zero_impedance_transformer_note`).
+            net.approximated.push(zero_impedance_transformer_note(
+                what,
+                "",
+                (r, x),
+                ratio[0] / t2,
+                t.windings[0].ang_deg,
+                (g_m, b_m),
+            ));
+            net.transformers.push(NetTransformer {
+                from: i,
+                to: j,
+                r_pu: r,
+                x_pu: ZERO_IMPEDANCE_PU,
+                tap_pu: 1.0,
+                shift_deg: 0.0,
+            });
+            return Ok(());
+        }
+        let (r, x) = raise((r * t2 * t2, x * t2 * t2), net, "");
         net.transformers.push(NetTransformer {
             from: i,
             to: j,
@@ -906,13 +938,35 @@ fn transformer(
         4 => Some(0),
         _ => None,
     };
+    let mut all_zero = true;
     for k in 0..3 {
         if off == Some(k) {
             net.dropped
                 .push(format!("{what}: winding {} out of service", k + 1));
             continue;
         }
-        let z = raise(star_z[k], net, &format!(" winding {}", k + 1));
+        let label = format!(" winding {}", k + 1);
+        if zero_z(star_z[k]) {
+            net.approximated.push(zero_impedance_transformer_note(
+                what,
+                &label,
+                star_z[k],
+                ratio[k],
+                t.windings[k].ang_deg,
+                (0.0, 0.0),
+            ));
+            net.transformers.push(NetTransformer {
+                from: to(t.buses[k]),
+                to: star,
+                r_pu: star_z[k].0,
+                x_pu: ZERO_IMPEDANCE_PU,
+                tap_pu: 1.0,
+                shift_deg: 0.0,
+            });
+            continue;
+        }
+        all_zero = false;
+        let z = raise(star_z[k], net, &label);
         net.transformers.push(NetTransformer {
             from: to(t.buses[k]),
             to: star,
@@ -922,7 +976,11 @@ fn transformer(
             shift_deg: t.windings[k].ang_deg,
         });
     }
-    if g_m != 0.0 || b_m != 0.0 {
+    if all_zero && (g_m != 0.0 || b_m != 0.0) {
+        net.approximated.push(format!(
+            "{what}: every winding of zero impedance: magnetising admittance G = {g_m} pu, B = {b_m} pu not applied (PSS/E's zero-impedance rule)"
+        ));
+    } else if g_m != 0.0 || b_m != 0.0 {
         net.shunts.push(NetShunt {
             bus: star,
             q_mvar: b_m * base,
@@ -930,6 +988,40 @@ fn transformer(
         });
     }
     Ok(())
+}
+
+/// The report line of a transformer branch with |Z| ≤ [`ZERO_IMPEDANCE_PU`] (THRSHZ).
+///
+/// PSS/E treats it as a zero-impedance line: ratio, phase shift and magnetising admittance
+/// are not applied. Evidence from the stored solutions: in case14_with_pst3w.raw the
+/// transformer 109-104 (X = 1e-4 pu, ANG1 = 50 deg) has its buses 0.042 deg apart, and
+/// with ratio 1, no shift, no magnetising admittance on every such branch the mismatch
+/// at the stored voltages is below 3 MW / 12 MVAr at every bus it touches; in
+/// case14_zero_impedance_branch.raw the MAG of 109-110 (0.7 − 0.7j pu) and of the
+/// three-winding 109-104-107 (1 − 2j pu) show as 68 MW / 99 MW mismatches if applied
+/// and vanish (1.3 MW, 2.8 MW) if not. The branch is kept at X = THRSHZ (not merged: the
+/// stored voltages across it differ) with ratio 1 and no shift.
+fn zero_impedance_transformer_note(
+    what: &str,
+    label: &str,
+    z: (f64, f64),
+    ratio: f64,
+    shift_deg: f64,
+    mag: (f64, f64),
+) -> String {
+    let mag_note = if mag != (0.0, 0.0) {
+        format!(
+            ", magnetising admittance G = {} pu, B = {} pu",
+            mag.0, mag.1
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "{what}{label}: |Z| = {:.3e} pu <= THRSHZ = {ZERO_IMPEDANCE_PU} pu: a zero-impedance branch as in PSS/E: ratio {ratio}, shift {shift_deg} deg{mag_note} not applied; R = {} pu, X = {ZERO_IMPEDANCE_PU} pu",
+        z.0.hypot(z.1),
+        z.0
+    )
 }
 
 /// Anything that stops a PSS/E import.
@@ -1145,4 +1237,101 @@ fn imported_case(net: &PsseNetwork, report: super::ImportReport) -> super::Impor
             .collect(),
         report,
     }
+}
+
+/// TWO-TERMINAL DC DATA: each in-service line as the constant P, Q its converters take
+/// from (rectifier) and give to (inverter) their AC buses, computed by
+/// [`super::psse_lcc::operating_point`] at the voltages the file stores: a load P_r + jQ_r
+/// at the rectifier's bus, a load −P_i + jQ_i at the inverter's. A line without an
+/// operating point (blocked, no bridges, angle limits) is dropped with the reason.
+fn two_terminal_dc_lines(
+    raw: &RawCase,
+    raw_file: &str,
+    live: &dyn Fn(u32) -> bool,
+    to: &dyn Fn(u32) -> u32,
+    stored: &BTreeMap<u32, (f64, f64)>,
+    net: &mut PsseNetwork,
+) -> Result<(), PsseError> {
+    const SECTION: &str = "TWO-TERMINAL DC DATA";
+    for (k, dc) in raw.two_terminal_dc.iter().enumerate() {
+        for (c, field, line) in [
+            (&dc.rectifier, "IPR", dc.line + 1),
+            (&dc.inverter, "IPI", dc.line + 2),
+        ] {
+            if !stored.contains_key(&c.bus) {
+                return Err(PsseError::MissingBus {
+                    file: raw_file.to_string(),
+                    line,
+                    section: SECTION,
+                    index: k + 1,
+                    field,
+                    value: c.bus,
+                });
+            }
+        }
+        let what = format!(
+            "two-terminal DC line {:?} {}-{} (line {})",
+            dc.name, dc.rectifier.bus, dc.inverter.bus, dc.line
+        );
+        let (r, i) = (dc.rectifier.bus, dc.inverter.bus);
+        if dc.mdc == 0 {
+            net.dropped.push(format!("{what}: blocked (MDC = 0)"));
+            continue;
+        }
+        if !live(r) || !live(i) {
+            net.dropped.push(format!("{what}: at an isolated bus"));
+            continue;
+        }
+        let vm = |b: u32| stored.get(&b).map(|s| s.0).unwrap_or(1.0);
+        let (vr, vi) = (vm(r), vm(i));
+        match super::psse_lcc::operating_point(dc, vr, vi) {
+            Err(reason) => net
+                .dropped
+                .push(format!("{what}: no operating point: {reason}")),
+            Ok(op) => {
+                let (a, b) = (&op.rectifier, &op.inverter);
+                net.approximated.push(format!(
+                    "{what}: constant loads from the LCC equations at the stored |V| ({vr} pu, {vi} pu): I_d = {:.4} kA; rectifier V_d = {:.3} kV, alpha = {:.3} deg, tap {} , takes {:.3} MW + {:.3} MVAr at bus {r}; inverter V_d = {:.3} kV, gamma = {:.3} deg, tap {}, gives {:.3} MW and takes {:.3} MVAr at bus {i} (Q held, not re-solved with the AC voltage)",
+                    op.id_ka,
+                    a.vd_kv,
+                    a.angle_deg,
+                    a.tap,
+                    a.p_mw,
+                    a.q_mvar,
+                    b.vd_kv,
+                    b.angle_deg,
+                    b.tap,
+                    b.p_mw,
+                    b.q_mvar
+                ));
+                let mut unmodelled = Vec::new();
+                if dc.vcmod_kv > 0.0 {
+                    unmodelled.push(format!("mode switch VCMOD = {} kV", dc.vcmod_kv));
+                }
+                if dc.delti > 0.0 {
+                    unmodelled.push(format!("current margin DELTI = {}", dc.delti));
+                }
+                for (c, name) in [(&dc.rectifier, "XCAPR"), (&dc.inverter, "XCAPI")] {
+                    if c.xcap_ohm != 0.0 {
+                        unmodelled.push(format!("{name} = {} ohm", c.xcap_ohm));
+                    }
+                }
+                if !unmodelled.is_empty() {
+                    net.ignored
+                        .push(format!("{what}: not modelled: {}", unmodelled.join(", ")));
+                }
+                net.loads.push(NetLoad {
+                    bus: to(r),
+                    p_mw: a.p_mw,
+                    q_mvar: a.q_mvar,
+                });
+                net.loads.push(NetLoad {
+                    bus: to(i),
+                    p_mw: -b.p_mw,
+                    q_mvar: b.q_mvar,
+                });
+            }
+        }
+    }
+    Ok(())
 }

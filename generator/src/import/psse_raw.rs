@@ -4,7 +4,7 @@
 //! sections the model uses, with the values as the file gives them (units of the file:
 //! MW, MVAr, pu on the system or a winding base, kV, degrees). Turning them into a grid is
 //! [`super::psse`]'s job. Sections the model has no use for (areas, zones, owners,
-//! inter-area transfers, two-terminal and multi-terminal DC, impedance correction tables,
+//! inter-area transfers, multi-terminal DC, impedance correction tables,
 //! multi-section lines, FACTS, GNE, induction machines, substations, v35's system-wide
 //! data) are skipped and counted in [`RawCase::skipped`].
 //!
@@ -124,7 +124,12 @@ pub(crate) struct Record<'a> {
 }
 
 impl Record<'_> {
-    fn err(&self, field: &'static str, value: &str, reason: impl Into<String>) -> RawError {
+    pub(crate) fn err(
+        &self,
+        field: &'static str,
+        value: &str,
+        reason: impl Into<String>,
+    ) -> RawError {
         RawError::Field {
             file: self.file.to_string(),
             line: self.line,
@@ -502,6 +507,8 @@ pub struct RawCase {
     pub switched_shunts: Vec<RawSwitchedShunt>,
     /// VSC DC lines.
     pub vsc_lines: Vec<RawVscLine>,
+    /// Two-terminal (LCC) DC lines.
+    pub two_terminal_dc: Vec<super::psse_lcc::RawTwoTerminalDc>,
     /// Non-empty sections skipped.
     pub skipped: Vec<SkippedSection>,
     /// Whether the file ended with `Q` (a file may also end after the switched shunts).
@@ -702,6 +709,7 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
         transformers: Vec::new(),
         switched_shunts: Vec::new(),
         vsc_lines: Vec::new(),
+        two_terminal_dc: Vec::new(),
         skipped: Vec::new(),
         ended_with_q: false,
     };
@@ -792,6 +800,11 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
                 Section::Vsc => {
                     let recs = lines_of(&mut lines, 2)?;
                     case.vsc_lines.push(vsc(&recs)?);
+                }
+                Section::TwoTerminalDc => {
+                    let recs = lines_of(&mut lines, 2)?;
+                    case.two_terminal_dc
+                        .push(super::psse_lcc::two_terminal_dc(&recs, version)?);
                 }
                 Section::SwitchedShunt => case.switched_shunts.push(switched_shunt(&one, version)?),
                 _ => data_lines += 1,
