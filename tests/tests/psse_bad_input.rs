@@ -344,3 +344,28 @@ fn a_two_terminal_dc_record_at_a_missing_bus_names_field_and_value() {
         "{e}"
     );
 }
+
+#[test]
+fn a_bad_impedance_correction_table_names_the_record() {
+    let (text, _) = data("case25_v35_savnwb.raw");
+    // Table 3's points out of order: T 1.05 before 1.0.
+    let bad = text.replacen(
+        " 3,0.95000,1.00620,0.00058,1.00000,1.00000,0.00000,1.05000",
+        " 3,0.95000,1.00620,0.00058,1.10000,1.00000,0.00000,1.05000",
+        1,
+    );
+    let e = import_err(&bad, None);
+    assert!(
+        e.contains("IMPEDANCE CORRECTION DATA record 3")
+            && e.contains("field T = \"1.05\"")
+            && e.contains("increasing"),
+        "{e}"
+    );
+    // The file ends inside table 1 (its first line has six points and no terminator).
+    let cut = text.find("      6.00,1.03000,0.00000").unwrap();
+    let e = import_err(&text[..cut], None);
+    assert!(
+        e.contains("ends inside IMPEDANCE CORRECTION DATA record 1"),
+        "{e}"
+    );
+}

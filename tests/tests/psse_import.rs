@@ -396,8 +396,8 @@ fn case14_with_pst3w_matches_the_stored_solution() {
 }
 
 /// Two two-terminal (LCC) DC lines (SETVL 1490.65 and 1500 MW, now modelled as converter
-/// loads), VSC lines in AC-voltage control, FACTS devices, switched shunts under control
-/// and an impedance-correction table (the last four not modelled). The stored solution is
+/// loads), VSC lines in AC-voltage control, FACTS devices and switched shunts under control
+/// (these three not modelled) and impedance correction tables 1–6 (applied). The stored solution is
 /// not one of the data: it carries no power on either DC line (mismatch at the stored
 /// voltages 0.00 MW at the rectifier buses 101 and 107 without the lines, 1490.65 and
 /// 1500 MW with them), and the closed switching devices 220-222 and 219-213 (X = 1e-4,
@@ -610,4 +610,34 @@ fn a_v34_rewrite_of_case25_reads_the_same_records() {
         ),
         ("VDCLINE1", 212, 2, -209.0)
     );
+}
+
+/// case25_v35_savnwb.raw's impedance correction tables applied (by hand from the file):
+/// transformer 109-212 (WINDV1 1.0375, COD1 1, TAB1 3; R + jX = 0.0023 + j0.02 pu) at
+/// ratio 1.0375, three quarters from table 3's point (1.0, 1) to (1.05, 0.99006 + 0.00011j):
+/// F = 0.992545 + 0.0000825j, Z·F = 0.0022812035 + j0.01985108975; 109-211 (WINDV1 1.05,
+/// TAB1 2) at table 2's point (1.05, 0.99): X = 0.0198. case14_with_pst3w.raw names tables
+/// 1–9 that its empty IMPEDANCE CORRECTION DATA does not have: reported.
+#[test]
+fn impedance_correction_tables_scale_the_windings_impedance() {
+    let (grid, _) = imported("case25_v35_savnwb.raw");
+    let t = |from: u32, to: u32| {
+        grid.transformers
+            .iter()
+            .find(|t| (t.from, t.to) == (from, to))
+            .unwrap()
+    };
+    let a = t(109, 212);
+    assert!((a.r_pu - 0.002_281_203_5).abs() < 1e-12, "{}", a.r_pu);
+    assert!((a.x_pu - 0.019_851_089_75).abs() < 1e-12, "{}", a.x_pu);
+    assert!((t(109, 211).x_pu - 0.0198).abs() < 1e-12);
+    let (grid, _) = imported("case14_with_pst3w.raw");
+    let ignored = &grid.import.as_ref().unwrap().ignored;
+    for n in 1..=9 {
+        let needle = format!("impedance correction table {n} (named by TAB of");
+        assert!(
+            ignored.iter().any(|i| i.contains(&needle)),
+            "{n}: {ignored:?}"
+        );
+    }
 }

@@ -10,6 +10,7 @@
 
 pub mod dyr;
 pub mod psse;
+pub mod psse_impedance;
 pub mod psse_lcc;
 pub mod psse_raw;
 

@@ -444,6 +444,10 @@ pub fn convert(
     }
     // Transformers.
     let mut next_star = raw.buses.iter().map(|b| b.id).max().unwrap_or(0);
+    let mut corr = Corrections {
+        tables: raw.impedance_tables.iter().map(|t| (t.number, t)).collect(),
+        missing: BTreeMap::new(),
+    };
     for (k, t) in raw.transformers.iter().enumerate() {
         let n_w = if t.buses[2] == 0 { 2 } else { 3 };
         for (w, field) in ["I", "J", "K"].iter().enumerate().take(n_w) {
@@ -478,13 +482,19 @@ pub fn convert(
             &to,
             &mut next_star,
             &what,
-            &stored,
+            &mut corr,
             &mut net,
         )
         .map_err(|reason| PsseError::Case {
             file: raw_file.to_string(),
             reason: format!("{what}: {reason}"),
         })?;
+    }
+    for (n, users) in &corr.missing {
+        net.ignored.push(format!(
+            "impedance correction table {n} (named by TAB of {}) is not in the file: those impedances uncorrected",
+            users.join(", ")
+        ));
     }
     // Loads.
     for (k, l) in raw.loads.iter().enumerate() {
@@ -793,10 +803,9 @@ fn transformer(
     to: &dyn Fn(u32) -> u32,
     next_star: &mut u32,
     what: &str,
-    stored: &BTreeMap<u32, (f64, f64)>,
+    corr: &mut Corrections,
     net: &mut PsseNetwork,
 ) -> Result<(), String> {
-    let _ = stored;
     if t.windings.len() < n_w {
         return Err(format!("{} winding lines, {n_w} needed", t.windings.len()));
     }
@@ -878,6 +887,7 @@ fn transformer(
         }
         if zero_z((r, x)) {
             // PSS/E's zero-impedance transformer (see `zero_impedance_transformer_note`).
+            corr.note_missing(&t.windings[0], what, " winding 1");
             net.approximated.push(zero_impedance_transformer_note(
                 what,
                 "",
@@ -896,6 +906,7 @@ fn transformer(
             });
             return Ok(());
         }
+        let (r, x) = corr.apply(&t.windings[0], ratio[0], (r, x), what, " winding 1", net);
         let (r, x) = raise((r * t2 * t2, x * t2 * t2), net, "");
         net.transformers.push(NetTransformer {
             from: i,
@@ -947,6 +958,7 @@ fn transformer(
         }
         let label = format!(" winding {}", k + 1);
         if zero_z(star_z[k]) {
+            corr.note_missing(&t.windings[k], what, &label);
             net.approximated.push(zero_impedance_transformer_note(
                 what,
                 &label,
@@ -966,7 +978,8 @@ fn transformer(
             continue;
         }
         all_zero = false;
-        let z = raise(star_z[k], net, &label);
+        let z = corr.apply(&t.windings[k], ratio[k], star_z[k], what, &label, net);
+        let z = raise(z, net, &label);
         net.transformers.push(NetTransformer {
             from: to(t.buses[k]),
             to: star,
@@ -988,6 +1001,71 @@ fn transformer(
         });
     }
     Ok(())
+}
+
+/// The impedance correction tables of a case and the windings naming a missing one.
+struct Corrections<'a> {
+    tables: BTreeMap<u32, &'a super::psse_impedance::RawImpedanceTable>,
+    /// Table number → the windings that name it.
+    missing: BTreeMap<u32, Vec<String>>,
+}
+
+impl Corrections<'_> {
+    /// Note a TAB naming a table the file does not have (for a winding whose impedance is
+    /// not corrected anyway: a zero-impedance one).
+    fn note_missing(&mut self, w: &super::psse_raw::RawWinding, what: &str, label: &str) {
+        if w.tab != 0 && !self.tables.contains_key(&w.tab) {
+            self.missing
+                .entry(w.tab)
+                .or_default()
+                .push(format!("{what}{label}"));
+        }
+    }
+
+    /// `z` (R, X pu) of a winding corrected by its TAB table, if any: F at the winding's
+    /// angle (COD ±3) or ratio, Z·F (complex); reported. A table not in the file leaves
+    /// `z` as it is and is collected in `missing`.
+    fn apply(
+        &mut self,
+        w: &super::psse_raw::RawWinding,
+        ratio: f64,
+        z: (f64, f64),
+        what: &str,
+        label: &str,
+        net: &mut PsseNetwork,
+    ) -> (f64, f64) {
+        if w.tab == 0 {
+            return z;
+        }
+        let Some(table) = self.tables.get(&w.tab) else {
+            self.missing
+                .entry(w.tab)
+                .or_default()
+                .push(format!("{what}{label}"));
+            return z;
+        };
+        let (arg, arg_name) = if w.cod.abs() == 3 {
+            (w.ang_deg, "angle")
+        } else {
+            (ratio, "ratio")
+        };
+        let ((fr, fi), outside) = table.factor(arg);
+        let out = (z.0 * fr - z.1 * fi, z.0 * fi + z.1 * fr);
+        net.approximated.push(format!(
+            "{what}{label}: impedance correction table {} at {arg_name} {arg}{}: Z x ({fr} + {fi}j), R {} -> {} pu, X {} -> {} pu",
+            w.tab,
+            if outside {
+                " (outside the table: its end value)"
+            } else {
+                ""
+            },
+            z.0,
+            out.0,
+            z.1,
+            out.1
+        ));
+        out
+    }
 }
 
 /// The report line of a transformer branch with |Z| ≤ [`ZERO_IMPEDANCE_PU`] (THRSHZ).

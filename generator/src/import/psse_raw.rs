@@ -4,7 +4,7 @@
 //! sections the model uses, with the values as the file gives them (units of the file:
 //! MW, MVAr, pu on the system or a winding base, kV, degrees). Turning them into a grid is
 //! [`super::psse`]'s job. Sections the model has no use for (areas, zones, owners,
-//! inter-area transfers, multi-terminal DC, impedance correction tables,
+//! inter-area transfers, multi-terminal DC,
 //! multi-section lines, FACTS, GNE, induction machines, substations, v35's system-wide
 //! data) are skipped and counted in [`RawCase::skipped`].
 //!
@@ -395,6 +395,10 @@ pub struct RawWinding {
     pub nomv_kv: f64,
     /// ANGk, degrees (0 for winding 2 of a two-winding transformer).
     pub ang_deg: f64,
+    /// CODk: control mode (±3: phase shift; 0 for winding 2 of two windings).
+    pub cod: i64,
+    /// TABk: impedance correction table number (0: none).
+    pub tab: u32,
 }
 
 /// TRANSFORMER DATA: two windings (K = 0) or three.
@@ -509,6 +513,8 @@ pub struct RawCase {
     pub vsc_lines: Vec<RawVscLine>,
     /// Two-terminal (LCC) DC lines.
     pub two_terminal_dc: Vec<super::psse_lcc::RawTwoTerminalDc>,
+    /// Impedance correction tables.
+    pub impedance_tables: Vec<super::psse_impedance::RawImpedanceTable>,
     /// Non-empty sections skipped.
     pub skipped: Vec<SkippedSection>,
     /// Whether the file ended with `Q` (a file may also end after the switched shunts).
@@ -710,6 +716,7 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
         switched_shunts: Vec::new(),
         vsc_lines: Vec::new(),
         two_terminal_dc: Vec::new(),
+        impedance_tables: Vec::new(),
         skipped: Vec::new(),
         ended_with_q: false,
     };
@@ -795,11 +802,38 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
                 Section::Transformer => {
                     let k = one.bus(2, "K", true)?;
                     let recs = lines_of(&mut lines, if k == 0 { 3 } else { 4 })?;
-                    case.transformers.push(transformer(&recs)?);
+                    case.transformers.push(transformer(&recs, version)?);
                 }
                 Section::Vsc => {
                     let recs = lines_of(&mut lines, 2)?;
                     case.vsc_lines.push(vsc(&recs)?);
+                }
+                Section::ImpedanceCorrection => {
+                    // v34+: points (T, Re F, Im F) over as many lines as it takes, ended
+                    // by a point with F = 0; v33: one line of (T, F) pairs.
+                    let mut recs = vec![one];
+                    while version >= 34
+                        && !super::psse_impedance::v35_table_ends(&recs, recs.len() == 1)
+                    {
+                        let Some((l2, text2)) = lines.next() else {
+                            return Err(structure(
+                                lines.last_line(),
+                                format!(
+                                    "the file ends inside {} record {index} (started on line {ln})",
+                                    section.name()
+                                ),
+                            ));
+                        };
+                        recs.push(Record {
+                            file,
+                            line: l2,
+                            section: section.name(),
+                            index,
+                            fields: tokenize(text2).0,
+                        });
+                    }
+                    case.impedance_tables
+                        .push(super::psse_impedance::table(&recs, version)?);
                 }
                 Section::TwoTerminalDc => {
                     let recs = lines_of(&mut lines, 2)?;
@@ -946,7 +980,7 @@ fn switching_device(r: &Record) -> Result<RawBranch, RawError> {
     })
 }
 
-fn transformer(recs: &[Record]) -> Result<RawTransformer, RawError> {
+fn transformer(recs: &[Record], version: u32) -> Result<RawTransformer, RawError> {
     // Line 1: I,J,K,CKT,CW,CZ,CM,MAG1,MAG2,NMETR,NAME,STAT,O1,F1..O4,F4,VECGRP[,ZCOD]
     // Line 2: R1-2,X1-2,SBASE1-2[,R2-3,X2-3,SBASE2-3,R3-1,X3-1,SBASE3-1,VMSTAR,ANSTAR]
     // Line 3 (and 4, 5 for three windings): WINDVk,NOMVk,ANGk,...; two windings: WINDV2,NOMV2.
@@ -984,10 +1018,10 @@ fn transformer(recs: &[Record]) -> Result<RawTransformer, RawError> {
         zs[2] = pair(2, ["R3-1", "X3-1", "SBASE3-1"])?;
         star_v = (z.real_or(9, "VMSTAR", 1.0)?, z.real_or(10, "ANSTAR", 0.0)?);
     }
-    const NAMES: [[&str; 3]; 3] = [
-        ["WINDV1", "NOMV1", "ANG1"],
-        ["WINDV2", "NOMV2", "ANG2"],
-        ["WINDV3", "NOMV3", "ANG3"],
+    const NAMES: [[&str; 5]; 3] = [
+        ["WINDV1", "NOMV1", "ANG1", "TAB1", "COD1"],
+        ["WINDV2", "NOMV2", "ANG2", "TAB2", "COD2"],
+        ["WINDV3", "NOMV3", "ANG3", "TAB3", "COD3"],
     ];
     let mut windings = Vec::with_capacity(w.len());
     for (k, (rec, names)) in w.iter().zip(NAMES.iter()).enumerate() {
@@ -1005,10 +1039,23 @@ fn transformer(recs: &[Record]) -> Result<RawTransformer, RawError> {
         } else {
             0.0
         };
+        // COD and TAB (not on winding 2 of two windings): v33 after three ratings, v34+
+        // after twelve ratings and CONT, NOD, RMA, RMI, VMA, VMI, NTP.
+        let (cod, tab) = if three || k == 0 {
+            let (c, t) = if version >= 34 { (15, 23) } else { (6, 13) };
+            let tab = rec.int_or(t, names[3], 0)?;
+            let tab = u32::try_from(tab)
+                .map_err(|_| rec.err(names[3], &tab.to_string(), "must be >= 0"))?;
+            (rec.int_or(c, names[4], 0)?, tab)
+        } else {
+            (0, 0)
+        };
         windings.push(RawWinding {
             windv,
             nomv_kv,
             ang_deg,
+            cod,
+            tab,
         });
     }
     Ok(RawTransformer {
