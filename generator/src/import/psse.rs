@@ -18,7 +18,14 @@
 //!   from-side tap t1/t2 ∠ANG1 with Z·t2² (exact). Three windings: a star bus, one
 //!   branch per winding with Z1 = (Z12 + Z31 − Z23)/2 and its cyclic permutations.
 //!   Magnetising admittance (CM) is a shunt at the winding-1 bus (the star bus for three
-//!   windings). An impedance below [`ZERO_IMPEDANCE_PU`] is raised to it (noted).
+//!   windings). An impedance below [`ZERO_IMPEDANCE_PU`] is raised to it (noted). A
+//!   winding with TAB ≠ 0 has its impedance scaled by that impedance correction table
+//!   ([`super::psse_impedance`]). A transformer (or star branch) with |Z| ≤ THRSHZ is
+//!   PSS/E's zero-impedance branch: ratio, shift and magnetising admittance not applied
+//!   (see [`zero_impedance_transformer_note`] for the evidence).
+//! - Generators at load buses (IDE 1) are out of service, as in PSS/E's power flow.
+//! - Two-terminal DC lines: constant loads at their converter buses from the LCC
+//!   equations at the stored voltages ([`super::psse_lcc`]).
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -151,7 +158,8 @@ pub struct NetUnit {
     pub raw_id: String,
     /// The record, for messages: `GENERATOR DATA record k (line n)`.
     pub record: String,
-    /// Whether the unit regulates its bus (false at a load bus, IDE = 1).
+    /// Whether the unit regulates its bus (always, since units at load buses, IDE = 1, are
+    /// dropped as PSS/E's power flow ignores them).
     pub regulating: bool,
     /// Terminal bus (after merging).
     pub bus: u32,
@@ -1332,14 +1340,11 @@ fn two_terminal_dc_lines(
 ) -> Result<(), PsseError> {
     const SECTION: &str = "TWO-TERMINAL DC DATA";
     for (k, dc) in raw.two_terminal_dc.iter().enumerate() {
-        for (c, field, line) in [
-            (&dc.rectifier, "IPR", dc.line + 1),
-            (&dc.inverter, "IPI", dc.line + 2),
-        ] {
+        for (c, field) in [(&dc.rectifier, "IPR"), (&dc.inverter, "IPI")] {
             if !stored.contains_key(&c.bus) {
                 return Err(PsseError::MissingBus {
                     file: raw_file.to_string(),
-                    line,
+                    line: c.line,
                     section: SECTION,
                     index: k + 1,
                     field,

@@ -60,6 +60,8 @@ pub struct RawLccConverter {
     pub tap_step: f64,
     /// XCAPR / XCAPI: commutating capacitor reactance, Ω (0: none).
     pub xcap_ohm: f64,
+    /// Line of the converter's line in the file.
+    pub line: usize,
 }
 
 /// TWO-TERMINAL DC DATA: one line, its control and its two converters.
@@ -177,6 +179,7 @@ pub(crate) fn two_terminal_dc(recs: &[Record], version: u32) -> Result<RawTwoTer
             tap_min,
             tap_step,
             xcap_ohm: c.real_or(xcap_at, n[12], 0.0)?,
+            line: c.line,
         })
     };
     let rdc_ohm = r.real(2, "RDC")?;
@@ -398,6 +401,7 @@ mod tests {
             tap_min: 0.9,
             tap_step: 0.00625,
             xcap_ohm: 0.0,
+            line: 2,
         }
     }
 

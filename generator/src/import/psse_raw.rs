@@ -756,7 +756,26 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
                 None => {}
             }
             index += 1;
-            // The record's lines (several for transformers and VSC lines), one `Record` each.
+            // A further line of the record; the file must not end before it.
+            let next_line = |lines: &mut Lines| -> Result<Record, RawError> {
+                let Some((l2, text2)) = lines.next() else {
+                    return Err(structure(
+                        lines.last_line(),
+                        format!(
+                            "the file ends inside {} record {index} (started on line {ln})",
+                            section.name()
+                        ),
+                    ));
+                };
+                Ok(Record {
+                    file,
+                    line: l2,
+                    section: section.name(),
+                    index,
+                    fields: tokenize(text2).0,
+                })
+            };
+            // The record's lines (several for transformers and DC lines), one `Record` each.
             let lines_of = |lines: &mut Lines, extra: usize| -> Result<Vec<Record>, RawError> {
                 let mut out = vec![Record {
                     file,
@@ -766,22 +785,7 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
                     fields: tokenize(line).0,
                 }];
                 for _ in 0..extra {
-                    let Some((l2, text2)) = lines.next() else {
-                        return Err(structure(
-                            lines.last_line(),
-                            format!(
-                                "the file ends inside {} record {index} (started on line {ln})",
-                                section.name()
-                            ),
-                        ));
-                    };
-                    out.push(Record {
-                        file,
-                        line: l2,
-                        section: section.name(),
-                        index,
-                        fields: tokenize(text2).0,
-                    });
+                    out.push(next_line(lines)?);
                 }
                 Ok(out)
             };
@@ -815,22 +819,7 @@ pub fn parse(text: &str, file: &str) -> Result<RawCase, RawError> {
                     while version >= 34
                         && !super::psse_impedance::v35_table_ends(&recs, recs.len() == 1)
                     {
-                        let Some((l2, text2)) = lines.next() else {
-                            return Err(structure(
-                                lines.last_line(),
-                                format!(
-                                    "the file ends inside {} record {index} (started on line {ln})",
-                                    section.name()
-                                ),
-                            ));
-                        };
-                        recs.push(Record {
-                            file,
-                            line: l2,
-                            section: section.name(),
-                            index,
-                            fields: tokenize(text2).0,
-                        });
+                        recs.push(next_line(&mut lines)?);
                     }
                     case.impedance_tables
                         .push(super::psse_impedance::table(&recs, version)?);
