@@ -255,14 +255,15 @@ fn mismatches(
 /// its transformers of X = 1e-4 pu (= THRSHZ) with ratios 0.85–1.05 and shifts of −120° to
 /// 150° have their buses within 0.05° of each other, so PSS/E applied neither. With the
 /// importer's rule (ratio 1, no shift, X = THRSHZ kept) the mismatch at the stored voltages
-/// at the buses they touch (106; the star points 602, 603 and bus 107 on the star 602) is
+/// at the buses they touch (106; 112 with 113; the star points 602, 603 and bus 107 on the
+/// star 602) is
 /// at most 0.12 pu, the rounding of 5-decimal voltages across 1e-4 pu. Control: restoring
 /// the file's ratio 0.85 of 106-105 makes the mismatch at 106 thousands of pu.
 #[test]
 fn zero_impedance_transformers_apply_no_ratio_or_shift_as_in_the_stored_solution() {
     let (mut grid, net) = imported("case14_with_pst3w.raw");
     let m = mismatches(&grid, &net);
-    for bus in [106, 107, 602, 603] {
+    for bus in [106, 107, 112, 602, 603] {
         let (dp, dq) = m[&bus];
         eprintln!("bus {bus}: dP {dp:.4} pu, dQ {dq:?} pu");
         assert!(
@@ -640,4 +641,32 @@ fn impedance_correction_tables_scale_the_windings_impedance() {
             "{n}: {ignored:?}"
         );
     }
+}
+
+/// case25_v35_savnwb.raw's TWO_TERM_DC1 (v35 layout) at the stored |V| of its converter
+/// buses (101: 1.04908 pu, 225: 1.00305 pu), computed apart from the code (a scratch
+/// script of the module's equations): I_d = 2.78167 kA from 3.9123·I² + 525·I = 1490.65;
+/// V_dr = 535.883 kV, V_di = 514.035 kV; the rectifier's α at its stored TAPR 1.06275 would
+/// be 18.39° > ANMXR 13°, so the tap steps to 1.09425 (TMNR 0.9 + 37·0.00525), α 12.293°,
+/// Q 537.699 MVAr; the inverter's γ at TAPI 1.075 would be 17.00° < ANMNI 18.5°, so the
+/// tap steps to 1.0625 (0.8 + 42·0.00625), γ 19.055°, P 1429.876 MW, Q 624.760 MVAr.
+#[test]
+fn case25_two_terminal_dc_line_is_its_lcc_operating_point() {
+    let (grid, _) = imported("case25_v35_savnwb.raw");
+    let load = |bus: u32, p_sign: f64| {
+        grid.loads
+            .iter()
+            .find(|l| l.bus == bus && l.p_mw * p_sign > 1000.0)
+            .unwrap()
+    };
+    let r = load(101, 1.0);
+    assert!(
+        (r.p_mw - 1490.65).abs() < 1e-9 && (r.q_mvar - 537.699).abs() < 1e-3,
+        "{r:?}"
+    );
+    let i = load(225, -1.0);
+    assert!(
+        (i.p_mw + 1429.876).abs() < 1e-3 && (i.q_mvar - 624.760).abs() < 1e-3,
+        "{i:?}"
+    );
 }
