@@ -369,3 +369,43 @@ fn a_bad_impedance_correction_table_names_the_record() {
         "{e}"
     );
 }
+
+/// The converter loads are re-solved with the AC power flow: at the voltages of the
+/// imported grid's own power flow, the line's operating point gives the loads' P and Q
+/// (a fixed point), which the values at the stored voltages (bus 7 at 0.96102 pu, bus 9
+/// at 0.97138 pu) are not.
+#[test]
+fn two_terminal_dc_loads_are_consistent_with_the_power_flow() {
+    use generator::import::{psse_lcc, psse_raw};
+    let text = with_lcc(&LCC_RECORD);
+    let grid = psse::import(&text, "k.raw", None, &Default::default()).unwrap();
+    let report = grid.import.as_ref().unwrap();
+    assert!(
+        report
+            .approximated
+            .iter()
+            .any(|a| a.contains("re-solved with the AC power flow")),
+        "{:?}",
+        report.approximated
+    );
+    let g = grid.clone().in_service().unwrap();
+    let y = generator::network::bus_admittance(&g, &Default::default());
+    let pf = generator::powerflow_limits::solve(&g, &y).unwrap();
+    let index = g.bus_index();
+    let (v7, v9) = (pf.v[index[&7]].norm(), pf.v[index[&9]].norm());
+    let raw = psse_raw::parse(&text, "k.raw").unwrap();
+    let dc = &raw.two_terminal_dc[0];
+    let op = psse_lcc::operating_point(dc, v7, v9).unwrap();
+    let n = grid.loads.len();
+    let (r, i) = (&grid.loads[n - 2], &grid.loads[n - 1]);
+    assert!(
+        (r.q_mvar - op.rectifier.q_mvar).abs() < 1e-4,
+        "{r:?} {op:?}"
+    );
+    assert!((i.q_mvar - op.inverter.q_mvar).abs() < 1e-4, "{i:?} {op:?}");
+    let stored = psse_lcc::operating_point(dc, 0.96102, 0.97138).unwrap();
+    assert!(
+        (stored.rectifier.q_mvar - r.q_mvar).abs() > 1e-2,
+        "{stored:?}"
+    );
+}

@@ -388,7 +388,8 @@ fn case14_zero_impedance_branch_matches_the_stored_solution() {
 /// data (R 1.23e-3, X 1.6e-4, B 5.34e-3 pu) that this file does not have; and its DC line
 /// carries no power (0.52 MW mismatch at the rectifier bus 111 without it), while the
 /// record (SETVL 500 MW at VSCHD 7.5 kV, RDC 20 Ω) gives 500 MW and 5.8 GVAr by the LCC
-/// equations. Import: diverged before; now |ΔVM| 5.6e-2 pu, |ΔVA| 6.5° (bus 111).
+/// equations. Import: diverged before; now |ΔVM| 5.2e-2 pu, |ΔVA| 6.0° (bus 111;
+/// the converter loads re-solved with the power flow: 5.5 and 5.7 GVAr).
 #[test]
 #[ignore = "the stored solution has a branch 109-114 the file lacks (228 MW / 312 MVAr mismatch at bus 109) and no power on the DC line its record schedules at 500 MW"]
 fn case14_with_pst3w_matches_the_stored_solution() {

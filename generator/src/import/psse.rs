@@ -231,6 +231,8 @@ pub struct PsseNetwork {
     pub defaults_used: Vec<String>,
     /// Parts read but not needed.
     pub ignored: Vec<String>,
+    /// Two-terminal DC lines represented by converter loads (indices into `loads`).
+    pub dc_loads: Vec<super::psse_lcc::DcConverterLoads>,
 }
 
 /// Union-find over bus numbers, the smallest number representing its set.
@@ -1136,6 +1138,21 @@ pub fn read(
     raw_file: &str,
     dyr: Option<(&str, &str)>,
 ) -> Result<(super::ImportedCase, super::MachineTable), PsseImportError> {
+    read_parts(raw_text, raw_file, dyr).map(|(case, machines, _)| (case, machines))
+}
+
+/// [`read`], and the two-terminal DC lines' converter loads.
+type Parts = (
+    super::ImportedCase,
+    super::MachineTable,
+    Vec<super::psse_lcc::DcConverterLoads>,
+);
+
+fn read_parts(
+    raw_text: &str,
+    raw_file: &str,
+    dyr: Option<(&str, &str)>,
+) -> Result<Parts, PsseImportError> {
     let raw = super::psse_raw::parse(raw_text, raw_file)?;
     let dyr_data = match dyr {
         Some((text, file)) => Some((super::dyr::parse(text, file)?, file)),
@@ -1180,18 +1197,29 @@ pub fn read(
             source: f.to_string(),
         },
     };
-    Ok((imported_case(&net, report), machines))
+    Ok((imported_case(&net, report), machines, net.dc_loads.clone()))
 }
 
-/// Read and convert into a validated grid ([`read`], then [`super::to_grid`]).
+/// Read and convert into a validated grid ([`read`], then [`super::to_grid`]); the
+/// converter loads of two-terminal DC lines are then re-solved with the AC power flow
+/// ([`super::psse_lcc::resolve_with_power_flow`]).
 pub fn import(
     raw_text: &str,
     raw_file: &str,
     dyr: Option<(&str, &str)>,
     settings: &super::Settings,
 ) -> Result<crate::grid::Grid, PsseImportError> {
-    let (case, machines) = read(raw_text, raw_file, dyr)?;
-    Ok(super::to_grid(case, &machines, settings)?)
+    let (case, machines, dc) = read_parts(raw_text, raw_file, dyr)?;
+    let mut grid = super::to_grid(case, &machines, settings)?;
+    if !dc.is_empty() {
+        super::psse_lcc::resolve_with_power_flow(&mut grid, &dc);
+        grid.validate_except_size()
+            .map_err(|source| super::ImportError::Grid {
+                file: raw_file.to_string(),
+                source,
+            })?;
+    }
+    Ok(grid)
 }
 
 /// The network in grid.json's types.
@@ -1327,9 +1355,10 @@ fn imported_case(net: &PsseNetwork, report: super::ImportReport) -> super::Impor
 
 /// TWO-TERMINAL DC DATA: each in-service line as the constant P, Q its converters take
 /// from (rectifier) and give to (inverter) their AC buses, computed by
-/// [`super::psse_lcc::operating_point`] at the voltages the file stores: a load P_r + jQ_r
-/// at the rectifier's bus, a load −P_i + jQ_i at the inverter's. A line without an
-/// operating point (blocked, no bridges, angle limits) is dropped with the reason.
+/// [`super::psse_lcc::operating_point`] at the voltages the file stores (re-solved with
+/// the power flow by [`import`]): a load P_r + jQ_r at the rectifier's bus, a load
+/// −P_i + jQ_i at the inverter's. A line without an operating point (blocked, no bridges,
+/// angle limits) is dropped with the reason.
 fn two_terminal_dc_lines(
     raw: &RawCase,
     raw_file: &str,
@@ -1374,7 +1403,7 @@ fn two_terminal_dc_lines(
             Ok(op) => {
                 let (a, b) = (&op.rectifier, &op.inverter);
                 net.approximated.push(format!(
-                    "{what}: constant loads from the LCC equations at the stored |V| ({vr} pu, {vi} pu): I_d = {:.4} kA; rectifier V_d = {:.3} kV, alpha = {:.3} deg, tap {} , takes {:.3} MW + {:.3} MVAr at bus {r}; inverter V_d = {:.3} kV, gamma = {:.3} deg, tap {}, gives {:.3} MW and takes {:.3} MVAr at bus {i} (Q held, not re-solved with the AC voltage)",
+                    "{what}: constant loads from the LCC equations at the stored |V| ({vr} pu, {vi} pu): I_d = {:.4} kA; rectifier V_d = {:.3} kV, alpha = {:.3} deg, tap {} , takes {:.3} MW + {:.3} MVAr at bus {r}; inverter V_d = {:.3} kV, gamma = {:.3} deg, tap {}, gives {:.3} MW and takes {:.3} MVAr at bus {i} (first values; re-solved with the power flow by `generator import`)",
                     op.id_ka,
                     a.vd_kv,
                     a.angle_deg,
@@ -1403,6 +1432,11 @@ fn two_terminal_dc_lines(
                     net.ignored
                         .push(format!("{what}: not modelled: {}", unmodelled.join(", ")));
                 }
+                net.dc_loads.push(super::psse_lcc::DcConverterLoads {
+                    dc: dc.clone(),
+                    rectifier_load: net.loads.len(),
+                    inverter_load: net.loads.len() + 1,
+                });
                 net.loads.push(NetLoad {
                     bus: to(r),
                     p_mw: a.p_mw,

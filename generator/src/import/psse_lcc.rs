@@ -24,10 +24,11 @@
 //!   to putting the angle at the violated limit, within [TMN, TMX] (PSS/E's tap adjustment);
 //!   if the angle still cannot be within its limits the line has no operating point here.
 //!
-//! Not modelled (each reported): the DC-voltage mode switch (VCMOD) and current margin
-//! (DELTI), the capacitor of a capacitor-commutated converter (XCAP), and the dependence of
-//! Q on the AC voltage during the power flow: the converters' P and Q are computed once, at
-//! the voltages the file stores, and held constant.
+//! The converters' P and Q depend on the AC voltages: [`super::psse::import`] computes them
+//! first at the voltages the file stores, then re-solves them with the AC power flow
+//! ([`resolve_with_power_flow`], outer iterations to a fixed point). Not modelled (each
+//! reported): the DC-voltage mode switch (VCMOD), the current margin (DELTI) and the
+//! capacitor of a capacitor-commutated converter (XCAP).
 
 use super::psse_raw::{RawError, Record};
 
@@ -378,6 +379,128 @@ pub fn operating_point(
         rectifier,
         inverter,
     })
+}
+
+/// A two-terminal DC line represented in a grid by two loads (indices into `grid.loads`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DcConverterLoads {
+    /// The record.
+    pub dc: RawTwoTerminalDc,
+    /// The rectifier's load (P_r + jQ_r).
+    pub rectifier_load: usize,
+    /// The inverter's load (−P_i + jQ_i).
+    pub inverter_load: usize,
+}
+
+/// Outer iterations of [`resolve_with_power_flow`] at most.
+pub const MAX_OUTER_ITERATIONS: usize = 20;
+/// [`resolve_with_power_flow`] stops when no converter's P or Q changes by more, MW/MVAr.
+pub const OUTER_TOLERANCE_MW: f64 = 1e-6;
+
+/// Re-solve the converter loads with the AC voltages: power flow (the dense or sparse path
+/// by size, with reactive limits), the lines' operating points at the solved |V|, loads
+/// updated, until no P or Q moves by more than [`OUTER_TOLERANCE_MW`] (at most
+/// [`MAX_OUTER_ITERATIONS`]). The outcome is added to `grid.import`'s `approximated`; when
+/// the power flow fails or a line has no operating point at the solved voltages, the last
+/// loads (first: those at the stored voltages) are kept and the report says so.
+pub fn resolve_with_power_flow(grid: &mut crate::grid::Grid, lines: &[DcConverterLoads]) {
+    let mut notes = Vec::new();
+    let mut settled = None;
+    let mut last_change = f64::INFINITY;
+    for it in 1..=MAX_OUTER_ITERATIONS {
+        let solved = grid.clone().in_service().and_then(|g| {
+            let pf = if g.buses.len() > crate::sparse::DENSE_MAX_BUSES {
+                let y = crate::sparse::bus_admittance(&g, &Default::default())?;
+                crate::powerflow_limits::solve(&g, &y)
+            } else {
+                let y = crate::network::bus_admittance(&g, &Default::default());
+                crate::powerflow_limits::solve(&g, &y)
+            }?;
+            Ok((g.bus_index(), pf))
+        });
+        let (index, pf) = match solved {
+            Ok(x) => x,
+            Err(e) => {
+                notes.push(format!(
+                    "two-terminal DC lines: converter P, Q not re-solved with the AC voltages (outer iteration {it}: {e}); the last values kept"
+                ));
+                break;
+            }
+        };
+        let vm = |bus: u32| index.get(&bus).and_then(|&i| pf.v.get(i)).map(|v| v.norm());
+        let mut change: f64 = 0.0;
+        let mut failed = false;
+        for l in lines {
+            let (Some(r), Some(i)) = (
+                grid.loads.get(l.rectifier_load).map(|x| x.bus),
+                grid.loads.get(l.inverter_load).map(|x| x.bus),
+            ) else {
+                continue;
+            };
+            let (Some(vr), Some(vi)) = (vm(r), vm(i)) else {
+                continue;
+            };
+            match operating_point(&l.dc, vr, vi) {
+                Ok(op) => {
+                    for (k, p, q) in [
+                        (l.rectifier_load, op.rectifier.p_mw, op.rectifier.q_mvar),
+                        (l.inverter_load, -op.inverter.p_mw, op.inverter.q_mvar),
+                    ] {
+                        if let Some(load) = grid.loads.get_mut(k) {
+                            change = change
+                                .max((load.p_mw - p).abs())
+                                .max((load.q_mvar - q).abs());
+                            load.p_mw = p;
+                            load.q_mvar = q;
+                        }
+                    }
+                }
+                Err(e) => {
+                    notes.push(format!(
+                        "two-terminal DC line {:?}: no operating point at the solved |V| ({vr} pu, {vi} pu): {e}; the last values kept",
+                        l.dc.name
+                    ));
+                    failed = true;
+                }
+            }
+        }
+        last_change = change;
+        if failed {
+            break;
+        }
+        if change <= OUTER_TOLERANCE_MW {
+            settled = Some(it);
+            break;
+        }
+    }
+    for l in lines {
+        let (Some(r), Some(i)) = (
+            grid.loads.get(l.rectifier_load),
+            grid.loads.get(l.inverter_load),
+        ) else {
+            continue;
+        };
+        notes.push(format!(
+            "two-terminal DC line {:?}: {}; rectifier takes {:.3} MW + {:.3} MVAr at bus {}, inverter gives {:.3} MW and takes {:.3} MVAr at bus {}",
+            l.dc.name,
+            match settled {
+                Some(n) => format!("converter loads re-solved with the AC power flow ({n} outer iterations)"),
+                None if last_change.is_finite() => format!(
+                    "converter loads not settled with the AC power flow (last change {last_change:.3e} MW/MVAr)"
+                ),
+                None => "converter loads at the stored voltages' values (not re-solved)".into(),
+            },
+            r.p_mw,
+            r.q_mvar,
+            r.bus,
+            -i.p_mw,
+            i.q_mvar,
+            i.bus
+        ));
+    }
+    if let Some(report) = grid.import.as_mut() {
+        report.approximated.extend(notes);
+    }
 }
 
 #[cfg(test)]
