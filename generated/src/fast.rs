@@ -200,15 +200,33 @@ fn at_least<T: Real>(x: T, lo: T) -> bool {
     )
 }
 
-/// row·p + off.
+/// row·p + off, the products summed in four partial sums (entries j ≡ 0, 1, 2, 3 mod 4,
+/// each starting at its first product; combined as (s₀ + s₂) + (s₁ + s₃), then the tail,
+/// then `off`): the same number of operations as one running sum, without its chain of
+/// dependent additions, and in pairs that vectorise. These maps are short (NX terms) and
+/// well conditioned; their rounding bound (any order of summation) is the one
+/// [`RowProof::v_error`] assumes.
 #[inline]
-fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
-    let mut acc = off;
-    #[allow(clippy::needless_range_loop)]
-    for j in 0..NX {
-        acc += row[j] * p[j];
+pub(crate) fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
+    let (head, tail) = match (row.split_first_chunk::<4>(), p.split_first_chunk::<4>()) {
+        (Some((r, rt)), Some((q, qt))) => {
+            let mut s = [r[0] * q[0], r[1] * q[1], r[2] * q[2], r[3] * q[3]];
+            let (rc, qc) = (rt.chunks_exact(4), qt.chunks_exact(4));
+            let (rr, qr) = (rc.remainder(), qc.remainder());
+            for (r4, q4) in rc.zip(qc) {
+                for ((sk, a), b) in s.iter_mut().zip(r4).zip(q4) {
+                    *sk += *a * *b;
+                }
+            }
+            ((s[0] + s[2]) + (s[1] + s[3]), (rr, qr))
+        }
+        _ => (T::ZERO, (&row[..], &p[..])),
+    };
+    let mut acc = head;
+    for (a, b) in tail.0.iter().zip(tail.1.iter()) {
+        acc += *a * *b;
     }
-    acc
+    off + acc
 }
 
 #[cfg(test)]

@@ -412,10 +412,14 @@ fn qp_vectors<
     data: &ControllerData<'_, T, NX, NU, NZ, NC, NP, NS>,
     p: &[T; NX],
 ) -> ([T; NZ], [T; NC]) {
-    let mut f = mat_vec(data.f, p);
-    add_assign(&mut f, data.f0);
-    let mut w = mat_vec(data.s, p);
-    add_assign(&mut w, data.w0);
+    let mut f = [T::ZERO; NZ];
+    for ((o, row), off) in f.iter_mut().zip(data.f.iter()).zip(data.f0.iter()) {
+        *o = fast::affine(row, p, *off);
+    }
+    let mut w = [T::ZERO; NC];
+    for ((o, row), off) in w.iter_mut().zip(data.s.iter()).zip(data.w0.iter()) {
+        *o = fast::affine(row, p, *off);
+    }
     (f, w)
 }
 

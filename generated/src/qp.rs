@@ -517,6 +517,10 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     /// from scratch (bit for bit the same y).
     fwd: [T; N],
     fwd_valid: usize,
+    /// Whether `lam_star` is [`Self::solve_lam_star`] of the current W and d_W (set by
+    /// `warm_start_stale`, cleared by every change of W or d_W): the iteration's first
+    /// pass then takes it instead of solving again (bit for bit the same λ*).
+    lam_star_fresh: bool,
     /// Scratch vectors.
     t1: [T; N],
     t2: [T; N],
@@ -570,6 +574,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             lam_star: [T::ZERO; N],
             fwd: [T::ZERO; N],
             fwd_valid: 0,
+            lam_star_fresh: false,
             t1: [T::ZERO; N],
             t2: [T::ZERO; N],
             v: [T::ZERO; N],
@@ -646,23 +651,27 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 return false;
             }
         }
-        let fin = |a: &[T; N]| a.iter().all(|x| x.is_finite());
-        fin(&self.d)
-            && fin(&self.dw)
-            && fin(&self.lam)
-            && fin(&self.lam_star)
-            && fin(&self.fwd)
-            && fin(&self.t1)
-            && fin(&self.t2)
-            && fin(&self.v)
-            && fin(&self.u)
-            && fin(&self.z)
-            && self
-                .l
-                .iter()
-                .enumerate()
-                .take(n)
-                .all(|(k, row)| row.iter().take(k).all(|x| x.is_finite()))
+        // Branch-free probes (see `all_finite`), all of them: the common case is a sane
+        // workspace, where an early exit saves nothing.
+        let mut ok = true;
+        for a in [
+            &self.d,
+            &self.dw,
+            &self.lam,
+            &self.lam_star,
+            &self.fwd,
+            &self.t1,
+            &self.t2,
+            &self.v,
+            &self.u,
+            &self.z,
+        ] {
+            ok &= all_finite(a);
+        }
+        for (k, row) in self.l.iter().enumerate().take(n) {
+            ok &= row.get(..k).is_some_and(all_finite);
+        }
+        ok
     }
 
     fn mark(&mut self, idx: usize, on: bool) {
@@ -687,6 +696,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn clear_working_set(&mut self) {
         self.n = 0;
         self.fwd_valid = 0;
+        self.lam_star_fresh = false;
         self.in_b = [false; N];
         self.in_g = [false; M];
     }
@@ -764,17 +774,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
         }
         // Forward substitution L y = g (y in t1), l = D⁻¹ y (in t2), pivot.
+        forward_rows(&self.l, n, &mut self.t1, 0);
         let mut piv = nrm;
         for k in 0..N {
             if k >= n {
                 break;
             }
-            let mut yk = self.t1[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                yk -= lk[j] * self.t1[j];
-            }
-            self.t1[k] = yk;
+            let yk = self.t1[k];
             let lk = yk / self.d[k];
             self.t2[k] = lk;
             piv -= yk * lk;
@@ -805,6 +811,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         self.lam[n] = T::ZERO;
         self.lam_star[n] = T::ZERO;
         self.n = n + 1;
+        self.lam_star_fresh = false;
         self.updates = self.updates.saturating_add(1);
         self.mark(idx, true);
     }
@@ -840,6 +847,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn refresh_rhs(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
         self.fwd_valid = 0;
+        self.lam_star_fresh = false;
         for k in 0..N {
             if k >= n {
                 break;
@@ -880,6 +888,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 .all(|k| self.act[k] == first + k && !self.upper[k] && self.updates == 0);
         if ok && same_w {
             // The kept factor is this W's, built from scratch: only z and λ change.
+            self.lam_star_fresh = false;
             self.z = *z;
             for (k, m) in multipliers.iter().enumerate().take(self.active_len()) {
                 self.lam[k] = *m;
@@ -972,6 +981,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
         }
         self.n = n1;
+        self.lam_star_fresh = false;
         self.updates = self.updates.saturating_add(1);
         self.mark(idx, false);
     }
@@ -979,17 +989,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// x ← (LDLᵀ)⁻¹ x on the first n entries.
     fn ldl_solve(&self, x: &mut [T; N]) {
         let n = self.active_len();
-        for k in 0..N {
-            if k >= n {
-                break;
-            }
-            let mut s = x[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                s -= lk[j] * x[j];
-            }
-            x[k] = s;
-        }
+        forward_rows(&self.l, n, x, 0);
         for k in 0..N {
             if k >= n {
                 break;
@@ -999,21 +999,70 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         self.back_solve(x);
     }
 
-    /// x ← L⁻ᵀ x on the first n entries.
+    /// x ← L⁻ᵀ x on the first n entries, by columns: once xₖ is final (all columns > k
+    /// done), xⱼ ← xⱼ − Lₖⱼ xₖ for every j < k, a contiguous row of L, four columns per
+    /// pass over x. Each xⱼ subtracts its terms in decreasing k (the row-by-row
+    /// substitution subtracts them in increasing k, which chains every entry to the one
+    /// before: latency-bound); the same error bound, a different rounding.
     fn back_solve(&self, x: &mut [T; N]) {
-        let n = self.active_len();
-        for k in (0..N).rev() {
-            if k >= n {
-                continue;
+        let mut k = self.active_len().min(N);
+        while k >= 4 {
+            let (Some(ra), Some(rb), Some(rc), Some(rd)) = (
+                self.l.get(k - 1),
+                self.l.get(k - 2),
+                self.l.get(k - 3),
+                self.l.get(k - 4),
+            ) else {
+                return;
+            };
+            let Some(xs) = x.get_mut(..k) else {
+                return;
+            };
+            let (rest, block) = xs.split_at_mut(k - 4);
+            let [xd, xc, xb, xa] = block else {
+                return;
+            };
+            let (Some(lab), Some(lac), Some(lad), Some(lbc), Some(lbd), Some(lcd)) = (
+                ra.get(k - 2),
+                ra.get(k - 3),
+                ra.get(k - 4),
+                rb.get(k - 3),
+                rb.get(k - 4),
+                rc.get(k - 4),
+            ) else {
+                return;
+            };
+            let a = *xa;
+            *xb -= *lab * a;
+            let b = *xb;
+            *xc -= *lac * a;
+            *xc -= *lbc * b;
+            let c = *xc;
+            *xd -= *lad * a;
+            *xd -= *lbd * b;
+            *xd -= *lcd * c;
+            let d = *xd;
+            for ((((xj, pa), pb), pc), pd) in rest.iter_mut().zip(ra).zip(rb).zip(rc).zip(rd) {
+                *xj = (((*xj - *pa * a) - *pb * b) - *pc * c) - *pd * d;
             }
-            let mut s = x[k];
-            for j in k + 1..N {
-                if j >= n {
-                    break;
-                }
-                s -= self.l[j][k] * x[j];
+            k -= 4;
+        }
+        while k >= 1 {
+            let Some(ra) = self.l.get(k - 1) else {
+                return;
+            };
+            let Some(xs) = x.get_mut(..k) else {
+                return;
+            };
+            let (rest, last) = xs.split_at_mut(k - 1);
+            let [xa] = last else {
+                return;
+            };
+            let a = *xa;
+            for (xj, pa) in rest.iter_mut().zip(ra) {
+                *xj -= *pa * a;
             }
-            x[k] = s;
+            k -= 1;
         }
     }
 
@@ -1021,17 +1070,14 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// −d_W, its forward half completed from `fwd` (see there) rather than redone.
     fn solve_lam_star(&mut self) -> [T; N] {
         let n = self.active_len();
-        for k in self.fwd_valid.min(n)..N {
+        let from = self.fwd_valid.min(n);
+        for k in from..N {
             if k >= n {
                 break;
             }
-            let mut s = -self.dw[k];
-            let lk = &self.l[k];
-            for j in 0..k {
-                s -= lk[j] * self.fwd[j];
-            }
-            self.fwd[k] = s;
+            self.fwd[k] = -self.dw[k];
         }
+        forward_rows(&self.l, n, &mut self.fwd, from);
         self.fwd_valid = n;
         let mut x = [T::ZERO; N];
         for k in 0..N {
@@ -1234,7 +1280,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// norms (on the shipped design, the soft rows with their shared slack against the
     /// input bounds). Each row's value is formed from the row here (M·(u − v), M·N
     /// multiply-adds). `Err` if some constraint value is not finite (bad data).
-    fn most_violated(&self, p: &Problem<'_, T, N, M>) -> Result<Option<(usize, bool, T)>, ()> {
+    /// `gram_values`: the rows' Gram values at this very u as [`Self::most_violated_gram`]
+    /// left them (then the proof reuses them instead of forming them again).
+    fn most_violated(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        gram_values: Option<&[T; M]>,
+    ) -> Result<Option<(usize, bool, T)>, ()> {
         #[cfg(test)]
         tests::DIRECT_SCANS.with(|c| c.set(c.get() + 1));
         let mut y = [T::ZERO; N];
@@ -1242,7 +1294,14 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             y[i] = self.u[i] - self.v[i];
         }
         let mut gz = [T::ZERO; M];
-        let proven = self.rows_proven_by_gram(p, &mut gz);
+        let formed = match gram_values {
+            Some(values) => {
+                gz = *values;
+                true
+            }
+            None => false,
+        };
+        let proven = self.rows_proven_by_gram(p, &mut gz, formed);
         for i in 0..M {
             if !self.in_g[i] && !proven[i] {
                 gz[i] = dot(&p.data.m[i], &y);
@@ -1267,16 +1326,28 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// which also covers the rounding of δᵢ itself and of the stored norms): then eᵢ ≤
     /// wᵢ + `primal_tol` holds exactly. A non-finite value proves nothing (the
     /// comparison fails) and the row is evaluated from its row.
+    ///
+    /// With `formed`, `gz` already holds ĝ at this u, summed in another order (the four-row
+    /// passes of [`Self::most_violated_gram`]): the bound above is the one of any order of
+    /// summation of the |W| + 1 terms (every term passes through at most |W| additions), so
+    /// the same δᵢ proves the row; only S is formed here (|W| multiply-adds).
     #[inline(never)]
-    fn rows_proven_by_gram(&self, p: &Problem<'_, T, N, M>, gz: &mut [T; M]) -> [bool; M] {
+    fn rows_proven_by_gram(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        gz: &mut [T; M],
+        formed: bool,
+    ) -> [bool; M] {
         let mut proven = [false; M];
         let (Some(g), Some(proof), true) = (p.data.gram, p.proof, p.pv_kept) else {
             return proven;
         };
         let width = N.saturating_add(M);
         let n = self.active_len();
-        for i in 0..M {
-            gz[i] = -p.pv_g[i];
+        if !formed {
+            for i in 0..M {
+                gz[i] = -p.pv_g[i];
+            }
         }
         let mut s = T::ZERO;
         for w in 0..N {
@@ -1292,6 +1363,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             };
             let Some(norm) = norm else { return proven };
             s += c.abs() * *norm;
+            if formed {
+                continue;
+            }
             let start = col.saturating_mul(width).saturating_add(N);
             let Some(row_g) = g.get(start..start.saturating_add(M)) else {
                 return proven;
@@ -1333,13 +1407,15 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// of all constraints at u = −A_Wᵀσλ* are −Σ_W σₖλ*ₖ G_all[:, Wₖ] − A v, (N + M)·|W|
     /// multiply-adds. Only the choice of the constraint to add rests on it; a `None`
     /// (nothing violated) is confirmed by [`Self::most_violated`].
+    /// The rows' values are left in `gz` (for the final check's proof, see
+    /// [`Self::rows_proven_by_gram`]).
     fn most_violated_gram(
         &self,
         p: &Problem<'_, T, N, M>,
         g: &[T],
+        gz: &mut [T; M],
     ) -> Result<Option<(usize, bool, T)>, ()> {
         let mut zb = [T::ZERO; N];
-        let mut gz = [T::ZERO; M];
         for k in 0..N {
             zb[k] = -p.pv_b[k];
         }
@@ -1368,7 +1444,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             let (b3, g3, c3) = entry(w + 3)?;
             let c = [c0, c1, c2, c3];
             sub_combination4(&mut zb, [b0, b1, b2, b3], c);
-            sub_combination4(&mut gz, [g0, g1, g2, g3], c);
+            sub_combination4(gz, [g0, g1, g2, g3], c);
             w += 4;
         }
         while w < n {
@@ -1381,7 +1457,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             w += 1;
         }
-        self.pick_violated(p, &zb, &gz)
+        self.pick_violated(p, &zb, gz)
     }
 
     /// The most violated constraint outside W given the bounds' values `zb` (z) and the
@@ -1553,6 +1629,89 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
         }
         true
     }
+}
+
+/// x ← L⁻¹ x on rows `from..n` (n = |W|), rows below `from` already solved: xₖ ← xₖ −
+/// Σ_{j<k} Lₖⱼ xⱼ, each sum in increasing j (the row-by-row substitution, bit for bit),
+/// four rows at a time so that their four sums run side by side (one load of xⱼ for
+/// four products, no chain of dependent additions across the rows).
+fn forward_rows<T: Real, const N: usize>(l: &[[T; N]; N], n: usize, x: &mut [T; N], from: usize) {
+    let n = n.min(N);
+    let mut k = from;
+    while k + 4 <= n {
+        let (Some(r0), Some(r1), Some(r2), Some(r3)) =
+            (l.get(k), l.get(k + 1), l.get(k + 2), l.get(k + 3))
+        else {
+            return;
+        };
+        let Some(xs) = x.get_mut(..k + 4) else {
+            return;
+        };
+        let (done, block) = xs.split_at_mut(k);
+        let [b0, b1, b2, b3] = block else {
+            return;
+        };
+        let (mut s0, mut s1, mut s2, mut s3) = (*b0, *b1, *b2, *b3);
+        for ((((xj, a0), a1), a2), a3) in done.iter().zip(r0).zip(r1).zip(r2).zip(r3) {
+            s0 -= *a0 * *xj;
+            s1 -= *a1 * *xj;
+            s2 -= *a2 * *xj;
+            s3 -= *a3 * *xj;
+        }
+        // The triangle inside the block, in the same order.
+        let (Some(l10), Some(l20), Some(l21), Some(l30), Some(l31), Some(l32)) = (
+            r1.get(k),
+            r2.get(k),
+            r2.get(k + 1),
+            r3.get(k),
+            r3.get(k + 1),
+            r3.get(k + 2),
+        ) else {
+            return;
+        };
+        s1 -= *l10 * s0;
+        s2 -= *l20 * s0;
+        s2 -= *l21 * s1;
+        s3 -= *l30 * s0;
+        s3 -= *l31 * s1;
+        s3 -= *l32 * s2;
+        (*b0, *b1, *b2, *b3) = (s0, s1, s2, s3);
+        k += 4;
+    }
+    for kk in k..N {
+        if kk >= n {
+            break;
+        }
+        let mut acc = x[kk];
+        let lk = &l[kk];
+        for j in 0..kk {
+            acc -= lk[j] * x[j];
+        }
+        x[kk] = acc;
+    }
+}
+
+/// Whether every entry of `x` is finite, without a branch per entry: Σ xᵢ·0 is 0 exactly
+/// then (x·0 is NaN for an infinite or NaN x), summed in four partial sums (order does not
+/// matter: every finite term is ±0) so that it vectorises.
+#[inline]
+fn all_finite<T: Real>(x: &[T]) -> bool {
+    let (mut s0, mut s1, mut s2, mut s3) = (T::ZERO, T::ZERO, T::ZERO, T::ZERO);
+    let chunks = x.chunks_exact(4);
+    let rest = chunks.remainder();
+    for q in chunks {
+        if let [a, b, c, d] = q {
+            s0 += *a * T::ZERO;
+            s1 += *b * T::ZERO;
+            s2 += *c * T::ZERO;
+            s3 += *d * T::ZERO;
+        }
+    }
+    let mut s = (s0 + s1) + (s2 + s3);
+    for a in rest {
+        s += *a * T::ZERO;
+    }
+    s == T::ZERO
 }
 
 #[inline]
@@ -2066,6 +2225,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn warm_start_stale(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
         let ls = self.solve_lam_star();
+        self.lam_star = ls;
+        self.lam_star_fresh = true;
         let mut negative = 0usize;
         for k in 0..N {
             if k >= n {
@@ -2146,8 +2307,13 @@ fn iterate<T: Real, const N: usize, const M: usize>(
 
         // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
         let n = ws.active_len();
-        let ls = ws.solve_lam_star();
+        let ls = if ws.lam_star_fresh {
+            ws.lam_star
+        } else {
+            ws.solve_lam_star()
+        };
         ws.lam_star = ls;
+        ws.lam_star_fresh = false;
         if !ls.iter().all(|x| x.is_finite()) {
             return (Status::NumericalError, iter, true);
         }
@@ -2176,8 +2342,11 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             // With a Gram table the candidate comes from it (z is formed only when needed);
             // "nothing violated" is always decided by the scan from the rows at z.
             let mut candidate = None;
+            let mut gram_values = [T::ZERO; M];
+            let mut have_gram_values = false;
             if let Some(g) = p.data.gram {
-                match ws.most_violated_gram(p, g) {
+                have_gram_values = true;
+                match ws.most_violated_gram(p, g, &mut gram_values) {
                     Err(()) => return (Status::NumericalError, iter, true),
                     Ok(c) => candidate = c,
                 }
@@ -2189,7 +2358,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 if !ws.z.iter().all(|x| x.is_finite()) {
                     return (Status::NumericalError, iter, true);
                 }
-                match ws.most_violated(p) {
+                match ws.most_violated(p, have_gram_values.then_some(&gram_values)) {
                     Err(()) => return (Status::NumericalError, iter, true),
                     Ok(None) => {
                         let moved = refine(p, ws);
