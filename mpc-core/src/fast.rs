@@ -199,30 +199,27 @@ fn at_least<T: Real>(x: T, lo: T) -> bool {
     )
 }
 
-/// row·p + off, the products summed in four partial sums (entries j ≡ 0, 1, 2, 3 mod 4,
-/// each starting at its first product; combined as (s₀ + s₂) + (s₁ + s₃), then the tail,
-/// then `off`): the same number of operations as one running sum, without its chain of
-/// dependent additions, and in pairs that vectorise. These maps are short (NX terms) and
-/// well conditioned; their rounding bound (any order of summation) is the one
-/// [`RowProof::v_error`] assumes.
+/// row·p + off, the products summed in two partial sums (even and odd j, each starting at
+/// its first product; then s₀ + s₁, then `off`): the same number of operations as one
+/// running sum, half its chain of dependent additions, and a pair that vectorises. These
+/// maps are short (NX terms) and well conditioned; the rounding bound that
+/// [`RowProof::v_error`] assumes is that of any order of summation.
 #[inline]
 pub(crate) fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
-    let (head, tail) = match (row.split_first_chunk::<4>(), p.split_first_chunk::<4>()) {
-        (Some((r, rt)), Some((q, qt))) => {
-            let mut s = [r[0] * q[0], r[1] * q[1], r[2] * q[2], r[3] * q[3]];
-            let (rc, qc) = (rt.chunks_exact(4), qt.chunks_exact(4));
-            let (rr, qr) = (rc.remainder(), qc.remainder());
-            for (r4, q4) in rc.zip(qc) {
-                for ((sk, a), b) in s.iter_mut().zip(r4).zip(q4) {
-                    *sk += *a * *b;
-                }
+    let (r2, rr) = row.as_chunks::<2>();
+    let (q2, qr) = p.as_chunks::<2>();
+    let mut acc = match (r2.split_first(), q2.split_first()) {
+        (Some((r0, rt)), Some((q0, qt))) => {
+            let (mut s0, mut s1) = (r0[0] * q0[0], r0[1] * q0[1]);
+            for (r, q) in rt.iter().zip(qt.iter()) {
+                s0 += r[0] * q[0];
+                s1 += r[1] * q[1];
             }
-            ((s[0] + s[2]) + (s[1] + s[3]), (rr, qr))
+            s0 + s1
         }
-        _ => (T::ZERO, (&row[..], &p[..])),
+        _ => T::ZERO,
     };
-    let mut acc = head;
-    for (a, b) in tail.0.iter().zip(tail.1.iter()) {
+    for (a, b) in rr.iter().zip(qr.iter()) {
         acc += *a * *b;
     }
     off + acc
