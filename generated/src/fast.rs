@@ -200,15 +200,30 @@ fn at_least<T: Real>(x: T, lo: T) -> bool {
     )
 }
 
-/// row·p + off.
+/// row·p + off, the products summed in two partial sums (even and odd j, each starting at
+/// its first product; then s₀ + s₁, then `off`): the same number of operations as one
+/// running sum, half its chain of dependent additions, and a pair that vectorises. These
+/// maps are short (NX terms) and well conditioned; the rounding bound that
+/// [`RowProof::v_error`] assumes is that of any order of summation.
 #[inline]
-fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
-    let mut acc = off;
-    #[allow(clippy::needless_range_loop)]
-    for j in 0..NX {
-        acc += row[j] * p[j];
+pub(crate) fn affine<T: Real, const NX: usize>(row: &[T; NX], p: &[T; NX], off: T) -> T {
+    let (r2, rr) = row.as_chunks::<2>();
+    let (q2, qr) = p.as_chunks::<2>();
+    let mut acc = match (r2.split_first(), q2.split_first()) {
+        (Some((r0, rt)), Some((q0, qt))) => {
+            let (mut s0, mut s1) = (r0[0] * q0[0], r0[1] * q0[1]);
+            for (r, q) in rt.iter().zip(qt.iter()) {
+                s0 += r[0] * q[0];
+                s1 += r[1] * q[1];
+            }
+            s0 + s1
+        }
+        _ => T::ZERO,
+    };
+    for (a, b) in rr.iter().zip(qr.iter()) {
+        acc += *a * *b;
     }
-    acc
+    off + acc
 }
 
 #[cfg(test)]
