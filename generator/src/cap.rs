@@ -40,11 +40,14 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
+use crate::cap_path::{self, ControllerQp, HostData};
 use crate::condense::CondensedQp;
 use crate::design::{Design, SplitMix};
 use crate::error::GenError;
+use crate::fast_law::FastLaw;
 use crate::mpc::NO_BOUND;
 use crate::qp::{self, QpData, Settings, Workspace};
+use crate::setup_maps::SetupMaps;
 
 /// The sampled states of the certificate are the design region scaled by this.
 pub const CAP_REGION_FACTOR: f64 = 1.5;
@@ -161,6 +164,12 @@ pub struct FamilyCounts {
     pub max_active: usize,
     /// Solves that did not end `Solved`.
     pub unsolved: usize,
+    /// The first chunk (of [`CHUNK_SOLVES`] solves, see [`trace_chunk`]) in which the worst
+    /// count was seen.
+    pub worst_chunk: usize,
+    /// Solves answered by the fast path (`fast.rs`: the base working set proven optimal,
+    /// no solver call, 0 iterations), as in the controller.
+    pub fast_path: usize,
 }
 
 /// The sampling certificate of the cap (scenario approach).
@@ -240,11 +249,14 @@ struct Context<'a> {
     /// Input box of ũ (absent sides at 0).
     u_lo: DVector<f64>,
     u_hi: DVector<f64>,
+    /// The f64 controller's fast law, setup maps and Gram table ([`cap_path::emitted_tables`]).
+    tables: &'a (FastLaw, SetupMaps, DVector<f64>),
 }
 
 /// The iteration counts of one chunk.
 struct Counts {
     family: Family,
+    chunk: usize,
     iterations: Vec<u32>,
     max_active: usize,
     unsolved: usize,
@@ -329,43 +341,108 @@ fn cold_states(ctx: &Context, family: Family, chunk: usize, solves: usize) -> Ve
         .collect()
 }
 
-/// The counts of chunk `chunk` (`solves` QPs), or, for a cold family with `piece` given,
-/// of the QPs of `piece` (a part of [`cold_states`] of the chunk: cold solves are
-/// independent).
-fn run_chunk<const N: usize, const M: usize>(
-    ctx: &Context,
-    padded: &Padded<N, M>,
-    chunk: usize,
-    solves: usize,
-    piece: Option<&[DVector<f64>]>,
-) -> Counts {
-    let family = Family::ALL[chunk % Family::ALL.len()];
-    let mut rng = chunk_rng(chunk);
-    let mut counts = Counts {
-        family,
-        iterations: Vec::with_capacity(solves),
-        max_active: 0,
-        unsolved: 0,
-    };
-    let mut ws: Box<Workspace<f64, N, M>> = Box::default();
-    let nu = ctx.qp.nu;
-    let mut scratch = Scratch::new(ctx.qp);
-    let mut solve = |p: &DVector<f64>, ws: &mut Workspace<f64, N, M>, counts: &mut Counts| {
-        let (status, iterations) = padded.solve_with(ctx.qp, p, ws, &mut scratch);
+/// One solve of a certificate chunk as [`trace_chunk`] records it: the parameter, whether
+/// the workspace was cold before it (reset, or fresh), and the controller path's result.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TracedSolve {
+    /// p (NX): rad, rad/s.
+    pub p: DVector<f64>,
+    /// The workspace was reset (or fresh) before this solve; otherwise the warm start is
+    /// the previous solve's working set.
+    pub cold: bool,
+    /// The solver's status.
+    pub status: qp::Status,
+    /// Iterations (0 on the fast path).
+    pub iterations: u32,
+    /// z (NZ), exact numbering.
+    pub z: DVector<f64>,
+    /// The final working set: (constraint index, upper side), k < NZ the bound on zₖ,
+    /// NZ + i row i.
+    pub active: Vec<(usize, bool)>,
+}
+
+/// The controller's QP stage of one worker: the padded data, its workspace (the warm
+/// start), the counts, and the trace when one is asked for.
+struct Worker<'a, const N: usize, const M: usize, const X: usize> {
+    qp: &'a ControllerQp<N, M, X>,
+    data: HostData<'a, N, M, X>,
+    ws: Box<Workspace<f64, N, M>>,
+    cold: bool,
+    counts: Counts,
+    trace: Option<Vec<TracedSolve>>,
+}
+
+impl<'a, const N: usize, const M: usize, const X: usize> Worker<'a, N, M, X> {
+    fn new(qp: &'a ControllerQp<N, M, X>, family: Family, chunk: usize, solves: usize) -> Self {
+        Worker {
+            qp,
+            data: qp.data(),
+            ws: Box::default(),
+            cold: true,
+            counts: Counts {
+                family,
+                chunk,
+                iterations: Vec::with_capacity(solves),
+                max_active: 0,
+                unsolved: 0,
+            },
+            trace: None,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.ws.reset();
+        self.cold = true;
+    }
+
+    /// `mpc::solve_qp` at p, counted; ũ₀ clipped to the box (0 and a cold workspace when
+    /// not solved, as `step` clears its warm start after a failure).
+    fn solve(&mut self, ctx: &Context, p: &DVector<f64>) -> DVector<f64> {
+        let (status, iterations) = self.qp.solve(&self.data, p, &mut self.ws);
+        let counts = &mut self.counts;
         counts.iterations.push(iterations);
-        counts.max_active = counts.max_active.max(ws.active_len());
+        counts.max_active = counts.max_active.max(self.ws.active_len());
+        if let Some(trace) = self.trace.as_mut() {
+            trace.push(TracedSolve {
+                p: p.clone(),
+                cold: self.cold,
+                status,
+                iterations,
+                z: self.qp.z(&self.ws),
+                active: self.qp.active(&self.ws),
+            });
+        }
+        self.cold = false;
         let solved = status == qp::Status::Solved;
+        let mut u = self.qp.first_input(&self.ws, ctx.qp.nu);
         if !solved {
             counts.unsolved += 1;
-        }
-        let mut u = DVector::from_fn(nu, |k, _| ws.z()[k]);
-        if !solved {
-            ws.reset();
+            self.reset();
             u.fill(0.0);
         }
         ctx.clip(&mut u);
         u
-    };
+    }
+}
+
+/// The counts of chunk `chunk` (`solves` QPs), or, for a cold family with `piece` given,
+/// of the QPs of `piece` (a part of [`cold_states`] of the chunk: cold solves are
+/// independent); with `trace`, every solve recorded.
+fn run_chunk<const N: usize, const M: usize, const X: usize>(
+    ctx: &Context,
+    padded: &ControllerQp<N, M, X>,
+    chunk: usize,
+    solves: usize,
+    piece: Option<&[DVector<f64>]>,
+    trace: bool,
+) -> (Counts, Option<Vec<TracedSolve>>) {
+    let family = Family::ALL[chunk % Family::ALL.len()];
+    let mut rng = chunk_rng(chunk);
+    let mut worker = Worker::new(padded, family, chunk, solves);
+    if trace {
+        worker.trace = Some(Vec::with_capacity(solves));
+    }
+    let nu = ctx.qp.nu;
     match family {
         Family::Interior | Family::Boundary => {
             let drawn;
@@ -377,14 +454,14 @@ fn run_chunk<const N: usize, const M: usize>(
                 }
             };
             for p in states {
-                ws.reset();
-                solve(p, &mut ws, &mut counts);
+                worker.reset();
+                worker.solve(ctx, p);
             }
         }
         Family::Aged => {
             for _ in 0..solves {
                 let p = ctx.aged(&mut rng);
-                solve(&p, &mut ws, &mut counts);
+                worker.solve(ctx, &p);
             }
         }
         Family::ClosedLoop => {
@@ -394,7 +471,7 @@ fn run_chunk<const N: usize, const M: usize>(
             while left > 0 {
                 let steps = left.min(SEQUENCE_STEPS);
                 left -= steps;
-                ws.reset();
+                worker.reset();
                 let mut x = ctx.boundary(&mut rng);
                 // True states x_k, inputs applied during interval k, commands issued at k.
                 let mut states = vec![x.clone()];
@@ -427,7 +504,7 @@ fn run_chunk<const N: usize, const M: usize>(
                             .unwrap_or(&zero);
                         p = ctx.a * &p + ctx.b * u;
                     }
-                    let u = solve(&p, &mut ws, &mut counts);
+                    let u = worker.solve(ctx, &p);
                     issued.push(u);
                     let acting = k
                         .checked_sub(c)
@@ -444,7 +521,21 @@ fn run_chunk<const N: usize, const M: usize>(
             }
         }
     }
-    counts
+    (worker.counts, worker.trace)
+}
+
+/// The padded controller data of class (N, M, X), or `None` if the QP does not fit it.
+fn controller_qp<const N: usize, const M: usize, const X: usize>(
+    ctx: &Context,
+) -> Option<ControllerQp<N, M, X>> {
+    let (law, maps, gram) = ctx.tables;
+    ControllerQp::new(
+        ctx.qp,
+        law,
+        maps,
+        gram,
+        host_iteration_limit(ctx.qp.nz, ctx.qp.nc()),
+    )
 }
 
 fn run<const N: usize, const M: usize>(
@@ -452,7 +543,15 @@ fn run<const N: usize, const M: usize>(
     samples: usize,
     progress: &dyn Fn(usize, usize),
 ) -> Option<Vec<Counts>> {
-    let padded = Padded::<N, M>::new(ctx.qp)?;
+    cap_path::parameter_class!(ctx.qp.nx, run_in::<N, M>(ctx, samples, progress))
+}
+
+fn run_in<const N: usize, const M: usize, const X: usize>(
+    ctx: &Context,
+    samples: usize,
+    progress: &dyn Fn(usize, usize),
+) -> Option<Vec<Counts>> {
+    let padded = controller_qp::<N, M, X>(ctx)?;
     let chunks = samples.div_ceil(CHUNK_SOLVES);
     let size = |k: usize| CHUNK_SOLVES.min(samples - k * CHUNK_SOLVES);
     // All chunks in one parallel pass (no barrier between batches).
@@ -479,7 +578,7 @@ fn run<const N: usize, const M: usize>(
             .into_par_iter()
             .with_max_len(1)
             .map_with(sender, |sender, (k, piece)| {
-                let counts = run_chunk(ctx, &padded, k, size(k), piece.as_deref());
+                let (counts, _) = run_chunk(ctx, &padded, k, size(k), piece.as_deref(), false);
                 if let Some(sender) = sender {
                     // The receiver outlives every sender; a failed send only loses a report.
                     let _ = sender.send(counts.iterations.len());
@@ -525,6 +624,47 @@ fn run<const N: usize, const M: usize>(
     Some(out)
 }
 
+fn trace_in<const N: usize, const M: usize, const X: usize>(
+    ctx: &Context,
+    chunk: usize,
+    solves: usize,
+) -> Option<Vec<TracedSolve>> {
+    let padded = controller_qp::<N, M, X>(ctx)?;
+    run_chunk(ctx, &padded, chunk, solves, None, true).1
+}
+
+fn trace_nm<const N: usize, const M: usize>(
+    ctx: &Context,
+    chunk: usize,
+    solves: usize,
+) -> Option<Vec<TracedSolve>> {
+    cap_path::parameter_class!(ctx.qp.nx, trace_in::<N, M>(ctx, chunk, solves))
+}
+
+/// Every solve of chunk `chunk` of the certificate of `samples` QPs of design `d` (the
+/// same parameters, warm starts and results as [`certify`] counts), for an independent
+/// replay through the generated controller. `None` if the QP fits no host size class or
+/// the chunk is past the last.
+///
+/// Errors: the fast law of the QP cannot be formed (as for the emitted controller).
+pub fn trace_chunk(
+    d: &Design,
+    samples: usize,
+    chunk: usize,
+) -> Result<Option<Vec<TracedSolve>>, GenError> {
+    let tables = cap_path::emitted_tables(&d.qp)?;
+    let ctx = context(d, &tables);
+    let solves = samples.saturating_sub(chunk.saturating_mul(CHUNK_SOLVES));
+    if solves == 0 {
+        return Ok(None);
+    }
+    let solves = solves.min(CHUNK_SOLVES);
+    Ok(size_class!(
+        d.qp.nz,
+        d.qp.nc(),
+        trace_nm(&ctx, chunk, solves)
+    ))
+}
 /// Half-widths of the sampled region R per state (rad, rad/s): the design region (angles
 /// ±δ_max, or ±0.5 rad without the bound; speeds ±`region_speed_rad_s`) × [`CAP_REGION_FACTOR`].
 pub fn region_half_widths(d: &Design) -> DVector<f64> {
@@ -784,6 +924,27 @@ fn fits_host(nz: usize, nc: usize) -> bool {
     nz <= 256 && nc <= 1024
 }
 
+/// The sampling's view of design `d`, with the controller's `tables`.
+fn context<'a>(d: &'a Design, tables: &'a (FastLaw, SetupMaps, DVector<f64>)) -> Context<'a> {
+    let spec = &d.grid.controller;
+    let disc = &d.discrete;
+    let finite_or_zero = |v: f64| if v.abs() < NO_BOUND { v } else { 0.0 };
+    Context {
+        qp: &d.qp,
+        a: &disc.a,
+        b: &disc.b,
+        frac_a: &disc.frac_a,
+        frac_b: &disc.frac_b,
+        max_delay: disc.max_delay_samples,
+        control_delay: disc.control_delay_samples,
+        max_lost: spec.delay.max_lost_samples,
+        half: region_half_widths(d),
+        u_lo: d.problem.u_lower.map(finite_or_zero),
+        u_hi: d.problem.u_upper.map(finite_or_zero),
+        tables,
+    }
+}
+
 /// Run the sampling certificate on `samples` QPs ([`certificate_size`] for the grid's) and
 /// choose the cap (or take the user's).
 ///
@@ -810,22 +971,8 @@ pub fn certify(
             ),
         ));
     }
-    let spec = &d.grid.controller;
-    let disc = &d.discrete;
-    let finite_or_zero = |v: f64| if v.abs() < NO_BOUND { v } else { 0.0 };
-    let ctx = Context {
-        qp: qp_data,
-        a: &disc.a,
-        b: &disc.b,
-        frac_a: &disc.frac_a,
-        frac_b: &disc.frac_b,
-        max_delay: disc.max_delay_samples,
-        control_delay: disc.control_delay_samples,
-        max_lost: spec.delay.max_lost_samples,
-        half: region_half_widths(d),
-        u_lo: d.problem.u_lower.map(finite_or_zero),
-        u_hi: d.problem.u_upper.map(finite_or_zero),
-    };
+    let tables = cap_path::emitted_tables(qp_data)?;
+    let ctx = context(d, &tables);
     let (nz, nc) = (qp_data.nz, qp_data.nc());
     // The tightest size class (the shipped design, NZ = 41, NC = 80, fits the first).
     let counts = size_class!(nz, nc, run(&ctx, samples, progress));
@@ -844,8 +991,16 @@ pub fn certify(
                     .collect();
                 let of = chunks.iter().filter(|c| c.family == family);
                 let max_active = of.clone().map(|c| c.max_active).max().unwrap_or(0);
-                let unsolved = of.map(|c| c.unsolved).sum();
+                let unsolved = of.clone().map(|c| c.unsolved).sum();
+                let worst_chunk = of
+                    .map(|c| (c.iterations.iter().copied().max().unwrap_or(0), c.chunk))
+                    .fold(
+                        (0, 0),
+                        |best, next| if next.0 > best.0 { next } else { best },
+                    )
+                    .1;
                 let solves = v.len();
+                let fast_path = v.iter().filter(|i| **i == 0).count();
                 let med = median(&mut v).unwrap_or(0);
                 families.push(FamilyCounts {
                     family,
@@ -854,6 +1009,8 @@ pub fn certify(
                     median: med,
                     max_active,
                     unsolved,
+                    worst_chunk,
+                    fast_path,
                 });
             }
             let mut all: Vec<u32> = chunks

@@ -8,6 +8,7 @@
 
 pub mod ascertain;
 pub mod cap;
+pub(crate) mod cap_path;
 pub mod condense;
 pub mod constraints;
 pub mod cost;

@@ -474,13 +474,14 @@ fn generate(args: &GenerateArgs) -> Result<ExitCode> {
         println!("Solver: {} (sampling {:.2} s)", c.summary(w), c.elapsed_s);
         for f in &c.families {
             println!(
-                "  {:<20} {:>7} QPs, worst {:>4}, median {:>3} iterations, largest |W| {:>3}, {} not solved",
+                "  {:<20} {:>7} QPs, worst {:>4}, median {:>3} iterations, largest |W| {:>3}, {} not solved, {} by the fast path",
                 f.family.name(),
                 f.solves,
                 f.worst,
                 f.median,
                 f.max_active,
-                f.unsolved
+                f.unsolved,
+                f.fast_path
             );
         }
     }
