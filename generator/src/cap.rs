@@ -1,11 +1,13 @@
 //! Stage 8: the iteration cap and its sampling certificate, from the embedded solver itself.
 //!
 //! In: the [`Design`] (its [`CondensedQp`], discrete model, delays and operating region).
-//! Out: [`IterationCap`] with its [`Certificate`]. The very solver the controller runs
-//! (`mpc-core/src/qp.rs`, a dependency of the generator, copied verbatim into every
-//! emitted crate) is run on the host,
-//! on the QP padded to a fixed size class (extra variables unbounded with zero cost, extra
-//! rows disabled: the active-set path is the same), on `controller.solver.certificate_samples`
+//! Out: [`IterationCap`] with its [`Certificate`]. The controller's own QP stage is run on
+//! the host: `mpc::solve_qp` of `mpc-core` (copied verbatim into every emitted crate; the
+//! fast path first, then `qp::solve_with_setup` warm-started, with the Gram table and the
+//! setup maps), on the f64 controller's tables as `pipeline::emit` forms them, padded to a
+//! host size class ([`crate::cap_path`]; the shipped design's class is its exact size, so
+//! its counts, working sets and z are bit for bit the checked-in controller's:
+//! `tests/tests/certificate.rs`), on `controller.solver.certificate_samples`
 //! QPs (default 100,000) in four families of equal size ([`Family`]), all in the region
 //! R = the design region (angles ±δ_max, speeds ±`region_speed_rad_s`) scaled by
 //! [`CAP_REGION_FACTOR`]:
@@ -81,23 +83,30 @@ pub fn host_iteration_limit(nz: usize, nc: usize) -> u32 {
 /// Call the size-class generic `$go::<N, M>(args…)` for the tightest host size class
 /// (N ≥ NZ variables, M ≥ NC rows) of the QP, or give `None` when none fits. The solver's
 /// cost per iteration grows with N·(N + M), padded entries included, so the ladder is
-/// finer than the emitted controller's needs (the padding changes no result: padded
-/// variables are free with zero cost, padded rows are off, their terms add exact zeros at
-/// the end of each sum). Shipped design: NZ = 41, NC = 80 → (48, 80); IEEE 39 with two
-/// links: (81, 220) → (96, 256); IEEE 68 with three links: (121, 350) → (128, 384).
+/// finer than the emitted controller's needs. Padded rows (off) and padded parameters
+/// (zero columns) change no bit of the certificate's solves; padded variables (free, zero
+/// cost, unit rows of R⁻¹) change no choice of the solver but can change z's last bits,
+/// since the solver's rounding allowances scale with N (`refine`'s 4(N + 1)ε; the test
+/// `padding_rows_and_parameters_is_transparent_padding_variables_is_not`). So the repository's
+/// designs have classes of their exact NZ: shipped, NZ = 41, NC = 80 → (41, 80); IEEE 39
+/// with two links (81, 220) → (81, 256); IEEE 68 with three links (121, 350) → (121, 384).
 macro_rules! size_class {
     ($nz:expr, $nc:expr, $go:ident ( $($arg:expr),* $(,)? )) => {{
         let (nz, nc): (usize, usize) = ($nz, $nc);
-        if nz <= 48 && nc <= 80 {
-            $go::<48, 80>($($arg),*)
+        if nz <= 41 && nc <= 80 {
+            $go::<41, 80>($($arg),*)
         } else if nz <= 48 && nc <= 96 {
             $go::<48, 96>($($arg),*)
         } else if nz <= 64 && nc <= 128 {
             $go::<64, 128>($($arg),*)
         } else if nz <= 64 && nc <= 256 {
             $go::<64, 256>($($arg),*)
+        } else if nz <= 81 && nc <= 256 {
+            $go::<81, 256>($($arg),*)
         } else if nz <= 96 && nc <= 256 {
             $go::<96, 256>($($arg),*)
+        } else if nz <= 121 && nc <= 384 {
+            $go::<121, 384>($($arg),*)
         } else if nz <= 128 && nc <= 384 {
             $go::<128, 384>($($arg),*)
         } else if nz <= 128 && nc <= 512 {
@@ -762,7 +771,10 @@ impl Scratch {
     }
 }
 
-/// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off.
+/// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off,
+/// solved by `qp::solve` alone (no fast path, Gram table or setup maps): the exact
+/// penalty's sampling, the exact certificate's witness and the QP export, not the
+/// iteration cap's certificate (that is [`cap_path::ControllerQp`], the controller's path).
 pub(crate) struct Padded<const N: usize, const M: usize> {
     r_inv: Box<[[f64; N]; N]>,
     m: Box<[[f64; N]; M]>,
@@ -1089,5 +1101,87 @@ pub fn preamble_notes(cap: &IterationCap) -> Vec<String> {
             c.summary(w)
         )],
         _ => Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+
+    fn traces<const N: usize, const M: usize, const X: usize>(
+        ctx: &Context,
+        chunk: usize,
+        solves: usize,
+    ) -> Vec<TracedSolve> {
+        let padded = controller_qp::<N, M, X>(ctx).expect("fits the class");
+        run_chunk(ctx, &padded, chunk, solves, None, true)
+            .1
+            .expect("traced")
+    }
+
+    fn same_bits(a: &TracedSolve, b: &TracedSolve) -> bool {
+        a.status == b.status
+            && a.iterations == b.iterations
+            && a.active == b.active
+            && a.cold == b.cold
+            && a.p
+                .iter()
+                .zip(b.p.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+            && a.z
+                .iter()
+                .zip(b.z.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
+    /// Padding the shipped QP (NZ = 41, NC = 80, NX = 8) with rows (M = 96) or parameters
+    /// (X = 16) changes nothing, bit for bit, in all four families (500 solves each), warm
+    /// sequences included. Padding variables (N = 48) keeps every status, iteration count
+    /// and working set of the cold families (5,000 solves) but not always z's last bits
+    /// (30 of the 5,000 when measured, within 1e-12): the solver's rounding allowances
+    /// scale with N (`refine`'s 4(N + 1)ε residual test, the final check's N·ε bounds), so
+    /// a refinement step can be taken at one size and skipped at the other, and a warm
+    /// sequence then goes on from another z. Hence the shipped class is the exact (41, 80).
+    #[test]
+    fn padding_rows_and_parameters_is_transparent_padding_variables_is_not() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../grid.json");
+        let text = std::fs::read_to_string(path).expect("grid.json");
+        let d = crate::design::design(Grid::from_json(&text).expect("grid")).expect("design");
+        assert_eq!((d.qp.nz, d.qp.nc(), d.qp.nx), (41, 80, 8));
+        let tables = cap_path::emitted_tables(&d.qp).expect("tables");
+        let ctx = context(&d, &tables);
+        let solves = CHUNK_SOLVES;
+        let (mut z_differs, mut cold_solves) = (0, 0);
+        for chunk in 0..4 {
+            let exact = traces::<41, 80, 8>(&ctx, chunk, solves);
+            assert_eq!(exact.len(), solves);
+            for (name, padded) in [
+                ("rows", traces::<41, 96, 8>(&ctx, chunk, solves)),
+                ("parameters", traces::<41, 80, 16>(&ctx, chunk, solves)),
+            ] {
+                for (i, (a, b)) in exact.iter().zip(padded.iter()).enumerate() {
+                    assert!(same_bits(a, b), "{name}, chunk {chunk}, solve {i}");
+                }
+            }
+        }
+        // The cold chunks of the first 10,000 samples, variables padded.
+        for chunk in (0..20).filter(|k| Family::ALL[k % 4].independent()) {
+            let exact = traces::<41, 80, 8>(&ctx, chunk, CHUNK_SOLVES);
+            let padded = traces::<48, 80, 8>(&ctx, chunk, CHUNK_SOLVES);
+            for (i, (a, b)) in exact.iter().zip(padded.iter()).enumerate() {
+                let what = format!("variables, chunk {chunk}, solve {i}");
+                assert_eq!(a.status, b.status, "{what}");
+                assert_eq!(a.iterations, b.iterations, "{what}");
+                assert_eq!(a.active, b.active, "{what}");
+                let scale = 1.0 + a.z.amax();
+                assert!((&a.z - &b.z).amax() <= 1e-12 * scale, "{what}");
+                z_differs += usize::from(!same_bits(a, b));
+                cold_solves += 1;
+            }
+        }
+        eprintln!(
+            "variables padded: z not bit-identical in {z_differs} of {cold_solves} cold solves"
+        );
     }
 }

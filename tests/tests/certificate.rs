@@ -140,3 +140,79 @@ fn certificate_samples_out_of_range_is_an_error_naming_it() {
     );
     eprintln!("refused in {:.1} s: {err}", start.elapsed().as_secs_f64());
 }
+
+/// The certificate's counts are those of the controller's own code path: the worst chunk
+/// of every family, replayed through the checked-in f64 controller (`generated::mpc::
+/// solve_qp` on `controller_f64::DATA`: exact size NZ × NC × NX, the emitted Gram table,
+/// fast law and setup maps) from the same parameters and the same warm starts, gives the
+/// same status, iteration count and working set, and z bit for bit (the host size class of
+/// the shipped QP is its exact size (41, 80, 8); see `generator::cap`'s size classes for
+/// why padding variables would not be bit-exact). The pinned worst cases per family are
+/// the replay's, not the certificate's.
+#[test]
+fn the_certified_counts_are_the_generated_controllers() {
+    use generated::controller_f64 as c64;
+    use generated::qp::{Status, Workspace};
+    let designed = shipped_design();
+    let d = &designed.design;
+    let cert = designed
+        .cap
+        .certificate
+        .as_ref()
+        .expect("the shipped design is measured");
+    // The generated controller with the host's iteration limit instead of the cap.
+    let mut data = c64::DATA;
+    data.settings.max_iter = cap::host_iteration_limit(d.qp.nz, d.qp.nc());
+    let mut replayed_worst = Vec::new();
+    for f in &cert.families {
+        let trace = cap::trace_chunk(d, cert.samples, f.worst_chunk)
+            .expect("tables")
+            .expect("fits a size class");
+        assert_eq!(trace.len(), cap::CHUNK_SOLVES);
+        let mut ws = Box::new(Workspace::<f64, { c64::NZ }, { c64::NC }>::new());
+        let mut worst = 0;
+        let mut fast = 0;
+        for (i, t) in trace.iter().enumerate() {
+            if t.cold {
+                ws.reset();
+            }
+            let p: [f64; c64::NX] = std::array::from_fn(|k| t.p[k]);
+            let info = generated::mpc::solve_qp(&data, &mut ws, &p);
+            let status = format!("{:?}", info.status);
+            assert_eq!(
+                status,
+                format!("{:?}", t.status),
+                "{:?} solve {i}",
+                f.family
+            );
+            assert_eq!(info.iterations, t.iterations, "{:?} solve {i}", f.family);
+            let active: Vec<(usize, bool)> = (0..ws.active_len())
+                .filter_map(|k| ws.active(k))
+                .map(|a| (a.index, a.upper))
+                .collect();
+            assert_eq!(active, t.active, "{:?} solve {i}: working set", f.family);
+            for (k, (a, b)) in ws.z().iter().zip(t.z.iter()).enumerate() {
+                assert_eq!(
+                    a.to_bits(),
+                    b.to_bits(),
+                    "{:?} solve {i}: z[{k}] {a:e} vs {b:e}",
+                    f.family
+                );
+            }
+            if info.status != Status::Solved {
+                ws.reset();
+            }
+            worst = worst.max(info.iterations);
+            fast += usize::from(info.iterations == 0);
+        }
+        eprintln!(
+            "{:?}: chunk {} replayed, worst {worst}, {fast} by the fast path",
+            f.family, f.worst_chunk
+        );
+        assert_eq!(worst, f.worst, "{:?}", f.family);
+        replayed_worst.push(worst);
+    }
+    // Pinned from the replay above (issue 10 (a), session 6).
+    assert_eq!(replayed_worst, [86, 78, 102, 105]);
+    assert_eq!(designed.cap.cap, 105);
+}
