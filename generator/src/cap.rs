@@ -5,7 +5,7 @@
 //! the host: `mpc::solve_qp` of `mpc-core` (copied verbatim into every emitted crate; the
 //! fast path first, then `qp::solve_with_setup` warm-started, with the Gram table and the
 //! setup maps), on the f64 controller's tables as `pipeline::emit` forms them, padded to a
-//! host size class ([`crate::cap_path`]; the shipped design's class is its exact size, so
+//! host size class (`cap_path.rs`; the shipped design's class is its exact size, so
 //! its counts, working sets and z are bit for bit the checked-in controller's:
 //! `tests/tests/certificate.rs`), on `controller.solver.certificate_samples`
 //! QPs (default 100,000) in four families of equal size ([`Family`]), all in the region
@@ -774,7 +774,7 @@ impl Scratch {
 /// The QP padded to a size class: extra variables unbounded with zero cost, extra rows off,
 /// solved by `qp::solve` alone (no fast path, Gram table or setup maps): the exact
 /// penalty's sampling, the exact certificate's witness and the QP export, not the
-/// iteration cap's certificate (that is [`cap_path::ControllerQp`], the controller's path).
+/// iteration cap's certificate (that is `cap_path::ControllerQp`, the controller's path).
 pub(crate) struct Padded<const N: usize, const M: usize> {
     r_inv: Box<[[f64; N]; N]>,
     m: Box<[[f64; N]; M]>,
