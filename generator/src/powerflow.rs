@@ -235,6 +235,30 @@ pub fn solve_from(
     ybus: &impl NewtonAlgebra,
     start: Start,
 ) -> Result<PowerFlow, GenError> {
+    solve_inner(grid, ybus, start, None)
+}
+
+/// [`solve_from`], first from the voltages `warm_v` (nb, pu, `grid.buses` order; e.g. the
+/// solution of the previous PV→PQ round of [`crate::powerflow_limits::solve`]): the angles
+/// of the non-slack buses and the magnitudes of the PQ buses are taken from it, the
+/// set-points as in a flat start. When that iteration diverges (or `warm_v` has not nb
+/// entries), the result is that of [`solve_from`] with `start`. Either way the solution
+/// to the tolerance [`PF_TOLERANCE_PU`].
+pub fn solve_warm(
+    grid: &Grid,
+    ybus: &impl NewtonAlgebra,
+    start: Start,
+    warm_v: &[C64],
+) -> Result<PowerFlow, GenError> {
+    solve_inner(grid, ybus, start, Some(warm_v))
+}
+
+fn solve_inner(
+    grid: &Grid,
+    ybus: &impl NewtonAlgebra,
+    start: Start,
+    warm_v: Option<&[C64]>,
+) -> Result<PowerFlow, GenError> {
     let nb = grid.buses.len();
     let base = grid.system.base_mva;
     let index = grid.bus_index();
@@ -365,9 +389,27 @@ pub fn solve_from(
         };
     let (mut v_mag, mut v_ang) = flat.clone();
     let mut dc_start = false;
-    let first_try = match start {
-        Start::Flat => newton(&mut v_mag, &mut v_ang, true),
-        Start::Dc => Err(GenError::PowerFlowDiverged {
+    // A warm start that diverges (give_up) hands over to `start` as if it had not run.
+    let warm = warm_v.filter(|w| w.len() == nb).and_then(|w| {
+        let (mut mag, mut ang) = flat.clone();
+        for (i, wv) in w.iter().enumerate() {
+            if kind[i] == BusKind::Pq {
+                mag[i] = wv.norm();
+            }
+            if kind[i] != BusKind::Slack {
+                ang[i] = wv.arg();
+            }
+        }
+        let r = newton(&mut mag, &mut ang, true).ok()?;
+        Some((r, mag, ang))
+    });
+    let first_try = match (warm, start) {
+        (Some((r, mag, ang)), _) => {
+            (v_mag, v_ang) = (mag, ang);
+            Ok(r)
+        }
+        (None, Start::Flat) => newton(&mut v_mag, &mut v_ang, true),
+        (None, Start::Dc) => Err(GenError::PowerFlowDiverged {
             iterations: 0,
             mismatch_pu: f64::INFINITY,
             bus: 0,

@@ -164,12 +164,19 @@ pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenErr
     // times (PV→PQ, back, PV→PQ), so this bounds the loop.
     // Once a flat start diverged, the later solves start from the DC angles directly.
     let mut start = powerflow::Start::Flat;
+    // The rounds after the first start from the previous round's voltages (the buses that
+    // switch move little): fewer Newton iterations, the same solution to the tolerance.
+    let mut previous_v: Option<Vec<C64>> = None;
     for iteration in 1..=3 * limits.len() + 1 {
         let g2 = with_switched(grid, &switched);
-        let pf = powerflow::solve_from(&g2, ybus, start)?;
+        let pf = match previous_v.as_deref() {
+            Some(warm_v) => powerflow::solve_warm(&g2, ybus, start, warm_v)?,
+            None => powerflow::solve_from(&g2, ybus, start)?,
+        };
         if pf.dc_start {
             start = powerflow::Start::Dc;
         }
+        previous_v = Some(pf.v.clone());
         // Reactive output of the still-regulating units per bus (pu).
         let mut q_bus: BTreeMap<u32, f64> = BTreeMap::new();
         for (g, s) in g2.generators.iter().zip(&pf.gen_s_pu()) {

@@ -44,6 +44,12 @@ pub const MAX_RELATIVE_RESIDUAL: f64 = 1e-9;
 /// nr × 64 panel, its right-hand side and residual (10 MB each there).
 pub const KRON_PANEL_COLUMNS: usize = 64;
 
+/// Panels of the Kron reduction solved at once ([`reduce_in_panels`]), each by a thread
+/// with its own nr × [`KRON_PANEL_COLUMNS`] buffers: the machine's 2 cores (and CI's).
+/// The result does not depend on it (each panel owns its columns; the residual sums are
+/// added in panel order).
+pub const KRON_WORKERS: usize = 2;
+
 /// A sparse complex matrix (compressed columns), pu admittance.
 #[derive(Clone, Debug)]
 pub struct SparseY {
@@ -313,6 +319,19 @@ pub fn reduce_in_panels(
     y_net: &SparseY,
     panel_columns: usize,
 ) -> Result<ReducedNetwork, GenError> {
+    reduce_with_workers(grid, y_net, panel_columns, KRON_WORKERS)
+}
+
+/// [`reduce_in_panels`] with the panels shared among `workers` threads (at least one):
+/// the same bytes for any number (`tests/tests/sparse_vs_dense.rs`).
+///
+/// Errors: those of [`reduce`].
+pub fn reduce_with_workers(
+    grid: &Grid,
+    y_net: &SparseY,
+    panel_columns: usize,
+    workers: usize,
+) -> Result<ReducedNetwork, GenError> {
     let nb = grid.buses.len();
     let ng = grid.generators.len();
     let nh = grid.n_converters();
@@ -418,57 +437,79 @@ pub fn reduce_in_panels(
     // panel's columns (column-major: disjoint slices).
     let mut y_gr_x = DMatrix::<C64>::zeros(ng, n_cols);
     let mut x_h = DMatrix::<C64>::zeros(nh, n_cols);
-    // One right-hand side and one solution buffer for all panels. (The panels on the
-    // rayon pool instead: the same CPU time, but 710 MB peak RSS on case_ACTIVSg10k
-    // instead of 310 MB, the worker threads' malloc arenas keeping the freed panels.)
-    let mut panel_rows: Vec<PanelRows> = Vec::new();
+    // The panels are independent: KRON_WORKERS workers, each with its own right-hand side
+    // and solution buffer (nr × width), take the panels round-robin; each panel writes
+    // only its own columns of Y_gr X and of the converter rows (disjoint slices), and its
+    // residual row sums are added up in panel order below, so the result is the same bytes
+    // whatever the number of workers. (One task per panel on the rayon pool instead kept
+    // 710 MB peak RSS on case_ACTIVSg10k, the pool threads' malloc arenas holding the
+    // freed panels; a fixed count of buffers keeps it near their size.)
     let ng_chunk = (ng * width).max(1);
     let nh_chunk = (nh * width).max(1);
     let mut h_chunks = x_h.as_mut_slice().chunks_mut(nh_chunk);
-    let mut rhs = Mat::<c64>::zeros(nr, width);
-    let mut x = Mat::<c64>::zeros(nr, width);
+    let mut jobs: Vec<PanelJob<'_>> = Vec::new();
     for (panel, y_out) in y_gr_x.as_mut_slice().chunks_mut(ng_chunk).enumerate() {
-        let mut no_converters: [C64; 0] = [];
-        let h_out = h_chunks.next().unwrap_or(&mut no_converters);
-        let c0 = panel * width;
-        let w = width.min(n_cols - c0);
-        rhs.fill(C64::new(0.0, 0.0));
-        for p in 0..w {
-            let c = c0 + p;
-            if let Some(col) = rg_of_col.get(c) {
-                for &(ri, v) in col {
-                    rhs[(ri, p)] += v;
-                }
-            } else {
-                rhs[(c - ng, p)] = C64::new(1.0, 0.0);
-            }
-        }
-        x.copy_from(&rhs);
-        let mut xw = x.as_mut().subcols_mut(0, w);
-        lu.solve_in_place(xw.as_mut());
-        panel_rows.push(PanelRows::new(
-            &y_rr,
-            xw.as_ref(),
-            rhs.as_ref().subcols(0, w),
-        ));
-        for p in 0..w {
-            let xc = x.col_as_slice(p);
-            for &(gi, rj, v) in &gr {
-                if let Some(out) = y_out.get_mut(p * ng + gi) {
-                    *out += v * xc[rj];
-                }
-            }
-            if let (Some(out), Some(h)) = (h_out.get_mut(p * nh..(p + 1) * nh), xc.get(..nh)) {
-                out.copy_from_slice(h);
-            }
+        let h_out = h_chunks.next().unwrap_or_default();
+        jobs.push((panel, y_out, h_out));
+    }
+    let workers = workers.clamp(1, jobs.len().max(1));
+    let mut by_worker: Vec<Vec<PanelJob<'_>>> = (0..workers).map(|_| Vec::new()).collect();
+    for (k, job) in jobs.into_iter().enumerate() {
+        if let Some(list) = by_worker.get_mut(k % workers) {
+            list.push(job);
         }
     }
+    let panel = KronPanel {
+        lu: &lu,
+        y_rr: &y_rr,
+        rg_of_col: &rg_of_col,
+        gr: &gr,
+        ng,
+        nh,
+        nr,
+        width,
+        n_cols,
+    };
+    let work = |list: Vec<PanelJob<'_>>| {
+        let mut rhs = Mat::<c64>::zeros(nr, width);
+        let mut x = Mat::<c64>::zeros(nr, width);
+        list.into_iter()
+            .map(|(index, y_out, h_out)| {
+                (index, panel.solve(index, y_out, h_out, &mut rhs, &mut x))
+            })
+            .collect::<Vec<_>>()
+    };
+    // Worker 0 on this thread, the others on scoped threads of their own (not the rayon
+    // pool: a caller may be inside it, and each pool thread's malloc arena would keep its
+    // buffers after the reduction).
+    let mut lists = by_worker.into_iter();
+    let first = lists.next().unwrap_or_default();
+    let (mut panel_rows, lost): (Vec<(usize, PanelRows)>, usize) = std::thread::scope(|scope| {
+        let others: Vec<_> = lists.map(|list| scope.spawn(move || work(list))).collect();
+        let mut all = work(first);
+        let mut lost = 0;
+        for handle in others {
+            match handle.join() {
+                Ok(rows) => all.extend(rows),
+                Err(_) => lost += 1,
+            }
+        }
+        (all, lost)
+    });
+    if lost > 0 {
+        // Not expected (a worker indexes only within its buffers).
+        return Err(GenError::Numerical {
+            stage: "Kron reduction",
+            message: format!("{lost} panel worker thread(s) failed"),
+        });
+    }
+    panel_rows.sort_by_key(|(index, _)| *index);
     let mut rows = PanelRows {
         x_rows: vec![0.0; nr],
         rhs_rows: vec![0.0; nr],
         res_rows: vec![0.0; nr],
     };
-    for p in &panel_rows {
+    for (_, p) in &panel_rows {
         rows.add(p);
     }
     rows.check(&y_rr, what)?;
@@ -478,6 +519,78 @@ pub fn reduce_in_panels(
     let mh1 = DMatrix::from_fn(nh, ng, |m, k| -x_h[(m, k)]);
     let mh2 = DMatrix::from_fn(nh, nh, |m, k| x_h[(m, ng + k)]);
     Ok(ReducedNetwork { mg1, mg2, mh1, mh2 })
+}
+
+/// One panel of [`reduce_in_panels`]: its index and its columns of Y_gr X (NG per
+/// column) and of the converter rows of X (NH per column).
+type PanelJob<'a> = (usize, &'a mut [C64], &'a mut [C64]);
+
+/// What every panel of [`reduce_in_panels`] reads: the LU of Y_rr, the right-hand side's
+/// columns and Y_gr's entries.
+struct KronPanel<'a> {
+    lu: &'a Lu<usize, c64>,
+    y_rr: &'a SparseY,
+    /// Y_rg's entries (row in r, value) of each machine column.
+    rg_of_col: &'a [Vec<(usize, C64)>],
+    /// Y_gr's entries (row in g, column in r, value).
+    gr: &'a [(usize, usize, C64)],
+    ng: usize,
+    nh: usize,
+    nr: usize,
+    width: usize,
+    n_cols: usize,
+}
+
+impl KronPanel<'_> {
+    /// Solve panel `index` (columns index·width… of X) into `rhs`, `x` (nr × width
+    /// buffers), write its columns of Y_gr X into `y_out` (NG per column) and of the
+    /// converter rows of X into `h_out` (NH per column), and return its residual row sums.
+    fn solve(
+        &self,
+        index: usize,
+        y_out: &mut [C64],
+        h_out: &mut [C64],
+        rhs: &mut Mat<c64>,
+        x: &mut Mat<c64>,
+    ) -> PanelRows {
+        let (ng, nh) = (self.ng, self.nh);
+        let c0 = index * self.width;
+        let w = self.width.min(self.n_cols.saturating_sub(c0));
+        rhs.fill(C64::new(0.0, 0.0));
+        for p in 0..w {
+            let c = c0 + p;
+            if let Some(col) = self.rg_of_col.get(c) {
+                for &(ri, v) in col {
+                    rhs[(ri, p)] += v;
+                }
+            } else if c - ng < self.nr {
+                rhs[(c - ng, p)] = C64::new(1.0, 0.0);
+            }
+        }
+        x.copy_from(&*rhs);
+        let mut xw = x.as_mut().subcols_mut(0, w);
+        self.lu.solve_in_place(xw.as_mut());
+        let rows = PanelRows::new(self.y_rr, xw.as_ref(), rhs.as_ref().subcols(0, w));
+        for p in 0..w {
+            let xc = x.col_as_slice(p);
+            for &(gi, rj, v) in self.gr {
+                if let Some(out) = y_out.get_mut(p * ng + gi) {
+                    *out += v * xc[rj];
+                }
+            }
+            if let (Some(out), Some(h)) = (h_out.get_mut(p * nh..(p + 1) * nh), xc.get(..nh)) {
+                out.copy_from_slice(h);
+            }
+        }
+        rows
+    }
+}
+
+/// |z| as √(re² + im²): `C64::norm` (`hypot`, safe from overflow) took a third of the
+/// residual check's time on case_ACTIVSg10k; the squares of pu admittances and voltages
+/// are far from overflow, and an overflow gives ∞, which the check refuses.
+fn modulus(z: C64) -> f64 {
+    (z.re * z.re + z.im * z.im).sqrt()
 }
 
 /// For the relative residual ‖A X − RHS‖∞ / (‖A‖∞ ‖X‖∞ + ‖RHS‖∞) of a solve done in column
@@ -510,9 +623,9 @@ impl PanelRows {
                 }
             }
             for i in 0..n {
-                out.x_rows[i] += xk[i].norm();
-                out.rhs_rows[i] += bk[i].norm();
-                out.res_rows[i] += (res[i] - bk[i]).norm();
+                out.x_rows[i] += modulus(xk[i]);
+                out.rhs_rows[i] += modulus(bk[i]);
+                out.res_rows[i] += modulus(res[i] - bk[i]);
             }
         }
         out

@@ -166,12 +166,18 @@ fn kron_in_column_panels_gives_the_network_of_x_held_whole() {
                 );
             }
         }
-        // The panels run on the rayon pool: two runs give the same bits.
+        // The panels are shared among worker threads: two runs, and any number of
+        // workers, give the same bits.
         let (a, b) = (sparse::reduce(&grid, &y), sparse::reduce(&grid, &y));
-        assert_eq!(
-            a.expect("reduce"),
-            b.expect("reduce"),
-            "{name}: not deterministic"
-        );
+        let a = a.expect("reduce");
+        assert_eq!(a, b.expect("reduce"), "{name}: not deterministic");
+        for workers in [1, 3, 64] {
+            let w = sparse::reduce_with_workers(&grid, &y, sparse::KRON_PANEL_COLUMNS, workers)
+                .expect("reduce");
+            assert_eq!(a, w, "{name}: {workers} workers change the result");
+            let w7 = sparse::reduce_with_workers(&grid, &y, 7, workers).expect("reduce");
+            let one7 = sparse::reduce_with_workers(&grid, &y, 7, 1).expect("reduce");
+            assert_eq!(one7, w7, "{name}: panels of 7, {workers} workers");
+        }
     }
 }
