@@ -64,16 +64,23 @@ pub fn uniform_damping(a: &DMatrix<f64>) -> Option<f64> {
     }
     let ng = n / 2;
     let alpha = -a[(ng, ng)];
-    for i in 0..ng {
-        for j in 0..ng {
-            // Top-left 0, top-right I.
-            if a[(i, j)] != 0.0 || a[(i, ng + j)] != if i == j { 1.0 } else { 0.0 } {
-                return None;
-            }
-            // Bottom-right −α I.
-            if a[(ng + i, ng + j)] != if i == j { -alpha } else { 0.0 } {
-                return None;
-            }
+    // Column by column (the storage order): column j of [[0], [A₂₁]] has zeros on top;
+    // column ng + j of [[I], [−α I]] has its one 1 at row j and its one −α at row ng + j.
+    for j in 0..ng {
+        let left = a.column(j);
+        let right = a.column(ng + j);
+        let top_left = left.rows(0, ng);
+        let (top_right, bottom_right) = (right.rows(0, ng), right.rows(ng, ng));
+        let unit = |col: nalgebra::DVectorView<'_, f64>, at: usize, value: f64| {
+            col.iter()
+                .enumerate()
+                .all(|(i, &x)| x == if i == at { value } else { 0.0 })
+        };
+        if !(top_left.iter().all(|&x| x == 0.0)
+            && unit(top_right, j, 1.0)
+            && unit(bottom_right, j, -alpha))
+        {
+            return None;
         }
     }
     alpha.is_finite().then_some(alpha)
