@@ -71,6 +71,54 @@ fn kundur_power_flow_converges_quickly() {
     assert!(pf.mismatch_pu < powerflow::PF_TOLERANCE_PU);
 }
 
+#[test]
+fn a_warm_start_near_the_solution_converges_to_it_in_fewer_iterations() {
+    // `powerflow::solve_warm` (the PV→PQ rounds after the first): from the solution with
+    // every non-slack angle 5 % off and every PQ |V| 2 % low, the same solution to the
+    // tolerance, in fewer iterations than the flat start; from the solution itself, none.
+    let (g, flat) = kundur();
+    let y = bus_admittance(&g, &Topology::default());
+    let near: Vec<C64> = flat
+        .v
+        .iter()
+        .map(|v| C64::from_polar(v.norm() * 0.98, v.arg() * 0.95))
+        .collect();
+    for (start, name, max_iterations) in [
+        (&near, "near", flat.iterations - 1),
+        (&flat.v, "at the solution", 0),
+    ] {
+        let warm = powerflow::solve_warm(&g, &y, powerflow::Start::Flat, start)
+            .expect("warm start converges");
+        assert!(warm.mismatch_pu < powerflow::PF_TOLERANCE_PU, "{name}");
+        assert!(
+            warm.iterations <= max_iterations,
+            "{name}: {} iterations (flat start {})",
+            warm.iterations,
+            flat.iterations
+        );
+        for (k, (a, b)) in warm.v.iter().zip(&flat.v).enumerate() {
+            assert!((a - b).norm() < 1e-9, "{name}: bus {k}: {a} vs {b}");
+        }
+        for (a, b) in warm.gen_q_pu.iter().zip(&flat.gen_q_pu) {
+            assert!((a - b).abs() < 1e-8, "{name}: Q {a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn an_unusable_warm_start_gives_the_flat_start_result() {
+    // Non-finite voltages (the iteration fails at once) or the wrong length: the result is
+    // that of the flat start, to the bit.
+    let (g, flat) = kundur();
+    let y = bus_admittance(&g, &Topology::default());
+    let nan = vec![C64::new(f64::NAN, 0.0); flat.v.len()];
+    for (warm_v, name) in [(&nan[..], "NaN"), (&flat.v[1..], "short")] {
+        let pf = powerflow::solve_warm(&g, &y, powerflow::Start::Flat, warm_v)
+            .expect("falls back to the flat start");
+        assert_eq!(pf, flat, "{name}");
+    }
+}
+
 /// Complex power injected into the network by each bus through branches and shunts,
 /// from the test's own two-port models.
 fn network_injection(g: &generator::grid::Grid, v: &[C64]) -> (Vec<C64>, C64) {
