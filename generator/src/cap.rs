@@ -1139,7 +1139,9 @@ mod tests {
     /// (X = 16) changes nothing, bit for bit, in all four families (500 solves each), warm
     /// sequences included. Padding variables (N = 48) keeps every status, iteration count
     /// and working set of the cold families (5,000 solves) but not always z's last bits
-    /// (30 of the 5,000 when measured, within 1e-12): the solver's rounding allowances
+    /// (30 of the 5,000 when measured, within 1e-12 relative; 25 after session 6, after session 6's four-wide
+    /// triangular solves, whose grouping depends on N, 3.3e-12 relative at worst, checked
+    /// here against 1e-10, far below the tests' tolerances against clarabel): the solver's rounding allowances
     /// scale with N (`refine`'s 4(N + 1)ε residual test, the final check's N·ε bounds), so
     /// a refinement step can be taken at one size and skipped at the other, and a warm
     /// sequence then goes on from another z. Hence the shipped class is the exact (41, 80).
@@ -1152,7 +1154,7 @@ mod tests {
         let tables = cap_path::emitted_tables(&d.qp).expect("tables");
         let ctx = context(&d, &tables);
         let solves = CHUNK_SOLVES;
-        let (mut z_differs, mut cold_solves) = (0, 0);
+        let (mut z_differs, mut cold_solves, mut worst_dz) = (0, 0, 0.0_f64);
         for chunk in 0..4 {
             let exact = traces::<41, 80, 8>(&ctx, chunk, solves);
             assert_eq!(exact.len(), solves);
@@ -1175,13 +1177,15 @@ mod tests {
                 assert_eq!(a.iterations, b.iterations, "{what}");
                 assert_eq!(a.active, b.active, "{what}");
                 let scale = 1.0 + a.z.amax();
-                assert!((&a.z - &b.z).amax() <= 1e-12 * scale, "{what}");
+                let dz = (&a.z - &b.z).amax();
+                worst_dz = worst_dz.max(dz / scale);
+                assert!(dz <= 1e-10 * scale, "{what}: |Δz| = {dz:e}, scale {scale}");
                 z_differs += usize::from(!same_bits(a, b));
                 cold_solves += 1;
             }
         }
         eprintln!(
-            "variables padded: z not bit-identical in {z_differs} of {cold_solves} cold solves"
+            "variables padded: z not bit-identical in {z_differs} of {cold_solves} cold solves, largest |Δz| / (1 + |z|) {worst_dz:e}"
         );
     }
 }
