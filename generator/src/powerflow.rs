@@ -6,6 +6,8 @@
 //! P + jQ, and each converter end is a PQ injection at its scheduled transfer (lossless:
 //! the from end absorbs P, the to end injects it).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::GenError;
@@ -16,6 +18,13 @@ use crate::network::C64;
 pub const PF_TOLERANCE_PU: f64 = 1e-10;
 /// Newton–Raphson gives up after this many iterations.
 pub const PF_MAX_ITERATIONS: usize = 30;
+/// From this many buses on, a flat start ([`Start::Flat`], no warm start) runs the DC
+/// start ([`crate::powerflow_start`] and its Newton–Raphson iteration) on a second thread
+/// at the same time, in case the flat start diverges (case_ACTIVSg10k). The result is the
+/// sequential one, byte for byte: the flat start's if it converges (the DC thread is then
+/// told to stop), else the DC start's, else the full flat-start iteration's. Below it the
+/// DC start runs only after a diverged flat start (small grids: not worth a thread).
+pub const CONCURRENT_DC_START_MIN_BUSES: usize = 1000;
 
 /// The power-flow solution.
 #[derive(Clone, Debug, PartialEq)]
@@ -76,7 +85,7 @@ pub fn scheduled_converter_power(grid: &Grid) -> Vec<C64> {
 /// The linear algebra of the Newton–Raphson iteration: I = Y V and the Newton step. The
 /// dense Y ([`DMatrix`], this module) and the sparse Y ([`crate::sparse::SparseY`]) give
 /// the same iteration.
-pub trait NewtonAlgebra {
+pub trait NewtonAlgebra: Sync {
     /// I_bus = Y_bus V, pu (nb).
     fn current(&self, v: &DVector<C64>) -> DVector<C64>;
     /// Solve J dx = f for the polar Jacobian J (MATPOWER's dSbus_dV) at V: rows and
@@ -326,67 +335,72 @@ fn solve_inner(
     };
     let flat = (v_mag.clone(), v_ang.clone());
     // `give_up`: stop once the mismatch exceeds DIVERGENCE_FACTOR times the first one.
-    let newton =
-        |v_mag: &mut Vec<f64>, v_ang: &mut Vec<f64>, give_up: bool| -> Result<_, GenError> {
-            let mut iterations = 0;
-            let mut first = None;
-            let mut worst: (f64, usize);
-            loop {
-                let v = voltages(v_mag, v_ang);
-                let i_bus = ybus.current(&v);
-                let s_calc: Vec<C64> = (0..nb).map(|i| v[i] * i_bus[i].conj()).collect();
-                let mut f = DVector::<f64>::zeros(n_unknown);
-                for (r, &i) in pvpq.iter().enumerate() {
-                    f[r] = s_calc[i].re - s_spec[i].re;
-                }
-                for (r, &i) in pq.iter().enumerate() {
-                    f[n_ang + r] = s_calc[i].im - s_spec[i].im;
-                }
-                worst = (0.0, 0);
-                for (r, x) in f.iter().enumerate() {
-                    if !x.is_finite() {
-                        worst = (f64::INFINITY, r);
-                        break;
-                    }
-                    if x.abs() > worst.0 {
-                        worst = (x.abs(), r);
-                    }
-                }
-                if worst.0 < PF_TOLERANCE_PU {
+    // `stop`: give up (an error) once it is set, from another thread.
+    let newton = |v_mag: &mut Vec<f64>,
+                  v_ang: &mut Vec<f64>,
+                  give_up: bool,
+                  stop: Option<&AtomicBool>|
+     -> Result<_, GenError> {
+        let mut iterations = 0;
+        let mut first = None;
+        let mut worst: (f64, usize);
+        loop {
+            let v = voltages(v_mag, v_ang);
+            let i_bus = ybus.current(&v);
+            let s_calc: Vec<C64> = (0..nb).map(|i| v[i] * i_bus[i].conj()).collect();
+            let mut f = DVector::<f64>::zeros(n_unknown);
+            for (r, &i) in pvpq.iter().enumerate() {
+                f[r] = s_calc[i].re - s_spec[i].re;
+            }
+            for (r, &i) in pq.iter().enumerate() {
+                f[n_ang + r] = s_calc[i].im - s_spec[i].im;
+            }
+            worst = (0.0, 0);
+            for (r, x) in f.iter().enumerate() {
+                if !x.is_finite() {
+                    worst = (f64::INFINITY, r);
                     break;
                 }
-                let first = *first.get_or_insert(worst.0);
-                let diverging = give_up && worst.0 > DIVERGENCE_FACTOR * first.max(1.0);
-                // The error naming the bus at index `at` (its id, 0 if none).
-                let diverged = |at: Option<&usize>| GenError::PowerFlowDiverged {
-                    iterations,
-                    mismatch_pu: worst.0,
-                    bus: at
-                        .and_then(|&i| grid.buses.get(i))
-                        .map(|b| b.id)
-                        .unwrap_or(0),
-                };
-                if iterations >= PF_MAX_ITERATIONS || !worst.0.is_finite() || diverging {
-                    let r = worst.1;
-                    return Err(diverged(if r < n_ang {
-                        pvpq.get(r)
-                    } else {
-                        pq.get(r - n_ang)
-                    }));
+                if x.abs() > worst.0 {
+                    worst = (x.abs(), r);
                 }
-                let Some(dx) = ybus.newton_step(&v, &i_bus, &pvpq, &pq, &f) else {
-                    return Err(diverged(pvpq.first()));
-                };
-                for (r, &i) in pvpq.iter().enumerate() {
-                    v_ang[i] -= dx[r];
-                }
-                for (r, &i) in pq.iter().enumerate() {
-                    v_mag[i] -= dx[n_ang + r];
-                }
-                iterations += 1;
             }
-            Ok((iterations, worst))
-        };
+            if worst.0 < PF_TOLERANCE_PU {
+                break;
+            }
+            let first = *first.get_or_insert(worst.0);
+            let diverging = give_up && worst.0 > DIVERGENCE_FACTOR * first.max(1.0);
+            // The error naming the bus at index `at` (its id, 0 if none).
+            let diverged = |at: Option<&usize>| GenError::PowerFlowDiverged {
+                iterations,
+                mismatch_pu: worst.0,
+                bus: at
+                    .and_then(|&i| grid.buses.get(i))
+                    .map(|b| b.id)
+                    .unwrap_or(0),
+            };
+            let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
+            if iterations >= PF_MAX_ITERATIONS || !worst.0.is_finite() || diverging || stopped {
+                let r = worst.1;
+                return Err(diverged(if r < n_ang {
+                    pvpq.get(r)
+                } else {
+                    pq.get(r - n_ang)
+                }));
+            }
+            let Some(dx) = ybus.newton_step(&v, &i_bus, &pvpq, &pq, &f) else {
+                return Err(diverged(pvpq.first()));
+            };
+            for (r, &i) in pvpq.iter().enumerate() {
+                v_ang[i] -= dx[r];
+            }
+            for (r, &i) in pq.iter().enumerate() {
+                v_mag[i] -= dx[n_ang + r];
+            }
+            iterations += 1;
+        }
+        Ok((iterations, worst))
+    };
     let (mut v_mag, mut v_ang) = flat.clone();
     let mut dc_start = false;
     // A warm start that diverges (give_up) hands over to `start` as if it had not run.
@@ -400,15 +414,39 @@ fn solve_inner(
                 ang[i] = wv.arg();
             }
         }
-        let r = newton(&mut mag, &mut ang, true).ok()?;
+        let r = newton(&mut mag, &mut ang, true, None).ok()?;
         Some((r, mag, ang))
     });
+    // The DC start ([`crate::powerflow_start`], |V| flat) and its iteration (without the
+    // early stop): the voltages and the iteration's result, `None` if either fails.
+    let dc_newton = |stop: Option<&AtomicBool>| {
+        let dc = crate::powerflow_start::dc_angles(grid, &s_spec, &pvpq, &flat.1)?;
+        let (mut mag, mut ang) = (flat.0.clone(), dc);
+        let r = newton(&mut mag, &mut ang, false, stop).ok()?;
+        Some((mag, ang, r))
+    };
+    // The DC start's outcome when it ran concurrently with the flat start.
+    let mut dc_done = None;
     let first_try = match (warm, start) {
         (Some((r, mag, ang)), _) => {
             (v_mag, v_ang) = (mag, ang);
             Ok(r)
         }
-        (None, Start::Flat) => newton(&mut v_mag, &mut v_ang, true),
+        (None, Start::Flat) if nb >= CONCURRENT_DC_START_MIN_BUSES => {
+            let stop = AtomicBool::new(false);
+            let (r, dc) = std::thread::scope(|s| {
+                let dc = s.spawn(|| dc_newton(Some(&stop)));
+                let r = newton(&mut v_mag, &mut v_ang, true, None);
+                if r.is_ok() {
+                    stop.store(true, Ordering::Relaxed);
+                }
+                (r, dc.join())
+            });
+            // A DC thread that panicked is run again here, as the sequential code would.
+            dc_done = dc.ok();
+            r
+        }
+        (None, Start::Flat) => newton(&mut v_mag, &mut v_ang, true, None),
         (None, Start::Dc) => Err(GenError::PowerFlowDiverged {
             iterations: 0,
             mismatch_pu: f64::INFINITY,
@@ -422,19 +460,17 @@ fn solve_inner(
             // (case_ACTIVSg10k): start again from the DC power flow's angles. When that
             // fails too, the full flat-start iteration (without the early stop) decides,
             // so that the result and the error are those of the flat start alone.
-            let dc = crate::powerflow_start::dc_angles(grid, &s_spec, &pvpq, &flat.1);
-            let from_dc = dc.and_then(|dc| {
-                (v_mag, v_ang) = (flat.0.clone(), dc);
-                newton(&mut v_mag, &mut v_ang, false).ok()
-            });
-            match from_dc {
-                Some(r) => {
+            // The DC run is not stopped when the flat start fails, so a concurrent
+            // outcome is the one this sequential call would give.
+            match dc_done.unwrap_or_else(|| dc_newton(None)) {
+                Some((mag, ang, r)) => {
+                    (v_mag, v_ang) = (mag, ang);
                     dc_start = true;
                     r
                 }
                 None => {
                     (v_mag, v_ang) = flat;
-                    newton(&mut v_mag, &mut v_ang, false)?
+                    newton(&mut v_mag, &mut v_ang, false, None)?
                 }
             }
         }
