@@ -799,18 +799,13 @@ impl<const N: usize, const M: usize> Padded<N, M> {
                 };
             }
         }
-        let rows: Vec<[f64; N]> = (0..M)
-            .map(|i| {
-                let mut row = [0.0; N];
-                if i < nc {
-                    for (j, v) in row.iter_mut().enumerate().take(nz) {
-                        *v = qp_data.m[(i, j)];
-                    }
-                }
-                row
-            })
-            .collect();
-        let m = <Box<[[f64; N]; M]>>::try_from(rows.into_boxed_slice()).ok()?;
+        let m = cap_path::boxed::<N, M>(|i, j| {
+            if i < nc && j < nz {
+                qp_data.m[(i, j)]
+            } else {
+                0.0
+            }
+        })?;
         let mut lb = [-2.0 * NO_BOUND; N];
         let mut ub = [2.0 * NO_BOUND; N];
         for i in 0..nz {

@@ -68,7 +68,7 @@ pub(crate) type HostData<'a, const N: usize, const M: usize, const X: usize> =
     ControllerData<'a, f64, X, 1, N, M, 1, 1>;
 
 /// A matrix R × C of `at(i, j)`, boxed (no large stack arrays).
-fn boxed<const C: usize, const R: usize>(
+pub(crate) fn boxed<const C: usize, const R: usize>(
     at: impl Fn(usize, usize) -> f64,
 ) -> Option<Box<[[f64; C]; R]>> {
     let rows: Vec<[f64; C]> = (0..R)
