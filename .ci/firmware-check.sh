@@ -181,6 +181,11 @@ for p in f32 f64; do
         fail "$p: the guest exited with status $rc: $(grep -m1 '^fw: \(PANIC\|HARDFAULT\)' "$OUT/$p.out" || head -c 300 "$OUT/$p.err")"
         continue
     fi
+    if grep -q '^fw: constants_intact=1 ' "$OUT/$p.out"; then
+        pass "$p: boot integrity check: $(sed -nE 's/^fw: constants_intact=1 crc=([0-9a-f]+).*/CRC-32 of the constant tables 0x\1 = the emitted CONSTANTS_CRC32/p' "$OUT/$p.out")"
+    else
+        fail "$p: boot integrity check missing or failed: $(grep -m1 '^fw: constants_intact' "$OUT/$p.out" || echo 'no line')"
+    fi
     if compare "$p" "$DATA/expected_$p.txt"; then
         pass "$p: $samples/$samples outputs bit-identical to the host (command bits, status, sample, qp status, iterations)"
     else
@@ -198,6 +203,28 @@ for p in f32 f64; do
     ctrl_bytes=$(sed -nE 's/.*controller_bytes=([0-9]+).*/\1/p' "$OUT/$p.out")
     echo "INFO: $p: instructions per step: median $med, worst $worst (sample $wi, $iters QP iterations), min $mn (markers' $base excluded)"
     echo "INFO: $p: flash $flash B (text+rodata), static RAM $ram B (data+bss; the Controller is $ctrl_bytes B), stack high-water $stack B"
+done
+
+# ---------------------------------------------------------------------------------------
+# The boot integrity check's cost (INFO): region 1 of the integrity-cost build is one
+# constants_intact() (the CRC-32 over every constant table in flash).
+for p in f32 f64; do
+    features=integrity-cost
+    [ $p = f64 ] && features=integrity-cost,f64
+    if build "crc-$p" "$features"; then
+        set +e
+        boot "crc-$p"
+        rc=$?
+        set -e
+        if [ $rc = 0 ] && grep -q '^fw: integrity_cost_run intact=1' "$OUT/crc-$p.out"; then
+            n=$(awk '/^insncount: region/ {n[$3] = $5} END {print n[1] - n[0]}' "$OUT/crc-$p.counts")
+            echo "INFO: $p: boot integrity check constants_intact(): $n instructions ($(awk -v n="$n" 'BEGIN {printf "%.1f", n / 168e3}') ms at 168 MHz, one instruction per cycle)"
+        else
+            fail "crc-$p: the integrity-cost run failed (exit $rc)"
+        fi
+    else
+        fail "crc-$p: the integrity-cost firmware does not build (log $OUT/build-crc-$p.log)"
+    fi
 done
 
 # ---------------------------------------------------------------------------------------

@@ -33,9 +33,9 @@ use generated::controller_f32 as ctrl;
 #[cfg(feature = "f64")]
 use generated::controller_f64 as ctrl;
 // Feature `explicit`: the explicit-law fixture (tests/fixtures/explicit_n1, f32), whose
-// emitted module refers to `crate::{estimator, explicit, fast, mpc, qp}`.
+// emitted module refers to `crate::{estimator, explicit, fast, integrity, mpc, qp}`.
 #[cfg(feature = "explicit")]
-use generated::{estimator, explicit, fast, mpc, qp};
+use generated::{estimator, explicit, fast, integrity, mpc, qp};
 #[cfg(feature = "explicit")]
 #[path = "../../tests/fixtures/explicit_n1/controller_f32.rs"]
 #[rustfmt::skip]
@@ -300,16 +300,39 @@ fn main() -> ! {
     let controller: &'static mut ctrl::Controller = unsafe { &mut *addr_of_mut!(CONTROLLER) };
     let mut line = Line::new();
 
+    // Boot: the constant tables' CRC-32 against the one the generator emitted; a corrupted
+    // table stops the firmware before the controller runs.
+    let crc = ctrl::constants_crc32();
+    let _ = writeln!(
+        line,
+        "fw: constants_intact={} crc={crc:08x} emitted={:08x}",
+        u8::from(crc == ctrl::CONSTANTS_CRC32),
+        ctrl::CONSTANTS_CRC32
+    );
+    line.flush();
+    if crc != ctrl::CONSTANTS_CRC32 {
+        exit(false)
+    }
+
     #[cfg(feature = "estimator")]
     replay_estimator(&mut line);
 
     // The markers' own cost (region 0 of the insncount plugin).
     fw_step_end(fw_step_begin(u32::MAX));
 
+    // The boot check's own cost: region 1 is one `constants_intact()`, then the run ends.
+    #[cfg(feature = "integrity-cost")]
+    {
+        let intact = fw_step_begin(1) == 1 && ctrl::constants_intact();
+        fw_step_end(u32::from(intact));
+        let _ = writeln!(line, "fw: integrity_cost_run intact={}", u8::from(intact));
+        line.flush();
+    }
+
     #[cfg(feature = "cost-model")]
     cost_model(controller, &mut line);
-    // The cost-model run replays its hard states only.
-    let inputs: &[([f32; 8], f32, bool)] = if cfg!(feature = "cost-model") {
+    // The cost-model run replays its hard states only; the integrity-cost run nothing.
+    let inputs: &[([f32; 8], f32, bool)] = if cfg!(any(feature = "cost-model", feature = "integrity-cost")) {
         &[]
     } else {
         &data::INPUTS

@@ -31212,6 +31212,73 @@ pub static CONVERTER_R_SS_RE: [Real; NH] = [0.8554073, 0.61232424];
 pub static CONVERTER_R_SS_IM: [Real; NH] = [-0.49390858, -0.7644981];
 /// What each PMU watches: g < NG for machine g (terminal bus), NG + m for converter end m. Stage: estimator.rs.
 pub static PMU_TARGET: [usize; N_PMU] = [0, 1, 2, 3, 4, 5];
+/// CRC-32/ISO-HDLC of the constant tables, computed by the generator from the values it wrote: every `pub static` array of this module, in declaration order, each value's bits little-endian (indices as `u32`); 120264 bytes of online tables (`crate::integrity`).
+pub const CONSTANTS_CRC32: u32 = 0x838FB330;
+/// The CRC-32 of the tables as they are in memory now (one pass over every table; `black_box` keeps the compiler from folding it).
+pub fn constants_crc32() -> u32 {
+    let mut crc = crate::integrity::Crc32::new();
+    crc.update(core::hint::black_box(&X_SS));
+    crc.update(core::hint::black_box(&U_SS));
+    crc.update(core::hint::black_box(&U_MIN));
+    crc.update(core::hint::black_box(&U_MAX));
+    crc.update(core::hint::black_box(&DU_LOWER));
+    crc.update(core::hint::black_box(&DU_UPPER));
+    crc.update(core::hint::black_box(&A_DISCRETE).as_flattened());
+    crc.update(core::hint::black_box(&B_DISCRETE).as_flattened());
+    crc.update(core::hint::black_box(&Q_WEIGHT).as_flattened());
+    crc.update(core::hint::black_box(&R_WEIGHT).as_flattened());
+    crc.update(core::hint::black_box(&TERMINAL_WEIGHT).as_flattened());
+    crc.update(core::hint::black_box(&LQR_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&DELAY_A_POW).as_flattened().as_flattened());
+    crc.update(core::hint::black_box(&DELAY_A_POW_B).as_flattened().as_flattened());
+    crc.update(core::hint::black_box(&DELAY_FRAC_A).as_flattened().as_flattened());
+    crc.update(core::hint::black_box(&DELAY_FRAC_B).as_flattened().as_flattened());
+    crc.update(core::hint::black_box(&HESSIAN).as_flattened());
+    crc.update(core::hint::black_box(&LINEAR_TERM_FROM_STATE).as_flattened());
+    crc.update(core::hint::black_box(&LINEAR_TERM_CONSTANT));
+    crc.update(core::hint::black_box(&CONSTRAINT_MATRIX).as_flattened());
+    crc.update(core::hint::black_box(&CONSTRAINT_BOUND));
+    crc.update(core::hint::black_box(&CONSTRAINT_FROM_STATE).as_flattened());
+    crc.update(core::hint::black_box(&Z_LOWER));
+    crc.update(core::hint::black_box(&Z_UPPER));
+    crc.update(core::hint::black_box(&HESSIAN_CHOL_INV).as_flattened());
+    crc.update(core::hint::black_box(&CONSTRAINT_MATRIX_SCALED).as_flattened());
+    crc.update(core::hint::black_box(&GAIN_UNCONSTRAINED).as_flattened());
+    crc.update(core::hint::black_box(&FAST_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&FAST_OFFSET));
+    crc.update(core::hint::black_box(&FAST_ROW_MARGIN_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&FAST_ROW_MARGIN_OFFSET));
+    crc.update(core::hint::black_box(&FAST_DUAL_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&FAST_DUAL_OFFSET));
+    crc.update(core::hint::black_box(&SETUP_V_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&SETUP_V_OFFSET));
+    crc.update(core::hint::black_box(&SETUP_BOUND_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&SETUP_BOUND_OFFSET));
+    crc.update(core::hint::black_box(&SETUP_ROW_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&SETUP_ROW_OFFSET));
+    crc.update(core::hint::black_box(&SETUP_BOUND_WEIGHT));
+    crc.update(core::hint::black_box(&SETUP_ROW_WEIGHT));
+    crc.update(core::hint::black_box(&SETUP_BOUND_NORM));
+    crc.update(core::hint::black_box(&SETUP_ROW_NORM));
+    crc.update(core::hint::black_box(&SETUP_V_ABS_COLSUM));
+    crc.update(core::hint::black_box(&CONSTRAINT_GRAM));
+    crc.update(core::hint::black_box(&ESTIMATOR_C).as_flattened());
+    crc.update(core::hint::black_box(&ESTIMATOR_GAIN).as_flattened());
+    crc.update(core::hint::black_box(&ESTIMATOR_NOISE_STD));
+    crc.update(core::hint::black_box(&MACHINE_R_PU));
+    crc.update(core::hint::black_box(&MACHINE_X_PU));
+    crc.update(core::hint::black_box(&EMF_MAGNITUDE_PU));
+    crc.update(core::hint::black_box(&CONVERTER_MH2_RE).as_flattened());
+    crc.update(core::hint::black_box(&CONVERTER_MH2_IM).as_flattened());
+    crc.update(core::hint::black_box(&CONVERTER_R_SS_RE));
+    crc.update(core::hint::black_box(&CONVERTER_R_SS_IM));
+    crc.update(core::hint::black_box(&PMU_TARGET));
+    crc.finish()
+}
+/// `true` when every table is as generated (`constants_crc32() == CONSTANTS_CRC32`). Call it at boot: on `false` a table is corrupted and the controller must not run.
+pub fn constants_intact() -> bool {
+    constants_crc32() == CONSTANTS_CRC32
+}
 /// Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent).
 pub const SETTINGS: Settings<Real> = Settings {
     primal_tol: 1e-5,

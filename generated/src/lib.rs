@@ -14,7 +14,7 @@
 //! with a constant positive definite H = RᵀR whose factor inverse R⁻¹ and transformed
 //! rows M = G R⁻¹ are computed offline by the generator. [`mpc`] is the delay-compensated
 //! step; [`controller_f64`] and [`controller_f32`] hold the constants and a thin `step`.
-//! The hand-written modules are copies of `mpc-core/src/qp.rs`, `mpc-core/src/mpc.rs`, `mpc-core/src/fast.rs`, `mpc-core/src/estimator.rs`, `mpc-core/src/cap_reached.rs`, `mpc-core/src/explicit.rs` (tested there).
+//! The hand-written modules are copies of `mpc-core/src/qp.rs`, `mpc-core/src/mpc.rs`, `mpc-core/src/fast.rs`, `mpc-core/src/estimator.rs`, `mpc-core/src/cap_reached.rs`, `mpc-core/src/explicit.rs`, `mpc-core/src/integrity.rs` (tested there).
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -29,6 +29,7 @@ pub mod cap_reached;
 pub mod estimator;
 pub mod explicit;
 pub mod fast;
+pub mod integrity;
 pub mod mpc;
 pub mod qp;
 

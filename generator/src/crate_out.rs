@@ -63,6 +63,11 @@ pub const CORE_SOURCES: &[CoreSource] = &[
         origin: "mpc-core/src/explicit.rs",
         text: include_str!("../../mpc-core/src/explicit.rs"),
     },
+    CoreSource {
+        module: "integrity",
+        origin: "mpc-core/src/integrity.rs",
+        text: include_str!("../../mpc-core/src/integrity.rs"),
+    },
 ];
 
 /// Top-level entries of a crate folder that [`compare_crate`] tolerates besides the emitted

@@ -235,6 +235,139 @@ fn item_declaration(item: &Item, k: usize) -> TokenStream {
     }
 }
 
+/// The CRC-32 of the emitted tables as the generator wrote them: every item's values
+/// rounded to the scalar type, then every index array, in declaration order, each value's
+/// bits little-endian (see `mpc_core::integrity`).
+pub fn constants_crc32(input: &EmitInput) -> u32 {
+    let mut crc = mpc_core::integrity::Crc32::new();
+    for item in &input.items {
+        match input.scalar {
+            Scalar::F64 => crc.update(&item.values),
+            Scalar::F32 => {
+                // `to_scalar` rounds to the nearest f32, so the cast back is exact.
+                let v: Vec<f32> = item
+                    .values
+                    .iter()
+                    .map(|x| to_scalar(*x, Scalar::F32) as f32)
+                    .collect();
+                crc.update(&v);
+            }
+        }
+    }
+    for (_, _, values, _) in &input.index_arrays {
+        crc.update(values);
+    }
+    if let Some(t) = &input.explicit {
+        let real = |crc: &mut mpc_core::integrity::Crc32, v: &[f64]| match input.scalar {
+            Scalar::F64 => crc.update(v),
+            Scalar::F32 => {
+                let v: Vec<f32> = v
+                    .iter()
+                    .map(|x| to_scalar(*x, Scalar::F32) as f32)
+                    .collect();
+                crc.update(&v);
+            }
+        };
+        real(&mut crc, &t.half_width);
+        real(&mut crc, &t.normals.concat());
+        real(&mut crc, &t.offsets);
+        crc.update(&t.children.concat());
+        crc.update(&[t.root]);
+        real(&mut crc, &t.gains.concat().concat());
+        real(&mut crc, &t.law_offsets.concat());
+        crc.update(&t.list_start);
+        crc.update(&t.list_regions);
+        crc.update(&t.row_start);
+        crc.update(&t.region_law);
+        real(&mut crc, &t.row_normals.concat());
+        real(&mut crc, &t.row_offsets);
+    }
+    crc.finish()
+}
+
+/// `CONSTANTS_CRC32`, `constants_crc32()` (the same CRC over the tables as they are in
+/// memory) and `constants_intact()`.
+fn integrity_tokens(input: &EmitInput) -> Result<TokenStream, GenError> {
+    let crc = constants_crc32(input);
+    let crc_lit: TokenStream = format!("0x{crc:08X}")
+        .parse()
+        .map_err(|_| GenError::Numerical {
+            stage: "emit",
+            message: format!("cannot write the CRC {crc:#010x} as a literal"),
+        })?;
+    let feeds = input
+        .items
+        .iter()
+        .map(|it| {
+            let name = format_ident!("{}", it.name);
+            match it.shape {
+                Shape::Vector(_) => quote!(crc.update(core::hint::black_box(&#name));),
+                Shape::Matrix(..) => {
+                    quote!(crc.update(core::hint::black_box(&#name).as_flattened());)
+                }
+                Shape::Stack(..) => quote!(
+                    crc.update(core::hint::black_box(&#name).as_flattened().as_flattened());
+                ),
+            }
+        })
+        .chain(input.index_arrays.iter().map(|(name, ..)| {
+            let name = format_ident!("{}", name);
+            quote!(crc.update(core::hint::black_box(&#name));)
+        }))
+        .chain(input.explicit.iter().flat_map(|_| {
+            [
+                quote!(crc.update(core::hint::black_box(EXPLICIT.half_width));),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.normals).as_flattened());),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.offsets));),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.children).as_flattened());),
+                quote!(crc.update(&[core::hint::black_box(EXPLICIT.root)]);),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.gains).as_flattened().as_flattened());),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.law_offsets).as_flattened());),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.list_start));),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.list_regions));),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.row_start));),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.region_law));),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.row_normals).as_flattened());),
+                quote!(crc.update(core::hint::black_box(EXPLICIT.row_offsets));),
+            ]
+        }))
+        .collect::<Vec<_>>();
+    let explicit_note = if input.explicit.is_some() {
+        ", then the explicit law's tables as `EXPLICIT` holds them (`EXPLICIT_HALF_WIDTH` … `EXPLICIT_ROW_OFFSETS` and `EXPLICIT_ROOT`, in the struct's field order)"
+    } else {
+        ""
+    };
+    let bytes: usize = input.items.iter().map(|it| it.values.len()).sum::<usize>()
+        * match input.scalar {
+            Scalar::F64 => 8,
+            Scalar::F32 => 4,
+        }
+        + 4 * input
+            .index_arrays
+            .iter()
+            .map(|(_, _, v, _)| v.len())
+            .sum::<usize>();
+    let doc_const = format!(
+        " CRC-32/ISO-HDLC of the constant tables, computed by the generator from the values it wrote: every `pub static` array of this module, in declaration order{explicit_note}, each value's bits little-endian (indices as `u32`); {bytes} bytes of online tables (`crate::integrity`)."
+    );
+    Ok(quote! {
+        #[doc = #doc_const]
+        pub const CONSTANTS_CRC32: u32 = #crc_lit;
+
+        #[doc = " The CRC-32 of the tables as they are in memory now (one pass over every table; `black_box` keeps the compiler from folding it)."]
+        pub fn constants_crc32() -> u32 {
+            let mut crc = crate::integrity::Crc32::new();
+            #(#feeds)*
+            crc.finish()
+        }
+
+        #[doc = " `true` when every table is as generated (`constants_crc32() == CONSTANTS_CRC32`). Call it at boot: on `false` a table is corrupted and the controller must not run."]
+        pub fn constants_intact() -> bool {
+            constants_crc32() == CONSTANTS_CRC32
+        }
+    })
+}
+
 /// FNV-1a 64-bit hash of the input bytes (for the preamble).
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -332,6 +465,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
             quote! { #[doc = #doc] pub static #n: [usize; #d] = [#(#v),*]; }
         })
         .collect::<Vec<_>>();
+    let integrity = integrity_tokens(input)?;
     let (tp, td, tz, tinf) = input.solver_tolerances;
     let tp = float_tokens(tp, scalar, "primal_tol", 0, 0)?;
     let td = float_tokens(td, scalar, "dual_tol", 0, 0)?;
@@ -379,6 +513,8 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         #(#counts)*
         #(#items)*
         #(#index_arrays)*
+
+        #integrity
 
         #[doc = " Solver settings: tolerances scaled to `Real`, the iteration cap, and the no-bound sentinel (bounds at or beyond it are absent)."]
         pub const SETTINGS: Settings<Real> = Settings {

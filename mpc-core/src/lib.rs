@@ -12,7 +12,8 @@
 //! [`mpc`], the delay-compensated MPC step on generated constants; [`fast`], the affine
 //! unconstrained law checked before the solver; [`cap_reached`], the command when the
 //! iteration cap is reached; [`explicit`], the point location of the explicit law; and
-//! [`estimator`], the PMU state estimator.
+//! [`estimator`], the PMU state estimator; and [`integrity`], the CRC-32 of the constant
+//! tables that firmware checks at boot.
 //!
 //! `no_std`, no `alloc`, no dependencies. This crate is the one source of truth for these
 //! files and holds their unit tests; the generator embeds them (`include_str!`, table
@@ -32,6 +33,7 @@ pub mod cap_reached;
 pub mod estimator;
 pub mod explicit;
 pub mod fast;
+pub mod integrity;
 pub mod mpc;
 pub mod qp;
 

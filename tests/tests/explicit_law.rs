@@ -13,7 +13,7 @@
 
 use std::sync::OnceLock;
 
-use generated::{estimator, explicit, fast, mpc, qp};
+use generated::{estimator, explicit, fast, integrity, mpc, qp};
 use generator::design::SplitMix;
 use generator::grid::Scalar;
 use generator::pipeline::{self, Designed};
@@ -29,6 +29,26 @@ mod fixture_f64;
 mod fixture_f32;
 
 const FIXTURE: &str = "tests/fixtures/explicit_n1";
+
+/// The fixture's tables (the explicit law's included) have the CRC the generator emitted,
+/// and the explicit tables are part of it: the same fixture designed online has another.
+#[test]
+fn the_fixture_tables_are_intact() {
+    assert!(fixture_f64::constants_intact());
+    assert!(fixture_f32::constants_intact());
+    let g = pipeline::emit(designed(), &grid_text(), &options(Scalar::F32)).expect("emit");
+    assert!(g.emitted.explicit.is_some());
+    assert_eq!(
+        generator::emit::constants_crc32(&g.emitted),
+        fixture_f32::CONSTANTS_CRC32
+    );
+    let mut online = g.emitted.clone();
+    online.explicit = None;
+    assert_ne!(
+        generator::emit::constants_crc32(&online),
+        fixture_f32::CONSTANTS_CRC32
+    );
+}
 
 fn root() -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")

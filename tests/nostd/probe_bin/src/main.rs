@@ -144,6 +144,10 @@ macro_rules! exercise {
         if !solved {
             fails |= 8;
         }
+        // The boot integrity check (the CRC-32 of every table) links panic-free as well.
+        if !c::constants_intact() {
+            fails |= 16;
+        }
         fails
     }};
 }
