@@ -282,6 +282,14 @@ pub struct HvdcLink {
     /// Scheduled reactive injection at `to_bus`, MVAr (default 0).
     #[serde(default)]
     pub q_to_mvar: f64,
+    /// AC-voltage control of the from end (PSS/E's VSC MODE 1): the converter holds |V| of
+    /// `from_bus` at a set-point with its reactive power, within limits (default `null`:
+    /// the end injects `q_from_mvar`). See [`crate::grid_ac_voltage`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ac_voltage_from: Option<crate::grid_ac_voltage::AcVoltageControl>,
+    /// AC-voltage control of the to end (as `ac_voltage_from`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ac_voltage_to: Option<crate::grid_ac_voltage::AcVoltageControl>,
     /// H_dc, s: energy stored in the DC capacitance at `u_dc_pu`, over the link's rating
     /// U_DC·I_DC,max (default [`DEFAULT_DC_ENERGY_TIME_CONSTANT_S`] when neither this nor
     /// `c_dc_uf` is given; not with `c_dc_uf`).
@@ -1167,6 +1175,7 @@ impl Grid {
             power(&el, "q_to_mvar", h.q_to_mvar, p_max, "MVAr")?;
             h.validate_dc(&el)?;
         }
+        crate::grid_ac_voltage::validate(self, p_max)?;
         Ok(())
     }
 

@@ -28,6 +28,7 @@ pub mod export;
 pub mod fast_law;
 pub mod gram;
 pub mod grid;
+pub mod grid_ac_voltage;
 pub mod grid_measurement;
 pub mod import;
 pub mod linalg;

@@ -133,9 +133,21 @@ fn with_switched(grid: &Grid, switched: &BTreeMap<u32, QLimit>) -> Grid {
 }
 
 /// The power flow with PV reactive limits enforced (see the module documentation).
+/// Converter ends under AC-voltage control ([`crate::grid_ac_voltage`]) regulate like a
+/// PV unit of their own, and their reactive output is the converter's.
 ///
 /// Errors: the inner power flow diverging ([`GenError::PowerFlowDiverged`]).
 pub fn solve(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenError> {
+    if crate::grid_ac_voltage::any(grid) {
+        let with_regulators = crate::grid_ac_voltage::with_converter_regulators(grid);
+        let pf = solve_units(&with_regulators, ybus)?;
+        return Ok(crate::grid_ac_voltage::move_to_converters(grid, pf));
+    }
+    solve_units(grid, ybus)
+}
+
+/// [`solve`] for the grid's machines and static generators.
+fn solve_units(grid: &Grid, ybus: &impl NewtonAlgebra) -> Result<PowerFlow, GenError> {
     let base = grid.system.base_mva;
     let index = grid.bus_index();
     let units = regulating_units(grid);

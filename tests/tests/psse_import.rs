@@ -671,3 +671,65 @@ fn case25_two_terminal_dc_line_is_its_lcc_operating_point() {
         "{i:?}"
     );
 }
+
+/// VSC converters in AC-voltage control (MODE 1) become `ac_voltage_*` of their link, by
+/// hand from case25_v35_savnwb.raw: VDCLINE1's converter at bus 213 (TYPE 1, MODE 1,
+/// ACSET 0.99, SMAX 350 MVA, MAXQ 150, MINQ −140 MVAr) carries the line's 209 MW, so its
+/// capability √(350² − 209²) = 280.7 MVAr leaves MAXQ/MINQ as they are; its converter at 212
+/// is MODE 2 (power factor 0.95: not modelled, reported). With SMAX 250 MVA instead the
+/// capability √(250² − 209²) = 137.19 MVAr bounds both limits. (VDCLINE2's converters end
+/// on one bus after merging the closed switching device 220-222: dropped, reported.)
+#[test]
+fn vsc_ac_voltage_control_becomes_the_links_voltage_control() {
+    let (grid, _) = imported("case25_v35_savnwb.raw");
+    let l1 = grid
+        .hvdc
+        .iter()
+        .find(|h| h.id.trim() == "VDCLINE1")
+        .expect("VDCLINE1");
+    assert_eq!((l1.from_bus, l1.to_bus), (212, 213));
+    assert!(l1.ac_voltage_from.is_none());
+    let c = l1.ac_voltage_to.as_ref().expect("bus 213 regulates");
+    assert_eq!(c.v_set_pu, 0.99);
+    assert_eq!((c.q_min_mvar, c.q_max_mvar), (Some(-140.0), Some(150.0)));
+    let report = grid.import.as_ref().expect("import report");
+    assert!(
+        report
+            .approximated
+            .iter()
+            .any(|r| r.contains("bus 212") && r.contains("MODE = 2")),
+        "{:#?}",
+        report.approximated
+    );
+    assert!(
+        report
+            .approximated
+            .iter()
+            .any(|r| r.contains("bus 213") && r.contains("AC-voltage control"))
+    );
+    assert!(
+        report
+            .dropped
+            .iter()
+            .any(|r| r.contains("VDCLINE2") && r.contains("merging")),
+        "{:#?}",
+        report.dropped
+    );
+
+    // The capability circle at the converter's P bounds MAXQ and MINQ.
+    let (text, name) = data("case25_v35_savnwb.raw");
+    let smaller = "   213,   1,   1, 100.00,0.99000, 90.000,  0.150, 40.000, 250.00,";
+    let text = text.replace(
+        "   213,   1,   1, 100.00,0.99000, 90.000,  0.150, 40.000, 350.00,",
+        smaller,
+    );
+    assert!(text.contains(smaller));
+    let grid = psse::import(&text, &name, None, &Default::default()).unwrap();
+    let c = grid.hvdc[0]
+        .ac_voltage_to
+        .clone()
+        .expect("bus 213 regulates");
+    let cap = (250.0f64 * 250.0 - 209.0 * 209.0).sqrt();
+    assert!((c.q_max_mvar.unwrap() - cap).abs() < 1e-9, "{c:?}");
+    assert!((c.q_min_mvar.unwrap() + cap).abs() < 1e-9, "{c:?}");
+}

@@ -348,6 +348,8 @@ impl LinkSpec {
             p_mw: 0.0,
             q_from_mvar: 0.0,
             q_to_mvar: 0.0,
+            ac_voltage_from: None,
+            ac_voltage_to: None,
             dc_energy_time_constant_s: None,
             c_dc_uf: None,
             u_dc_rated_kv: None,

@@ -196,6 +196,8 @@ pub struct NetLink {
     pub i_ac_max_pu: f64,
     /// RDC, pu on the system base and the DC voltage of the voltage-controlling end.
     pub r_dc_pu: f64,
+    /// AC-voltage control (MODE 1) of the first and the second converter.
+    pub ac_voltage: [Option<crate::grid_ac_voltage::AcVoltageControl>; 2],
 }
 
 /// The imported network and what was done to the source.
@@ -775,10 +777,42 @@ pub fn convert(
             ));
             (1.2 * p_mw.abs() / base).max(0.1)
         };
-        net.approximated.push(format!(
-            "{what}: a link at its scheduled {p_mw} MW, zero reactive injection (the converters' AC voltage or power-factor control MODE = {}, {} is not modelled)",
-            a.mode, b.mode
-        ));
+        // MODE 1: AC-voltage control at ACSET with MINQ…MAXQ, and within SMAX at the
+        // converter's P (the capability circle); MODE 2 (power factor) stays at Q = 0,
+        // exact for a unity power factor.
+        let ac_voltage = [(a, -p_mw), (b, p_mw)].map(|(c, p_inj_mw)| {
+            (c.mode == 1).then(|| {
+                let (maxq, minq) = c.q_limits_mvar;
+                let cap = (c.smax_mva > 0.0).then(|| {
+                    (c.smax_mva * c.smax_mva - p_inj_mw * p_inj_mw)
+                        .max(0.0)
+                        .sqrt()
+                });
+                let q_max = cap.map_or(maxq, |s| maxq.min(s));
+                let q_min = cap.map_or(minq, |s| minq.max(-s));
+                crate::grid_ac_voltage::AcVoltageControl {
+                    v_set_pu: c.acset,
+                    q_min_mvar: Some(q_min.min(q_max)),
+                    q_max_mvar: Some(q_max),
+                }
+            })
+        });
+        for (c, control) in [a, b].iter().zip(&ac_voltage) {
+            match control {
+                Some(ctl) => net.approximated.push(format!(
+                    "{what}: converter at bus {}: AC-voltage control (MODE 1) at {} pu with {}…{} MVAr (MINQ/MAXQ within SMAX at the scheduled P), of its own bus (a remote regulated bus is not read); in the dynamics its current is the MPC's input",
+                    c.bus,
+                    ctl.v_set_pu,
+                    ctl.q_min_mvar.unwrap_or(f64::NEG_INFINITY),
+                    ctl.q_max_mvar.unwrap_or(f64::INFINITY)
+                )),
+                None if c.mode == 2 && c.acset.abs() == 1.0 => {}
+                None => net.approximated.push(format!(
+                    "{what}: converter at bus {}: zero reactive injection (MODE = {}, ACSET = {} is not modelled)",
+                    c.bus, c.mode, c.acset
+                )),
+            }
+        }
         net.links.push(NetLink {
             id: if v.name.is_empty() {
                 format!("VSC{}", k + 1)
@@ -790,6 +824,7 @@ pub fn convert(
             p_mw,
             i_ac_max_pu,
             r_dc_pu,
+            ac_voltage,
         });
     }
     two_terminal_dc_lines(raw, raw_file, &live, &to, &stored, &mut net)?;
@@ -1335,6 +1370,8 @@ fn imported_case(net: &PsseNetwork, report: super::ImportReport) -> super::Impor
                     p_mw: l.p_mw,
                     q_from_mvar: 0.0,
                     q_to_mvar: 0.0,
+                    ac_voltage_from: l.ac_voltage[0].clone(),
+                    ac_voltage_to: l.ac_voltage[1].clone(),
                     dc_energy_time_constant_s: None,
                     c_dc_uf: None,
                     u_dc_rated_kv: None,
