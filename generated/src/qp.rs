@@ -1124,9 +1124,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// z ← R⁻¹(u − v); returns ½‖u − v‖² + fᵀz (the objective).
     fn primal_z(&mut self, p: &Problem<'_, T, N, M>) -> T {
         let (y, half_sq) = self.u_minus_v();
+        rows_dot(p.data.r_inv, &y, true, &mut self.z);
         let mut lin = T::ZERO;
         for i in 0..N {
-            self.z[i] = dot_from(&p.data.r_inv[i], &y, i);
             lin += p.f[i] * self.z[i];
         }
         T::HALF * half_sq + lin
@@ -1731,6 +1731,70 @@ fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T 
     s
 }
 
+/// [`dot_from`] of four rows `a` with the same `b` from their own `start`s, side by side:
+/// each sum runs in increasing j from `T::ZERO` as there, so every result is bit for bit
+/// that dot product, but the four chains of dependent additions overlap (one load of bⱼ for
+/// four products) instead of each waiting for the previous row's.
+#[inline]
+fn dot_from4<T: Real, const N: usize>(a: [&[T; N]; 4], b: &[T; N], start: [usize; 4]) -> [T; 4] {
+    let hi = start.iter().fold(0, |m, s| m.max(*s)).min(N);
+    let mut s = [T::ZERO; 4];
+    // Each row's own entries before the common part (none for rows of M).
+    for ((sr, ar), st) in s.iter_mut().zip(a.iter()).zip(start.iter()) {
+        for j in *st..hi {
+            *sr += ar[j] * b[j];
+        }
+    }
+    let [a0, a1, a2, a3] = a;
+    let (Some(bt), Some(t0), Some(t1), Some(t2), Some(t3)) = (
+        b.get(hi..),
+        a0.get(hi..),
+        a1.get(hi..),
+        a2.get(hi..),
+        a3.get(hi..),
+    ) else {
+        return [T::NAN; 4];
+    };
+    let [mut s0, mut s1, mut s2, mut s3] = s;
+    for ((((bj, x0), x1), x2), x3) in bt.iter().zip(t0).zip(t1).zip(t2).zip(t3) {
+        s0 += *x0 * *bj;
+        s1 += *x1 * *bj;
+        s2 += *x2 * *bj;
+        s3 += *x3 * *bj;
+    }
+    [s0, s1, s2, s3]
+}
+
+/// `out[i]` = [`dot_from`]`(rows[i], x, sᵢ)` for every row, with sᵢ = i when `triangular`
+/// (the rows of the upper-triangular R⁻¹) and 0 otherwise: bit for bit those dot
+/// products, four rows at a time ([`dot_from4`]).
+fn rows_dot<T: Real, const N: usize, const R: usize>(
+    rows: &[[T; N]; R],
+    x: &[T; N],
+    triangular: bool,
+    out: &mut [T; R],
+) {
+    let start = |i: usize| if triangular { i } else { 0 };
+    let mut i = 0usize;
+    while i + 4 <= R {
+        let (Some(r0), Some(r1), Some(r2), Some(r3), Some(o)) = (
+            rows.get(i),
+            rows.get(i + 1),
+            rows.get(i + 2),
+            rows.get(i + 3),
+            out.get_mut(i..i + 4),
+        ) else {
+            return;
+        };
+        let st = [start(i), start(i + 1), start(i + 2), start(i + 3)];
+        o.copy_from_slice(&dot_from4([r0, r1, r2, r3], x, st));
+        i += 4;
+    }
+    for k in i..R {
+        out[k] = dot_from(&rows[k], x, start(k));
+    }
+}
+
 /// Σⱼ aⱼbⱼ over j < `len` (clamped to N) with four independent partial sums (entries
 /// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail), where one running sum
 /// would be bound by the latency of the addition instead of its throughput. Used for the
@@ -1811,12 +1875,8 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     let mut av_bound = [T::ZERO; N];
     let mut av_row = [T::ZERO; M];
     if data.gram.is_some() {
-        for (k, (pk, rk)) in av_bound.iter_mut().zip(data.r_inv.iter()).enumerate() {
-            *pk = dot_from(rk, &v, k);
-        }
-        for (pi, mi) in av_row.iter_mut().zip(data.m.iter()) {
-            *pi = dot(mi, &v);
-        }
+        rows_dot(data.r_inv, &v, true, &mut av_bound);
+        rows_dot(data.m, &v, false, &mut av_row);
     }
     let (bound_weight, row_weight) = row_weights(data);
     let setup = Setup {
@@ -1931,12 +1991,8 @@ pub fn solve_with_setup<T: Real, const N: usize, const M: usize>(
     let mut formed = None;
     if !setup.av_kept && data.gram.is_some() {
         let (mut av_bound, mut av_row) = ([T::ZERO; N], [T::ZERO; M]);
-        for (k, (pk, rk)) in av_bound.iter_mut().zip(data.r_inv.iter()).enumerate() {
-            *pk = dot_from(rk, &setup.v, k);
-        }
-        for (pi, mi) in av_row.iter_mut().zip(data.m.iter()) {
-            *pi = dot(mi, &setup.v);
-        }
+        rows_dot(data.r_inv, &setup.v, true, &mut av_bound);
+        rows_dot(data.m, &setup.v, false, &mut av_row);
         formed = Some((av_bound, av_row));
     }
     let (pv_b, pv_g, pv_kept) = match &formed {
