@@ -1612,22 +1612,19 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
         if self.data.gram.is_some_and(|g| g.len() != gram_len(N, M)) {
             return false;
         }
-        let fin = |x: &T| x.is_finite();
-        if !(self.f.iter().all(fin) && self.w.iter().all(fin)) {
-            return false;
-        }
+        // Every test of every entry, combined without a branch per entry (the inputs are
+        // valid in the common case, where an early exit saves nothing): the loops vectorise.
+        let mut ok = all_finite(self.f) & all_finite(self.w) & all_finite(self.lb);
+        ok &= all_finite(self.ub);
         for (lo, hi) in self.lb.iter().zip(self.ub.iter()) {
             let (lo, hi) = (*lo, *hi);
-            if !lo.is_finite() || !hi.is_finite() || lo > hi || lo >= inf || hi <= -inf {
-                return false;
-            }
+            ok &= (lo <= hi) & (lo < inf) & (hi > -inf);
         }
+        let n_eq = self.data.n_eq;
         for (i, wi) in self.w.iter().enumerate() {
-            if *wi <= -inf || (i < self.data.n_eq && *wi >= inf) {
-                return false;
-            }
+            ok &= (*wi > -inf) & !((i < n_eq) & (*wi >= inf));
         }
-        true
+        ok
     }
 }
 
@@ -1763,6 +1760,56 @@ fn dot_from4<T: Real, const N: usize>(a: [&[T; N]; 4], b: &[T; N], start: [usize
         s3 += *x3 * *bj;
     }
     [s0, s1, s2, s3]
+}
+
+/// [`dot_from4`] and, for each row, Σⱼ|aⱼbⱼ| over the same entries, summed in the same
+/// order (the rounding bound of the dot product).
+#[inline]
+fn dot_mag_from4<T: Real, const N: usize>(
+    a: [&[T; N]; 4],
+    b: &[T; N],
+    start: [usize; 4],
+) -> ([T; 4], [T; 4]) {
+    let hi = start.iter().fold(0, |m, s| m.max(*s)).min(N);
+    let mut s = [T::ZERO; 4];
+    let mut g = [T::ZERO; 4];
+    // Each row's own entries before the common part (none for rows of M).
+    for (((sr, gr), ar), st) in s
+        .iter_mut()
+        .zip(g.iter_mut())
+        .zip(a.iter())
+        .zip(start.iter())
+    {
+        for j in *st..hi {
+            let t = ar[j] * b[j];
+            *sr += t;
+            *gr += t.abs();
+        }
+    }
+    let [a0, a1, a2, a3] = a;
+    let (Some(bt), Some(t0), Some(t1), Some(t2), Some(t3)) = (
+        b.get(hi..),
+        a0.get(hi..),
+        a1.get(hi..),
+        a2.get(hi..),
+        a3.get(hi..),
+    ) else {
+        return ([T::NAN; 4], [T::NAN; 4]);
+    };
+    let [mut s0, mut s1, mut s2, mut s3] = s;
+    let [mut g0, mut g1, mut g2, mut g3] = g;
+    for ((((bj, x0), x1), x2), x3) in bt.iter().zip(t0).zip(t1).zip(t2).zip(t3) {
+        let (p0, p1, p2, p3) = (*x0 * *bj, *x1 * *bj, *x2 * *bj, *x3 * *bj);
+        s0 += p0;
+        s1 += p1;
+        s2 += p2;
+        s3 += p3;
+        g0 += p0.abs();
+        g1 += p1.abs();
+        g2 += p2.abs();
+        g3 += p3.abs();
+    }
+    ([s0, s1, s2, s3], [g0, g1, g2, g3])
 }
 
 /// `out[i]` = [`dot_from`]`(rows[i], x, sᵢ)` for every row, with sᵢ = i when `triangular`
@@ -2676,7 +2723,33 @@ fn refine<T: Real, const N: usize, const M: usize>(
     let mut au_w = [T::ZERO; N];
     let mut at_rounding = true;
     let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
-    for k in 0..N {
+    // aₖ·u and Σⱼ|aₖⱼuⱼ| of the entries, four rows side by side (each sum in increasing j,
+    // as one row at a time), then the remaining ones singly.
+    let mut mag_w = [T::ZERO; N];
+    let mut k = 0usize;
+    while k + 4 <= n.min(N) {
+        let (Some(&i0), Some(&i1), Some(&i2), Some(&i3)) = (
+            ws.act.get(k),
+            ws.act.get(k + 1),
+            ws.act.get(k + 2),
+            ws.act.get(k + 3),
+        ) else {
+            return true;
+        };
+        let (Some(a0), Some(a1), Some(a2), Some(a3)) = (p.row(i0), p.row(i1), p.row(i2), p.row(i3))
+        else {
+            return true;
+        };
+        let st = [i0, i1, i2, i3].map(row_start::<N>);
+        let (au, mag) = dot_mag_from4([a0, a1, a2, a3], &ws.u, st);
+        let (Some(o), Some(m)) = (au_w.get_mut(k..k + 4), mag_w.get_mut(k..k + 4)) else {
+            return true;
+        };
+        o.copy_from_slice(&au);
+        m.copy_from_slice(&mag);
+        k += 4;
+    }
+    for k in k..N {
         if k >= n {
             break;
         }
@@ -2689,8 +2762,14 @@ fn refine<T: Real, const N: usize, const M: usize>(
             mag += (a[j] * ws.u[j]).abs();
         }
         au_w[k] = au;
-        r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
-        at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
+        mag_w[k] = mag;
+    }
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        r[k] = sign::<T>(ws.upper[k]) * au_w[k] - ws.dw[k];
+        at_rounding &= r[k].abs() <= round * (mag_w[k] + ws.dw[k].abs());
     }
     if at_rounding && ws.working_set_feasible(p, &au_w) {
         return false;
