@@ -1198,6 +1198,35 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         true
     }
 
+    /// Whether [`Self::pick_violated`] at these values would find nothing: every value
+    /// finite (its probe) and no side of a constraint outside W violated by more than
+    /// `primal_tol` (its candidates; a proven row's Gram value clears its bound by δᵢ ≥ 0,
+    /// so it is no candidate either way). Branch-free (all tests combined with `&`), so it
+    /// vectorises: the final check behind [`Status::Solved`], where the Gram scan at this u
+    /// has just found nothing, almost always ends here; `false` hands the values to the
+    /// full choice, which then decides (so the outcome is exactly the choice's).
+    fn nothing_violated(&self, p: &Problem<'_, T, N, M>, zb: &[T; N], gz: &[T; M]) -> bool {
+        let tol = p.set.primal_tol;
+        let inf = p.set.inf_bound;
+        let mut ok = all_finite(zb) & all_finite(gz);
+        for i in 0..N {
+            let (zi, lo, hi) = (zb[i], p.lb[i], p.ub[i]);
+            let violated = ((hi < inf) & (zi - hi > tol)) | ((lo > -inf) & (lo - zi > tol));
+            ok &= self.in_b[i] | !violated;
+        }
+        let n_eq = p.data.n_eq.min(M);
+        for i in 0..M {
+            let (gi, wi) = (gz[i], p.w[i]);
+            let violated = if i < n_eq {
+                (gi - wi > tol) | (wi - gi > tol)
+            } else {
+                (wi < inf) & (gi - wi > tol)
+            };
+            ok &= self.in_g[i] | !violated;
+        }
+        ok
+    }
+
     /// ½‖u‖², the dual objective at a primal point.
     fn half_norm_sq_u(&self) -> T {
         T::HALF * dot(&self.u, &self.u)
@@ -1306,6 +1335,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if !self.in_g[i] && !proven[i] {
                 gz[i] = dot(&p.data.m[i], &y);
             }
+        }
+        if formed && self.nothing_violated(p, &self.z, &gz) {
+            // The final check's common outcome, decided without the choice's branches.
+            return Ok(None);
         }
         self.pick_violated(p, &self.z, &gz)
     }
@@ -1620,9 +1653,12 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
             let (lo, hi) = (*lo, *hi);
             ok &= (lo <= hi) & (lo < inf) & (hi > -inf);
         }
-        let n_eq = self.data.n_eq;
-        for (i, wi) in self.w.iter().enumerate() {
-            ok &= (*wi > -inf) & !((i < n_eq) & (*wi >= inf));
+        let (w_eq, w_ineq) = self.w.split_at(self.data.n_eq.min(M));
+        for wi in w_eq {
+            ok &= (*wi > -inf) & (*wi < inf);
+        }
+        for wi in w_ineq {
+            ok &= *wi > -inf;
         }
         ok
     }
