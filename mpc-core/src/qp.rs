@@ -1207,23 +1207,31 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn nothing_violated(&self, p: &Problem<'_, T, N, M>, zb: &[T; N], gz: &[T; M]) -> bool {
         let tol = p.set.primal_tol;
         let inf = p.set.inf_bound;
-        let mut ok = all_finite(zb) & all_finite(gz);
-        for i in 0..N {
-            let (zi, lo, hi) = (zb[i], p.lb[i], p.ub[i]);
+        let mut bad = !(all_finite(zb) & all_finite(gz));
+        for (((zi, lo), hi), member) in zb
+            .iter()
+            .zip(p.lb.iter())
+            .zip(p.ub.iter())
+            .zip(self.in_b.iter())
+        {
+            let (zi, lo, hi) = (*zi, *lo, *hi);
             let violated = ((hi < inf) & (zi - hi > tol)) | ((lo > -inf) & (lo - zi > tol));
-            ok &= self.in_b[i] | !violated;
+            bad |= !*member & violated;
         }
+        // Equality rows (both sides), then the inequality rows (upper side, if finite).
         let n_eq = p.data.n_eq.min(M);
-        for i in 0..M {
-            let (gi, wi) = (gz[i], p.w[i]);
-            let violated = if i < n_eq {
-                (gi - wi > tol) | (wi - gi > tol)
-            } else {
-                (wi < inf) & (gi - wi > tol)
-            };
-            ok &= self.in_g[i] | !violated;
+        let (g_eq, g_in) = gz.split_at(n_eq);
+        let (w_eq, w_in) = p.w.split_at(n_eq);
+        let (m_eq, m_in) = self.in_g.split_at(n_eq);
+        for ((gi, wi), member) in g_eq.iter().zip(w_eq.iter()).zip(m_eq.iter()) {
+            let (gi, wi) = (*gi, *wi);
+            bad |= !*member & ((gi - wi > tol) | (wi - gi > tol));
         }
-        ok
+        for ((gi, wi), member) in g_in.iter().zip(w_in.iter()).zip(m_in.iter()) {
+            let (gi, wi) = (*gi, *wi);
+            bad |= !*member & (wi < inf) & (gi - wi > tol);
+        }
+        !bad
     }
 
     /// ½‖u‖², the dual objective at a primal point.
