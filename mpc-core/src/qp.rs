@@ -643,11 +643,19 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         if self.n > N {
             return false;
         }
-        let total = N.saturating_add(M);
         let n = self.active_len();
-        for (k, &idx) in self.act.iter().enumerate().take(n) {
-            if idx >= total || self.act.iter().take(k).any(|&j| j == idx) {
-                return false;
+        // Indices in range and pairwise distinct, by marking each one seen (n steps, not
+        // the n²/2 comparisons of every pair).
+        let (mut seen_b, mut seen_g) = ([false; N], [false; M]);
+        for &idx in self.act.iter().take(n) {
+            let seen = if idx < N {
+                seen_b.get_mut(idx)
+            } else {
+                seen_g.get_mut(idx - N)
+            };
+            match seen {
+                Some(s) if !*s => *s = true,
+                _ => return false,
             }
         }
         // Branch-free probes (see `all_finite`), all of them: the common case is a sane
