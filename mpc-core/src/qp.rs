@@ -65,7 +65,9 @@
 //!   Gram value clears its bound by more than a rounding bound δᵢ is taken as proven
 //!   (mᵢ·(u − v) ≤ wᵢ + `primal_tol` in exact arithmetic on the stored u, v, *given* a
 //!   table and setup consistent with the rows to rounding), and only the others are
-//!   evaluated from their rows (`Workspace::rows_proven_by_gram` states δᵢ);
+//!   evaluated from their rows (`Workspace::rows_proven_by_gram` states δᵢ); a branch-free
+//!   test of every candidate (`Workspace::nothing_violated`) settles the common outcome,
+//!   nothing violated, before the full choice, which decides otherwise;
 //! * otherwise the refined z is checked against every constraint, with the rounding bound
 //!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
 //!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
