@@ -65,7 +65,9 @@
 //!   Gram value clears its bound by more than a rounding bound δᵢ is taken as proven
 //!   (mᵢ·(u − v) ≤ wᵢ + `primal_tol` in exact arithmetic on the stored u, v, *given* a
 //!   table and setup consistent with the rows to rounding), and only the others are
-//!   evaluated from their rows (`Workspace::rows_proven_by_gram` states δᵢ);
+//!   evaluated from their rows (`Workspace::rows_proven_by_gram` states δᵢ); a branch-free
+//!   test of every candidate (`Workspace::nothing_violated`) settles the common outcome,
+//!   nothing violated, before the full choice, which decides otherwise;
 //! * otherwise the refined z is checked against every constraint, with the rounding bound
 //!   of evaluating it (N·ε·Σ|aᵢⱼyⱼ|, which matters for f32) added to `primal_tol`; if one
 //!   fails (the recursively updated factors have drifted, as on cond(H) ≳ 1e8), the final
@@ -643,11 +645,19 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         if self.n > N {
             return false;
         }
-        let total = N.saturating_add(M);
         let n = self.active_len();
-        for (k, &idx) in self.act.iter().enumerate().take(n) {
-            if idx >= total || self.act.iter().take(k).any(|&j| j == idx) {
-                return false;
+        // Indices in range and pairwise distinct, by marking each one seen (n steps, not
+        // the n²/2 comparisons of every pair).
+        let (mut seen_b, mut seen_g) = ([false; N], [false; M]);
+        for &idx in self.act.iter().take(n) {
+            let seen = if idx < N {
+                seen_b.get_mut(idx)
+            } else {
+                seen_g.get_mut(idx - N)
+            };
+            match seen {
+                Some(s) if !*s => *s = true,
+                _ => return false,
             }
         }
         // Branch-free probes (see `all_finite`), all of them: the common case is a sane
@@ -1123,9 +1133,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// z ← R⁻¹(u − v); returns ½‖u − v‖² + fᵀz (the objective).
     fn primal_z(&mut self, p: &Problem<'_, T, N, M>) -> T {
         let (y, half_sq) = self.u_minus_v();
+        rows_dot(p.data.r_inv, &y, true, &mut self.z);
         let mut lin = T::ZERO;
         for i in 0..N {
-            self.z[i] = dot_from(&p.data.r_inv[i], &y, i);
             lin += p.f[i] * self.z[i];
         }
         T::HALF * half_sq + lin
@@ -1195,6 +1205,43 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
         }
         true
+    }
+
+    /// Whether [`Self::pick_violated`] at these values would find nothing: every value
+    /// finite (its probe) and no side of a constraint outside W violated by more than
+    /// `primal_tol` (its candidates; a proven row's Gram value clears its bound by δᵢ ≥ 0,
+    /// so it is no candidate either way). Branch-free (all tests combined with `&`), so it
+    /// vectorises: the final check behind [`Status::Solved`], where the Gram scan at this u
+    /// has just found nothing, almost always ends here; `false` hands the values to the
+    /// full choice, which then decides (so the outcome is exactly the choice's).
+    fn nothing_violated(&self, p: &Problem<'_, T, N, M>, zb: &[T; N], gz: &[T; M]) -> bool {
+        let tol = p.set.primal_tol;
+        let inf = p.set.inf_bound;
+        let mut bad = !(all_finite(zb) & all_finite(gz));
+        for (((zi, lo), hi), member) in zb
+            .iter()
+            .zip(p.lb.iter())
+            .zip(p.ub.iter())
+            .zip(self.in_b.iter())
+        {
+            let (zi, lo, hi) = (*zi, *lo, *hi);
+            let violated = ((hi < inf) & (zi - hi > tol)) | ((lo > -inf) & (lo - zi > tol));
+            bad |= !*member & violated;
+        }
+        // Equality rows (both sides), then the inequality rows (upper side, if finite).
+        let n_eq = p.data.n_eq.min(M);
+        let (g_eq, g_in) = gz.split_at(n_eq);
+        let (w_eq, w_in) = p.w.split_at(n_eq);
+        let (m_eq, m_in) = self.in_g.split_at(n_eq);
+        for ((gi, wi), member) in g_eq.iter().zip(w_eq.iter()).zip(m_eq.iter()) {
+            let (gi, wi) = (*gi, *wi);
+            bad |= !*member & ((gi - wi > tol) | (wi - gi > tol));
+        }
+        for ((gi, wi), member) in g_in.iter().zip(w_in.iter()).zip(m_in.iter()) {
+            let (gi, wi) = (*gi, *wi);
+            bad |= !*member & (wi < inf) & (gi - wi > tol);
+        }
+        !bad
     }
 
     /// ½‖u‖², the dual objective at a primal point.
@@ -1305,6 +1352,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             if !self.in_g[i] && !proven[i] {
                 gz[i] = dot(&p.data.m[i], &y);
             }
+        }
+        if formed && self.nothing_violated(p, &self.z, &gz) {
+            // The final check's common outcome, decided without the choice's branches.
+            return Ok(None);
         }
         self.pick_violated(p, &self.z, &gz)
     }
@@ -1611,22 +1662,22 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
         if self.data.gram.is_some_and(|g| g.len() != gram_len(N, M)) {
             return false;
         }
-        let fin = |x: &T| x.is_finite();
-        if !(self.f.iter().all(fin) && self.w.iter().all(fin)) {
-            return false;
-        }
+        // Every test of every entry, combined without a branch per entry (the inputs are
+        // valid in the common case, where an early exit saves nothing): the loops vectorise.
+        let mut ok = all_finite(self.f) & all_finite(self.w) & all_finite(self.lb);
+        ok &= all_finite(self.ub);
         for (lo, hi) in self.lb.iter().zip(self.ub.iter()) {
             let (lo, hi) = (*lo, *hi);
-            if !lo.is_finite() || !hi.is_finite() || lo > hi || lo >= inf || hi <= -inf {
-                return false;
-            }
+            ok &= (lo <= hi) & (lo < inf) & (hi > -inf);
         }
-        for (i, wi) in self.w.iter().enumerate() {
-            if *wi <= -inf || (i < self.data.n_eq && *wi >= inf) {
-                return false;
-            }
+        let (w_eq, w_ineq) = self.w.split_at(self.data.n_eq.min(M));
+        for wi in w_eq {
+            ok &= (*wi > -inf) & (*wi < inf);
         }
-        true
+        for wi in w_ineq {
+            ok &= *wi > -inf;
+        }
+        ok
     }
 }
 
@@ -1730,6 +1781,120 @@ fn dot_from<T: Real, const N: usize>(a: &[T; N], b: &[T; N], start: usize) -> T 
     s
 }
 
+/// [`dot_from`] of four rows `a` with the same `b` from their own `start`s, side by side:
+/// each sum runs in increasing j from `T::ZERO` as there, so every result is bit for bit
+/// that dot product, but the four chains of dependent additions overlap (one load of bⱼ for
+/// four products) instead of each waiting for the previous row's.
+#[inline]
+fn dot_from4<T: Real, const N: usize>(a: [&[T; N]; 4], b: &[T; N], start: [usize; 4]) -> [T; 4] {
+    let hi = start.iter().fold(0, |m, s| m.max(*s)).min(N);
+    let mut s = [T::ZERO; 4];
+    // Each row's own entries before the common part (none for rows of M).
+    for ((sr, ar), st) in s.iter_mut().zip(a.iter()).zip(start.iter()) {
+        for j in *st..hi {
+            *sr += ar[j] * b[j];
+        }
+    }
+    let [a0, a1, a2, a3] = a;
+    let (Some(bt), Some(t0), Some(t1), Some(t2), Some(t3)) = (
+        b.get(hi..),
+        a0.get(hi..),
+        a1.get(hi..),
+        a2.get(hi..),
+        a3.get(hi..),
+    ) else {
+        return [T::NAN; 4];
+    };
+    let [mut s0, mut s1, mut s2, mut s3] = s;
+    for ((((bj, x0), x1), x2), x3) in bt.iter().zip(t0).zip(t1).zip(t2).zip(t3) {
+        s0 += *x0 * *bj;
+        s1 += *x1 * *bj;
+        s2 += *x2 * *bj;
+        s3 += *x3 * *bj;
+    }
+    [s0, s1, s2, s3]
+}
+
+/// [`dot_from4`] and, for each row, Σⱼ|aⱼbⱼ| over the same entries, summed in the same
+/// order (the rounding bound of the dot product).
+#[inline]
+fn dot_mag_from4<T: Real, const N: usize>(
+    a: [&[T; N]; 4],
+    b: &[T; N],
+    start: [usize; 4],
+) -> ([T; 4], [T; 4]) {
+    let hi = start.iter().fold(0, |m, s| m.max(*s)).min(N);
+    let mut s = [T::ZERO; 4];
+    let mut g = [T::ZERO; 4];
+    // Each row's own entries before the common part (none for rows of M).
+    for (((sr, gr), ar), st) in s
+        .iter_mut()
+        .zip(g.iter_mut())
+        .zip(a.iter())
+        .zip(start.iter())
+    {
+        for j in *st..hi {
+            let t = ar[j] * b[j];
+            *sr += t;
+            *gr += t.abs();
+        }
+    }
+    let [a0, a1, a2, a3] = a;
+    let (Some(bt), Some(t0), Some(t1), Some(t2), Some(t3)) = (
+        b.get(hi..),
+        a0.get(hi..),
+        a1.get(hi..),
+        a2.get(hi..),
+        a3.get(hi..),
+    ) else {
+        return ([T::NAN; 4], [T::NAN; 4]);
+    };
+    let [mut s0, mut s1, mut s2, mut s3] = s;
+    let [mut g0, mut g1, mut g2, mut g3] = g;
+    for ((((bj, x0), x1), x2), x3) in bt.iter().zip(t0).zip(t1).zip(t2).zip(t3) {
+        let (p0, p1, p2, p3) = (*x0 * *bj, *x1 * *bj, *x2 * *bj, *x3 * *bj);
+        s0 += p0;
+        s1 += p1;
+        s2 += p2;
+        s3 += p3;
+        g0 += p0.abs();
+        g1 += p1.abs();
+        g2 += p2.abs();
+        g3 += p3.abs();
+    }
+    ([s0, s1, s2, s3], [g0, g1, g2, g3])
+}
+
+/// `out[i]` = [`dot_from`]`(rows[i], x, sᵢ)` for every row, with sᵢ = i when `triangular`
+/// (the rows of the upper-triangular R⁻¹) and 0 otherwise: bit for bit those dot
+/// products, four rows at a time ([`dot_from4`]).
+fn rows_dot<T: Real, const N: usize, const R: usize>(
+    rows: &[[T; N]; R],
+    x: &[T; N],
+    triangular: bool,
+    out: &mut [T; R],
+) {
+    let start = |i: usize| if triangular { i } else { 0 };
+    let mut i = 0usize;
+    while i + 4 <= R {
+        let (Some(r0), Some(r1), Some(r2), Some(r3), Some(o)) = (
+            rows.get(i),
+            rows.get(i + 1),
+            rows.get(i + 2),
+            rows.get(i + 3),
+            out.get_mut(i..i + 4),
+        ) else {
+            return;
+        };
+        let st = [start(i), start(i + 1), start(i + 2), start(i + 3)];
+        o.copy_from_slice(&dot_from4([r0, r1, r2, r3], x, st));
+        i += 4;
+    }
+    for k in i..R {
+        out[k] = dot_from(&rows[k], x, start(k));
+    }
+}
+
 /// Σⱼ aⱼbⱼ over j < `len` (clamped to N) with four independent partial sums (entries
 /// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail), where one running sum
 /// would be bound by the latency of the addition instead of its throughput. Used for the
@@ -1810,12 +1975,8 @@ pub fn solve<T: Real, const N: usize, const M: usize>(
     let mut av_bound = [T::ZERO; N];
     let mut av_row = [T::ZERO; M];
     if data.gram.is_some() {
-        for (k, (pk, rk)) in av_bound.iter_mut().zip(data.r_inv.iter()).enumerate() {
-            *pk = dot_from(rk, &v, k);
-        }
-        for (pi, mi) in av_row.iter_mut().zip(data.m.iter()) {
-            *pi = dot(mi, &v);
-        }
+        rows_dot(data.r_inv, &v, true, &mut av_bound);
+        rows_dot(data.m, &v, false, &mut av_row);
     }
     let (bound_weight, row_weight) = row_weights(data);
     let setup = Setup {
@@ -1930,12 +2091,8 @@ pub fn solve_with_setup<T: Real, const N: usize, const M: usize>(
     let mut formed = None;
     if !setup.av_kept && data.gram.is_some() {
         let (mut av_bound, mut av_row) = ([T::ZERO; N], [T::ZERO; M]);
-        for (k, (pk, rk)) in av_bound.iter_mut().zip(data.r_inv.iter()).enumerate() {
-            *pk = dot_from(rk, &setup.v, k);
-        }
-        for (pi, mi) in av_row.iter_mut().zip(data.m.iter()) {
-            *pi = dot(mi, &setup.v);
-        }
+        rows_dot(data.r_inv, &setup.v, true, &mut av_bound);
+        rows_dot(data.m, &setup.v, false, &mut av_row);
         formed = Some((av_bound, av_row));
     }
     let (pv_b, pv_g, pv_kept) = match &formed {
@@ -2619,7 +2776,33 @@ fn refine<T: Real, const N: usize, const M: usize>(
     let mut au_w = [T::ZERO; N];
     let mut at_rounding = true;
     let round = T::from_f64(4.0) * T::from_usize(N.saturating_add(1)) * T::EPS;
-    for k in 0..N {
+    // aₖ·u and Σⱼ|aₖⱼuⱼ| of the entries, four rows side by side (each sum in increasing j,
+    // as one row at a time), then the remaining ones singly.
+    let mut mag_w = [T::ZERO; N];
+    let mut k = 0usize;
+    while k + 4 <= n.min(N) {
+        let (Some(&i0), Some(&i1), Some(&i2), Some(&i3)) = (
+            ws.act.get(k),
+            ws.act.get(k + 1),
+            ws.act.get(k + 2),
+            ws.act.get(k + 3),
+        ) else {
+            return true;
+        };
+        let (Some(a0), Some(a1), Some(a2), Some(a3)) = (p.row(i0), p.row(i1), p.row(i2), p.row(i3))
+        else {
+            return true;
+        };
+        let st = [i0, i1, i2, i3].map(row_start::<N>);
+        let (au, mag) = dot_mag_from4([a0, a1, a2, a3], &ws.u, st);
+        let (Some(o), Some(m)) = (au_w.get_mut(k..k + 4), mag_w.get_mut(k..k + 4)) else {
+            return true;
+        };
+        o.copy_from_slice(&au);
+        m.copy_from_slice(&mag);
+        k += 4;
+    }
+    for k in k..N {
         if k >= n {
             break;
         }
@@ -2632,8 +2815,14 @@ fn refine<T: Real, const N: usize, const M: usize>(
             mag += (a[j] * ws.u[j]).abs();
         }
         au_w[k] = au;
-        r[k] = sign::<T>(ws.upper[k]) * au - ws.dw[k];
-        at_rounding &= r[k].abs() <= round * (mag + ws.dw[k].abs());
+        mag_w[k] = mag;
+    }
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        r[k] = sign::<T>(ws.upper[k]) * au_w[k] - ws.dw[k];
+        at_rounding &= r[k].abs() <= round * (mag_w[k] + ws.dw[k].abs());
     }
     if at_rounding && ws.working_set_feasible(p, &au_w) {
         return false;
