@@ -938,19 +938,26 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 self.t1[r - 1] = self.l[r][pos];
             }
         }
-        // Delete column `pos` in the rows below it, then shift those rows up.
+        // Delete column `pos` in the rows below it, then shift those rows up. Only the
+        // strict lower part is ever read (row r + 1 has r + 1 entries, r after the shift),
+        // so only that part is copied: (r + 1) entries per row instead of N.
         for r in pos..N {
             if r + 1 >= n || r + 1 >= N {
                 break;
             }
-            let mut next = self.l[r + 1];
-            for c in pos..N {
-                if c + 1 >= N {
-                    break;
-                }
-                next[c] = next[c + 1];
-            }
-            self.l[r] = next;
+            let (head, tail) = self.l.split_at_mut(r + 1);
+            let (Some(dst), Some(src)) = (head.last_mut(), tail.first()) else {
+                break;
+            };
+            let (Some(dst_keep), Some(src_keep)) = (dst.get_mut(..pos), src.get(..pos)) else {
+                break;
+            };
+            dst_keep.copy_from_slice(src_keep);
+            let (Some(dst_shift), Some(src_shift)) = (dst.get_mut(pos..r), src.get(pos + 1..r + 1))
+            else {
+                break;
+            };
+            dst_shift.copy_from_slice(src_shift);
             self.d[r] = self.d[r + 1];
             self.act[r] = self.act[r + 1];
             self.upper[r] = self.upper[r + 1];
@@ -1004,70 +1011,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// substitution subtracts them in increasing k, which chains every entry to the one
     /// before: latency-bound); the same error bound, a different rounding.
     fn back_solve(&self, x: &mut [T; N]) {
-        let mut k = self.active_len().min(N);
-        while k >= 4 {
-            let (Some(ra), Some(rb), Some(rc), Some(rd)) = (
-                self.l.get(k - 1),
-                self.l.get(k - 2),
-                self.l.get(k - 3),
-                self.l.get(k - 4),
-            ) else {
-                return;
-            };
-            let Some(xs) = x.get_mut(..k) else {
-                return;
-            };
-            let (rest, block) = xs.split_at_mut(k - 4);
-            let [xd, xc, xb, xa] = block else {
-                return;
-            };
-            let (Some(lab), Some(lac), Some(lad), Some(lbc), Some(lbd), Some(lcd)) = (
-                ra.get(k - 2),
-                ra.get(k - 3),
-                ra.get(k - 4),
-                rb.get(k - 3),
-                rb.get(k - 4),
-                rc.get(k - 4),
-            ) else {
-                return;
-            };
-            let a = *xa;
-            *xb -= *lab * a;
-            let b = *xb;
-            *xc -= *lac * a;
-            *xc -= *lbc * b;
-            let c = *xc;
-            *xd -= *lad * a;
-            *xd -= *lbd * b;
-            *xd -= *lcd * c;
-            let d = *xd;
-            for ((((xj, pa), pb), pc), pd) in rest.iter_mut().zip(ra).zip(rb).zip(rc).zip(rd) {
-                *xj = (((*xj - *pa * a) - *pb * b) - *pc * c) - *pd * d;
-            }
-            k -= 4;
-        }
-        while k >= 1 {
-            let Some(ra) = self.l.get(k - 1) else {
-                return;
-            };
-            let Some(xs) = x.get_mut(..k) else {
-                return;
-            };
-            let (rest, last) = xs.split_at_mut(k - 1);
-            let [xa] = last else {
-                return;
-            };
-            let a = *xa;
-            for (xj, pa) in rest.iter_mut().zip(ra) {
-                *xj -= *pa * a;
-            }
-            k -= 1;
-        }
+        back_solve_rows(&self.l, self.active_len(), x);
     }
 
-    /// λ* = −(A_W A_Wᵀ)⁻¹ d_W on the first n entries (the rest 0): [`Self::ldl_solve`] of
-    /// −d_W, its forward half completed from `fwd` (see there) rather than redone.
-    fn solve_lam_star(&mut self) -> [T; N] {
+    /// λ* = −(A_W A_Wᵀ)⁻¹ d_W on the first n entries (the rest 0), into `lam_star`:
+    /// [`Self::ldl_solve`] of −d_W, its forward half completed from `fwd` (see there)
+    /// rather than redone.
+    fn solve_lam_star(&mut self) {
         let n = self.active_len();
         let from = self.fwd_valid.min(n);
         for k in from..N {
@@ -1078,15 +1028,14 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         }
         forward_rows(&self.l, n, &mut self.fwd, from);
         self.fwd_valid = n;
-        let mut x = [T::ZERO; N];
+        self.lam_star = [T::ZERO; N];
         for k in 0..N {
             if k >= n {
                 break;
             }
-            x[k] = self.fwd[k] / self.d[k];
+            self.lam_star[k] = self.fwd[k] / self.d[k];
         }
-        self.back_solve(&mut x);
-        x
+        back_solve_rows(&self.l, n, &mut self.lam_star);
     }
 
     /// u ← −A_Wᵀ λ*.
@@ -1690,6 +1639,67 @@ fn forward_rows<T: Real, const N: usize>(l: &[[T; N]; N], n: usize, x: &mut [T; 
     }
 }
 
+/// x ← L⁻ᵀ x on the first n entries (see [`Workspace::back_solve`]); a free function so
+/// that λ* is solved in place in the workspace.
+fn back_solve_rows<T: Real, const N: usize>(l: &[[T; N]; N], n: usize, x: &mut [T; N]) {
+    let mut k = n.min(N);
+    while k >= 4 {
+        let (Some(ra), Some(rb), Some(rc), Some(rd)) =
+            (l.get(k - 1), l.get(k - 2), l.get(k - 3), l.get(k - 4))
+        else {
+            return;
+        };
+        let Some(xs) = x.get_mut(..k) else {
+            return;
+        };
+        let (rest, block) = xs.split_at_mut(k - 4);
+        let [xd, xc, xb, xa] = block else {
+            return;
+        };
+        let (Some(lab), Some(lac), Some(lad), Some(lbc), Some(lbd), Some(lcd)) = (
+            ra.get(k - 2),
+            ra.get(k - 3),
+            ra.get(k - 4),
+            rb.get(k - 3),
+            rb.get(k - 4),
+            rc.get(k - 4),
+        ) else {
+            return;
+        };
+        let a = *xa;
+        *xb -= *lab * a;
+        let b = *xb;
+        *xc -= *lac * a;
+        *xc -= *lbc * b;
+        let c = *xc;
+        *xd -= *lad * a;
+        *xd -= *lbd * b;
+        *xd -= *lcd * c;
+        let d = *xd;
+        for ((((xj, pa), pb), pc), pd) in rest.iter_mut().zip(ra).zip(rb).zip(rc).zip(rd) {
+            *xj = (((*xj - *pa * a) - *pb * b) - *pc * c) - *pd * d;
+        }
+        k -= 4;
+    }
+    while k >= 1 {
+        let Some(ra) = l.get(k - 1) else {
+            return;
+        };
+        let Some(xs) = x.get_mut(..k) else {
+            return;
+        };
+        let (rest, last) = xs.split_at_mut(k - 1);
+        let [xa] = last else {
+            return;
+        };
+        let a = *xa;
+        for (xj, pa) in rest.iter_mut().zip(ra) {
+            *xj -= *pa * a;
+        }
+        k -= 1;
+    }
+}
+
 /// Whether every entry of `x` is finite, without a branch per entry: Σ xᵢ·0 is 0 exactly
 /// then (x·0 is NaN for an infinite or NaN x), summed in four partial sums (order does not
 /// matter: every finite term is ±0) so that it vectorises.
@@ -2223,9 +2233,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// multiply-adds).
     fn warm_start_stale(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
-        let ls = self.solve_lam_star();
-        self.lam_star = ls;
+        self.solve_lam_star();
         self.lam_star_fresh = true;
+        let ls = &self.lam_star;
         let mut negative = 0usize;
         for k in 0..N {
             if k >= n {
@@ -2306,13 +2316,11 @@ fn iterate<T: Real, const N: usize, const M: usize>(
 
         // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
         let n = ws.active_len();
-        let ls = if ws.lam_star_fresh {
-            ws.lam_star
-        } else {
-            ws.solve_lam_star()
-        };
-        ws.lam_star = ls;
+        if !ws.lam_star_fresh {
+            ws.solve_lam_star();
+        }
         ws.lam_star_fresh = false;
+        let ls = &ws.lam_star;
         if !ls.iter().all(|x| x.is_finite()) {
             return (Status::NumericalError, iter, true);
         }
