@@ -2217,7 +2217,8 @@ fn run<T: Real, const N: usize, const M: usize>(
 }
 
 /// A warm start is refused (the solve starts cold) when more than 1/`STALE_WARM_START_DIVISOR`
-/// of its inequality entries have a negative multiplier λ* at the new data (see
+/// of its inequality entries have a negative multiplier λ* at the new data, or when
+/// clipping those at zero loses more than half of λ*'s dual value (see
 /// `Workspace::warm_start_stale`).
 pub const STALE_WARM_START_DIVISOR: usize = 2;
 
@@ -2229,8 +2230,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// them re-enter later (on the shipped design's certificate: all 41 entries of a full
     /// working set dropped, then 34 of them re-added): at least 2 changes per wrong sign,
     /// against about |W| additions from a cold start. A working set with fewer wrong signs
-    /// (the common warm start along a closed loop) is kept. Cost: one LDLᵀ solve (|W|²
-    /// multiply-adds).
+    /// (the common warm start along a closed loop) is kept, unless clipping its wrong
+    /// signs at zero loses more than half of λ*'s dual value
+    /// ([`Self::clipped_warm_start_poor`]). Cost: one LDLᵀ solve (|W|² multiply-adds),
+    /// and with 0 < wrong signs ≤ |W|/2 one product δᵀKδ (≤ |W|²/4).
     fn warm_start_stale(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
         self.solve_lam_star();
@@ -2250,7 +2253,59 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 negative += 1;
             }
         }
-        negative.saturating_mul(STALE_WARM_START_DIVISOR) > n
+        if negative.saturating_mul(STALE_WARM_START_DIVISOR) > n {
+            return true;
+        }
+        negative > 0 && self.clipped_warm_start_poor(p.set.dual_tol)
+    }
+
+    /// Does clipping λ* at zero lose more than half of its dual value? With the dual
+    /// objective q(λ) = −½λᵀKλ − d_Wᵀλ on W (K = A_W A_Wᵀ = LDLᵀ), maximised at λ* with
+    /// q(λ*) = −½d_Wᵀλ*, the clipped point λ⁺ = λ* + δ, δ = max(0, −λ*) on the
+    /// inequalities, has q(λ⁺) = q(λ*) − ½δᵀKδ, since Kλ* = −d_W: it is dual feasible,
+    /// a lower bound on the optimum the warm start begins with. When
+    /// q(λ⁺) < ½q(λ*) (δᵀKδ > q(λ*); also on a NaN) a few wrong signs carry most of the
+    /// dual value and the warm W is a poor start (on the issue-10 batches: warm 136
+    /// iterations against 66 cold). δᵀKδ = Σₖ dₖ(Lᵀδ)ₖ², (Lᵀδ) accumulated over the rows
+    /// with δᵣ ≠ 0 only (≤ |W|²/4 multiply-adds, as at most half of W has a wrong sign
+    /// here), in `t1`. `lam_star` must be the current λ*.
+    fn clipped_warm_start_poor(&mut self, dual_tol: T) -> bool {
+        let n = self.active_len();
+        self.t1 = [T::ZERO; N];
+        let mut q_star = T::ZERO;
+        for r in 0..N {
+            if r >= n {
+                break;
+            }
+            q_star -= self.dw[r] * self.lam_star[r];
+            let delta_r = -self.lam_star[r];
+            let wrong = matches!(
+                delta_r.partial_cmp(&dual_tol),
+                Some(core::cmp::Ordering::Greater)
+            );
+            if self.eq[r] || !wrong {
+                continue;
+            }
+            self.t1[r] += delta_r;
+            let (Some(row), Some(y)) = (self.l.get(r), self.t1.get_mut(..r)) else {
+                return true;
+            };
+            for (yj, lrj) in y.iter_mut().zip(row.iter()) {
+                *yj += *lrj * delta_r;
+            }
+        }
+        let mut quad = T::ZERO;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            quad += self.d[k] * self.t1[k] * self.t1[k];
+        }
+        // q(λ*) = −½d_Wᵀλ*; refuse when ½δᵀKδ > ½q(λ*), i.e. δᵀKδ > −½d_Wᵀλ*.
+        !matches!(
+            quad.partial_cmp(&(T::HALF * q_star)),
+            Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
+        )
     }
 }
 
