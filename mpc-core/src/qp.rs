@@ -3839,6 +3839,49 @@ mod tests {
         );
     }
 
+    /// A warm start with few wrong signs is kept, unless those carry most of the dual
+    /// value. H = I and every lower bound zᵢ ≥ −1 active: at the new cost f the
+    /// multipliers on W are λ*ᵢ = fᵢ − 1, K = I, so with one wrong sign a = 1 − f₀ among
+    /// three λ*ᵢ = 1 (1 of 4 wrong: kept by the fraction test) clipping loses
+    /// δᵀKδ = a² of q(λ*) = ½(a² + 3), more than half when a² > 3. Kept, the solve drops
+    /// that bound (1 iteration); refused, it is the cold solve (3 additions).
+    #[test]
+    fn warm_start_losing_most_dual_value_when_clipped_is_refused() {
+        const N: usize = 4;
+        let base = Prob::<N, 1> {
+            h: eye(),
+            g: [[0.0; N]],
+            n_eq: 0,
+            f: [10.0; N],
+            w: [INF],
+            lb: [-1.0; N],
+            ub: [INF; N],
+        };
+        for (f0, refused) in [(0.0, false), (-10.0, true)] {
+            let mut ws = Workspace::new();
+            let first = solve_f64(&base, &Settings::default(), &mut ws);
+            assert_eq!((first.status, ws.active_len()), (Status::Solved, N));
+            let p = Prob::<N, 1> {
+                f: [f0, 2.0, 2.0, 2.0],
+                ..base
+            };
+            let warm = solve_f64(&p, &Settings::default(), &mut ws);
+            let (cold_info, z_cold) = cold(&p);
+            assert_eq!(
+                (warm.status, cold_info.status),
+                (Status::Solved, Status::Solved)
+            );
+            assert_eq!(cold_info.iterations, 3, "one addition per bound at -1");
+            assert!(close(ws.z(), &z_cold, 1e-12), "{:?} vs {z_cold:?}", ws.z());
+            if refused {
+                assert_eq!(warm.iterations, 3, "f0 = {f0}: refused, the cold path");
+                assert_eq!(ws.z(), &z_cold, "the refused warm start is the cold solve");
+            } else {
+                assert_eq!(warm.iterations, 1, "f0 = {f0}: kept, one removal");
+            }
+        }
+    }
+
     #[test]
     fn warm_start_survives_changed_bounds() {
         // The warm set contains bounds that become absent or change side.
