@@ -949,19 +949,26 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 self.t1[r - 1] = self.l[r][pos];
             }
         }
-        // Delete column `pos` in the rows below it, then shift those rows up.
+        // Delete column `pos` in the rows below it, then shift those rows up. Only the
+        // strict lower part is ever read (row r + 1 has r + 1 entries, r after the shift),
+        // so only that part is copied: (r + 1) entries per row instead of N.
         for r in pos..N {
             if r + 1 >= n || r + 1 >= N {
                 break;
             }
-            let mut next = self.l[r + 1];
-            for c in pos..N {
-                if c + 1 >= N {
-                    break;
-                }
-                next[c] = next[c + 1];
-            }
-            self.l[r] = next;
+            let (head, tail) = self.l.split_at_mut(r + 1);
+            let (Some(dst), Some(src)) = (head.last_mut(), tail.first()) else {
+                break;
+            };
+            let (Some(dst_keep), Some(src_keep)) = (dst.get_mut(..pos), src.get(..pos)) else {
+                break;
+            };
+            dst_keep.copy_from_slice(src_keep);
+            let (Some(dst_shift), Some(src_shift)) = (dst.get_mut(pos..r), src.get(pos + 1..r + 1))
+            else {
+                break;
+            };
+            dst_shift.copy_from_slice(src_shift);
             self.d[r] = self.d[r + 1];
             self.act[r] = self.act[r + 1];
             self.upper[r] = self.upper[r + 1];
@@ -1015,70 +1022,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// substitution subtracts them in increasing k, which chains every entry to the one
     /// before: latency-bound); the same error bound, a different rounding.
     fn back_solve(&self, x: &mut [T; N]) {
-        let mut k = self.active_len().min(N);
-        while k >= 4 {
-            let (Some(ra), Some(rb), Some(rc), Some(rd)) = (
-                self.l.get(k - 1),
-                self.l.get(k - 2),
-                self.l.get(k - 3),
-                self.l.get(k - 4),
-            ) else {
-                return;
-            };
-            let Some(xs) = x.get_mut(..k) else {
-                return;
-            };
-            let (rest, block) = xs.split_at_mut(k - 4);
-            let [xd, xc, xb, xa] = block else {
-                return;
-            };
-            let (Some(lab), Some(lac), Some(lad), Some(lbc), Some(lbd), Some(lcd)) = (
-                ra.get(k - 2),
-                ra.get(k - 3),
-                ra.get(k - 4),
-                rb.get(k - 3),
-                rb.get(k - 4),
-                rc.get(k - 4),
-            ) else {
-                return;
-            };
-            let a = *xa;
-            *xb -= *lab * a;
-            let b = *xb;
-            *xc -= *lac * a;
-            *xc -= *lbc * b;
-            let c = *xc;
-            *xd -= *lad * a;
-            *xd -= *lbd * b;
-            *xd -= *lcd * c;
-            let d = *xd;
-            for ((((xj, pa), pb), pc), pd) in rest.iter_mut().zip(ra).zip(rb).zip(rc).zip(rd) {
-                *xj = (((*xj - *pa * a) - *pb * b) - *pc * c) - *pd * d;
-            }
-            k -= 4;
-        }
-        while k >= 1 {
-            let Some(ra) = self.l.get(k - 1) else {
-                return;
-            };
-            let Some(xs) = x.get_mut(..k) else {
-                return;
-            };
-            let (rest, last) = xs.split_at_mut(k - 1);
-            let [xa] = last else {
-                return;
-            };
-            let a = *xa;
-            for (xj, pa) in rest.iter_mut().zip(ra) {
-                *xj -= *pa * a;
-            }
-            k -= 1;
-        }
+        back_solve_rows(&self.l, self.active_len(), x);
     }
 
-    /// λ* = −(A_W A_Wᵀ)⁻¹ d_W on the first n entries (the rest 0): [`Self::ldl_solve`] of
-    /// −d_W, its forward half completed from `fwd` (see there) rather than redone.
-    fn solve_lam_star(&mut self) -> [T; N] {
+    /// λ* = −(A_W A_Wᵀ)⁻¹ d_W on the first n entries (the rest 0), into `lam_star`:
+    /// [`Self::ldl_solve`] of −d_W, its forward half completed from `fwd` (see there)
+    /// rather than redone.
+    fn solve_lam_star(&mut self) {
         let n = self.active_len();
         let from = self.fwd_valid.min(n);
         for k in from..N {
@@ -1089,15 +1039,14 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         }
         forward_rows(&self.l, n, &mut self.fwd, from);
         self.fwd_valid = n;
-        let mut x = [T::ZERO; N];
+        self.lam_star = [T::ZERO; N];
         for k in 0..N {
             if k >= n {
                 break;
             }
-            x[k] = self.fwd[k] / self.d[k];
+            self.lam_star[k] = self.fwd[k] / self.d[k];
         }
-        self.back_solve(&mut x);
-        x
+        back_solve_rows(&self.l, n, &mut self.lam_star);
     }
 
     /// u ← −A_Wᵀ λ*.
@@ -1742,6 +1691,67 @@ fn forward_rows<T: Real, const N: usize>(l: &[[T; N]; N], n: usize, x: &mut [T; 
     }
 }
 
+/// x ← L⁻ᵀ x on the first n entries (see [`Workspace::back_solve`]); a free function so
+/// that λ* is solved in place in the workspace.
+fn back_solve_rows<T: Real, const N: usize>(l: &[[T; N]; N], n: usize, x: &mut [T; N]) {
+    let mut k = n.min(N);
+    while k >= 4 {
+        let (Some(ra), Some(rb), Some(rc), Some(rd)) =
+            (l.get(k - 1), l.get(k - 2), l.get(k - 3), l.get(k - 4))
+        else {
+            return;
+        };
+        let Some(xs) = x.get_mut(..k) else {
+            return;
+        };
+        let (rest, block) = xs.split_at_mut(k - 4);
+        let [xd, xc, xb, xa] = block else {
+            return;
+        };
+        let (Some(lab), Some(lac), Some(lad), Some(lbc), Some(lbd), Some(lcd)) = (
+            ra.get(k - 2),
+            ra.get(k - 3),
+            ra.get(k - 4),
+            rb.get(k - 3),
+            rb.get(k - 4),
+            rc.get(k - 4),
+        ) else {
+            return;
+        };
+        let a = *xa;
+        *xb -= *lab * a;
+        let b = *xb;
+        *xc -= *lac * a;
+        *xc -= *lbc * b;
+        let c = *xc;
+        *xd -= *lad * a;
+        *xd -= *lbd * b;
+        *xd -= *lcd * c;
+        let d = *xd;
+        for ((((xj, pa), pb), pc), pd) in rest.iter_mut().zip(ra).zip(rb).zip(rc).zip(rd) {
+            *xj = (((*xj - *pa * a) - *pb * b) - *pc * c) - *pd * d;
+        }
+        k -= 4;
+    }
+    while k >= 1 {
+        let Some(ra) = l.get(k - 1) else {
+            return;
+        };
+        let Some(xs) = x.get_mut(..k) else {
+            return;
+        };
+        let (rest, last) = xs.split_at_mut(k - 1);
+        let [xa] = last else {
+            return;
+        };
+        let a = *xa;
+        for (xj, pa) in rest.iter_mut().zip(ra) {
+            *xj -= *pa * a;
+        }
+        k -= 1;
+    }
+}
+
 /// Whether every entry of `x` is finite, without a branch per entry: Σ xᵢ·0 is 0 exactly
 /// then (x·0 is NaN for an infinite or NaN x), summed in four partial sums (order does not
 /// matter: every finite term is ±0) so that it vectorises.
@@ -2365,7 +2375,8 @@ fn run<T: Real, const N: usize, const M: usize>(
 }
 
 /// A warm start is refused (the solve starts cold) when more than 1/`STALE_WARM_START_DIVISOR`
-/// of its inequality entries have a negative multiplier λ* at the new data (see
+/// of its inequality entries have a negative multiplier λ* at the new data, or when
+/// clipping those at zero loses more than half of λ*'s dual value (see
 /// `Workspace::warm_start_stale`).
 pub const STALE_WARM_START_DIVISOR: usize = 2;
 
@@ -2377,13 +2388,15 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// them re-enter later (on the shipped design's certificate: all 41 entries of a full
     /// working set dropped, then 34 of them re-added): at least 2 changes per wrong sign,
     /// against about |W| additions from a cold start. A working set with fewer wrong signs
-    /// (the common warm start along a closed loop) is kept. Cost: one LDLᵀ solve (|W|²
-    /// multiply-adds).
+    /// (the common warm start along a closed loop) is kept, unless clipping its wrong
+    /// signs at zero loses more than half of λ*'s dual value
+    /// ([`Self::clipped_warm_start_poor`]). Cost: one LDLᵀ solve (|W|² multiply-adds),
+    /// and with 0 < wrong signs ≤ |W|/2 one product δᵀKδ (≤ |W|²/4).
     fn warm_start_stale(&mut self, p: &Problem<'_, T, N, M>) -> bool {
         let n = self.active_len();
-        let ls = self.solve_lam_star();
-        self.lam_star = ls;
+        self.solve_lam_star();
         self.lam_star_fresh = true;
+        let ls = &self.lam_star;
         let mut negative = 0usize;
         for k in 0..N {
             if k >= n {
@@ -2398,7 +2411,59 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 negative += 1;
             }
         }
-        negative.saturating_mul(STALE_WARM_START_DIVISOR) > n
+        if negative.saturating_mul(STALE_WARM_START_DIVISOR) > n {
+            return true;
+        }
+        negative > 0 && self.clipped_warm_start_poor(p.set.dual_tol)
+    }
+
+    /// Does clipping λ* at zero lose more than half of its dual value? With the dual
+    /// objective q(λ) = −½λᵀKλ − d_Wᵀλ on W (K = A_W A_Wᵀ = LDLᵀ), maximised at λ* with
+    /// q(λ*) = −½d_Wᵀλ*, the clipped point λ⁺ = λ* + δ, δ = max(0, −λ*) on the
+    /// inequalities, has q(λ⁺) = q(λ*) − ½δᵀKδ, since Kλ* = −d_W: it is dual feasible,
+    /// a lower bound on the optimum the warm start begins with. When
+    /// q(λ⁺) < ½q(λ*) (δᵀKδ > q(λ*); also on a NaN) a few wrong signs carry most of the
+    /// dual value and the warm W is a poor start (on the issue-10 batches: warm 136
+    /// iterations against 66 cold). δᵀKδ = Σₖ dₖ(Lᵀδ)ₖ², (Lᵀδ) accumulated over the rows
+    /// with δᵣ ≠ 0 only (≤ |W|²/4 multiply-adds, as at most half of W has a wrong sign
+    /// here), in `t1`. `lam_star` must be the current λ*.
+    fn clipped_warm_start_poor(&mut self, dual_tol: T) -> bool {
+        let n = self.active_len();
+        self.t1 = [T::ZERO; N];
+        let mut q_star = T::ZERO;
+        for r in 0..N {
+            if r >= n {
+                break;
+            }
+            q_star -= self.dw[r] * self.lam_star[r];
+            let delta_r = -self.lam_star[r];
+            let wrong = matches!(
+                delta_r.partial_cmp(&dual_tol),
+                Some(core::cmp::Ordering::Greater)
+            );
+            if self.eq[r] || !wrong {
+                continue;
+            }
+            self.t1[r] += delta_r;
+            let (Some(row), Some(y)) = (self.l.get(r), self.t1.get_mut(..r)) else {
+                return true;
+            };
+            for (yj, lrj) in y.iter_mut().zip(row.iter()) {
+                *yj += *lrj * delta_r;
+            }
+        }
+        let mut quad = T::ZERO;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            quad += self.d[k] * self.t1[k] * self.t1[k];
+        }
+        // q(λ*) = −½d_Wᵀλ*; refuse when ½δᵀKδ > ½q(λ*), i.e. δᵀKδ > −½d_Wᵀλ*.
+        !matches!(
+            quad.partial_cmp(&(T::HALF * q_star)),
+            Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
+        )
     }
 }
 
@@ -2464,13 +2529,11 @@ fn iterate<T: Real, const N: usize, const M: usize>(
 
         // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
         let n = ws.active_len();
-        let ls = if ws.lam_star_fresh {
-            ws.lam_star
-        } else {
-            ws.solve_lam_star()
-        };
-        ws.lam_star = ls;
+        if !ws.lam_star_fresh {
+            ws.solve_lam_star();
+        }
         ws.lam_star_fresh = false;
+        let ls = &ws.lam_star;
         if !ls.iter().all(|x| x.is_finite()) {
             return (Status::NumericalError, iter, true);
         }
@@ -3964,6 +4027,49 @@ mod tests {
             &z_cold,
             "the refused warm start is exactly the cold solve"
         );
+    }
+
+    /// A warm start with few wrong signs is kept, unless those carry most of the dual
+    /// value. H = I and every lower bound zᵢ ≥ −1 active: at the new cost f the
+    /// multipliers on W are λ*ᵢ = fᵢ − 1, K = I, so with one wrong sign a = 1 − f₀ among
+    /// three λ*ᵢ = 1 (1 of 4 wrong: kept by the fraction test) clipping loses
+    /// δᵀKδ = a² of q(λ*) = ½(a² + 3), more than half when a² > 3. Kept, the solve drops
+    /// that bound (1 iteration); refused, it is the cold solve (3 additions).
+    #[test]
+    fn warm_start_losing_most_dual_value_when_clipped_is_refused() {
+        const N: usize = 4;
+        let base = Prob::<N, 1> {
+            h: eye(),
+            g: [[0.0; N]],
+            n_eq: 0,
+            f: [10.0; N],
+            w: [INF],
+            lb: [-1.0; N],
+            ub: [INF; N],
+        };
+        for (f0, refused) in [(0.0, false), (-10.0, true)] {
+            let mut ws = Workspace::new();
+            let first = solve_f64(&base, &Settings::default(), &mut ws);
+            assert_eq!((first.status, ws.active_len()), (Status::Solved, N));
+            let p = Prob::<N, 1> {
+                f: [f0, 2.0, 2.0, 2.0],
+                ..base
+            };
+            let warm = solve_f64(&p, &Settings::default(), &mut ws);
+            let (cold_info, z_cold) = cold(&p);
+            assert_eq!(
+                (warm.status, cold_info.status),
+                (Status::Solved, Status::Solved)
+            );
+            assert_eq!(cold_info.iterations, 3, "one addition per bound at -1");
+            assert!(close(ws.z(), &z_cold, 1e-12), "{:?} vs {z_cold:?}", ws.z());
+            if refused {
+                assert_eq!(warm.iterations, 3, "f0 = {f0}: refused, the cold path");
+                assert_eq!(ws.z(), &z_cold, "the refused warm start is the cold solve");
+            } else {
+                assert_eq!(warm.iterations, 1, "f0 = {f0}: kept, one removal");
+            }
+        }
     }
 
     #[test]
