@@ -1285,6 +1285,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn most_violated(
         &self,
         p: &Problem<'_, T, N, M>,
+        sides: &Sides<T, N, M>,
         gram_values: Option<&[T; M]>,
     ) -> Result<Option<(usize, bool, T)>, ()> {
         #[cfg(test)]
@@ -1307,7 +1308,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 gz[i] = dot(&p.data.m[i], &y);
             }
         }
-        self.pick_violated(p, &self.z, &gz)
+        self.pick_violated(p, sides, &self.z, &gz)
     }
 
     /// The rows outside W that the Gram table proves satisfied at u (= −A_Wᵀσλ*, as
@@ -1412,6 +1413,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn most_violated_gram(
         &self,
         p: &Problem<'_, T, N, M>,
+        sides: &Sides<T, N, M>,
         g: &[T],
         gz: &mut [T; M],
     ) -> Result<Option<(usize, bool, T)>, ()> {
@@ -1457,23 +1459,27 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
             w += 1;
         }
-        self.pick_violated(p, &zb, gz)
+        self.pick_violated(p, sides, &zb, gz)
     }
 
     /// The most violated constraint outside W given the bounds' values `zb` (z) and the
     /// rows' values `gz` (G z): the candidates, order and comparisons of a scan through
     /// [`Problem::limits`] (bounds first, upper side before lower, then the rows), written
-    /// as tight loops: a side is skipped by one comparison with `inf_bound` (inequality rows
-    /// have no lower side). `Err` if a value is not finite (one multiply-add per value:
-    /// x·0 is 0 for finite x and NaN otherwise) or the largest violation overflows.
+    /// as tight loops over the finite sides of [`Sides`] (an absent side is ±`T::MAX`,
+    /// which no finite value violates, so no comparison with `inf_bound` per value). One
+    /// branch per constraint, rarely taken: whether either side is violated; the members
+    /// of W (which sit on their side, to rounding) are skipped inside it, so that the
+    /// common path carries no test of membership. `Err` if a value is not finite (one
+    /// multiply-add per value: x·0 is 0 for finite x and NaN otherwise) or the largest
+    /// violation overflows.
     fn pick_violated(
         &self,
         p: &Problem<'_, T, N, M>,
+        sides: &Sides<T, N, M>,
         zb: &[T; N],
         gz: &[T; M],
     ) -> Result<Option<(usize, bool, T)>, ()> {
         let tol = p.set.primal_tol;
-        let inf = p.set.inf_bound;
         let (mut best_idx, mut best_up, mut best, mut best_score) =
             (usize::MAX, false, T::ZERO, T::ZERO);
         // A violation above `primal_tol` is a candidate; the largest violation² · weight
@@ -1491,38 +1497,75 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let probe = dot_prefix(zb, &[T::ZERO; N], N) + dot_prefix(gz, &[T::ZERO; M], M);
         for i in 0..N {
             let zi = zb[i];
-            if self.in_b[i] {
-                continue;
-            }
-            let (lo, hi) = (p.lb[i], p.ub[i]);
-            let weight = self.bound_weight[i];
-            if hi < inf {
-                take(i, true, zi - hi, weight);
-            }
-            if lo > -inf {
-                take(i, false, lo - zi, weight);
+            let (up, lo) = (zi - sides.hi_b[i], sides.lo_b[i] - zi);
+            if ((up > tol) | (lo > tol)) && !self.in_b[i] {
+                let weight = self.bound_weight[i];
+                take(i, true, up, weight);
+                take(i, false, lo, weight);
             }
         }
         let n_eq = p.data.n_eq.min(M);
         for i in 0..M {
             let gi = gz[i];
-            if self.in_g[i] {
-                continue;
-            }
-            let wi = p.w[i];
-            let weight = self.row_weight[i];
+            let up = gi - sides.hi_g[i];
             if i < n_eq {
-                // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one.
-                take(N + i, true, gi - wi, weight);
-                take(N + i, false, wi - gi, weight);
-            } else if wi < inf {
-                take(N + i, true, gi - wi, weight);
+                // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one (wᵢ = `hi_g[i]`).
+                let lo = sides.hi_g[i] - gi;
+                if ((up > tol) | (lo > tol)) && !self.in_g[i] {
+                    let weight = self.row_weight[i];
+                    take(N + i, true, up, weight);
+                    take(N + i, false, lo, weight);
+                }
+            } else if up > tol && !self.in_g[i] {
+                take(N + i, true, up, self.row_weight[i]);
             }
         }
         if probe != T::ZERO || !best.is_finite() {
             return Err(());
         }
         Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
+    }
+}
+
+/// The finite sides of every constraint (the rule of [`Problem::limits`]) as plain
+/// arrays for [`Workspace::pick_violated`], built once per [`iterate`] (N + M values): an
+/// absent side is `T::MAX` (upper) or −`T::MAX` (lower), against which no finite value is
+/// violated (x − MAX ≤ 0 ≤ `primal_tol`; a non-finite value fails the scan's probe anyway).
+struct Sides<T, const N: usize, const M: usize> {
+    /// Upper bound ubₖ of each zₖ (N, units of z), `T::MAX` where ubₖ ≥ `inf_bound`.
+    hi_b: [T; N],
+    /// Lower bound lbₖ of each zₖ (N, units of z), −`T::MAX` where lbₖ ≤ −`inf_bound`.
+    lo_b: [T; N],
+    /// Right-hand side wᵢ of each row (M, units of w), `T::MAX` for an inequality row with
+    /// wᵢ ≥ `inf_bound`; an equality row (i < n_eq) has wᵢ as both sides.
+    hi_g: [T; M],
+}
+
+impl<T: Real, const N: usize, const M: usize> Sides<T, N, M> {
+    fn new(p: &Problem<'_, T, N, M>) -> Self {
+        let inf = p.set.inf_bound;
+        let n_eq = p.data.n_eq.min(M);
+        let mut s = Self {
+            hi_b: [T::MAX; N],
+            lo_b: [-T::MAX; N],
+            hi_g: [T::MAX; M],
+        };
+        for i in 0..N {
+            let (lo, hi) = (p.lb[i], p.ub[i]);
+            if hi < inf {
+                s.hi_b[i] = hi;
+            }
+            if lo > -inf {
+                s.lo_b[i] = lo;
+            }
+        }
+        for i in 0..M {
+            let wi = p.w[i];
+            if i < n_eq || wi < inf {
+                s.hi_g[i] = wi;
+            }
+        }
+        s
     }
 }
 
@@ -2258,6 +2301,11 @@ fn iterate<T: Real, const N: usize, const M: usize>(
     // z lags u (the Gram scan does not need it): form it before returning at the cap.
     let mut z_stale = false;
     ws.lam = [T::ZERO; N];
+    // The finite sides of every constraint for the scans, once per call.
+    let sides = Sides::new(p);
+    // The rows' Gram values of the last Gram scan (overwritten whole by each, so zeroed
+    // once per call rather than per pass).
+    let mut gram_values = [T::ZERO; M];
     // Every pass either terminates or is followed by one that changes W, so this bound
     // is never the binding one; it only makes termination evident.
     let max_pass = u64::from(max_iter) * 2 + 4;
@@ -2342,11 +2390,10 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             // With a Gram table the candidate comes from it (z is formed only when needed);
             // "nothing violated" is always decided by the scan from the rows at z.
             let mut candidate = None;
-            let mut gram_values = [T::ZERO; M];
             let mut have_gram_values = false;
             if let Some(g) = p.data.gram {
                 have_gram_values = true;
-                match ws.most_violated_gram(p, g, &mut gram_values) {
+                match ws.most_violated_gram(p, &sides, g, &mut gram_values) {
                     Err(()) => return (Status::NumericalError, iter, true),
                     Ok(c) => candidate = c,
                 }
@@ -2358,7 +2405,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 if !ws.z.iter().all(|x| x.is_finite()) {
                     return (Status::NumericalError, iter, true);
                 }
-                match ws.most_violated(p, have_gram_values.then_some(&gram_values)) {
+                match ws.most_violated(p, &sides, have_gram_values.then_some(&gram_values)) {
                     Err(()) => return (Status::NumericalError, iter, true),
                     Ok(None) => {
                         let moved = refine(p, ws);
@@ -3655,6 +3702,171 @@ mod tests {
     fn random_larger_kkt_certificate() {
         assert_eq!(random_kkt::<8, 12>(0xabcd_ef01, 100), 100);
         assert_eq!(random_kkt::<12, 20>(0x1020_3040, 50), 50);
+    }
+
+    /// The scan for the constraint to add as its rule states it: every constraint in
+    /// index order through [`Problem::limits`] (bounds, upper side before lower, then the
+    /// rows), the members of W skipped, a side violated by more than `primal_tol` a
+    /// candidate, the largest violation² · weight chosen, the first on a tie; `Err` if a
+    /// value is not finite or the chosen violation overflows. Written independently of
+    /// [`Sides`] and of the loops of `pick_violated`.
+    fn pick_by_limits<T: Real, const N: usize, const M: usize>(
+        ws: &Workspace<T, N, M>,
+        p: &Problem<'_, T, N, M>,
+        zb: &[T; N],
+        gz: &[T; M],
+    ) -> Result<Option<(usize, bool, T)>, ()> {
+        let mut best: Option<(usize, bool, T, T)> = None;
+        let mut finite = true;
+        for idx in 0..N + M {
+            let (x, weight) = if idx < N {
+                (zb[idx], ws.bound_weight[idx])
+            } else {
+                (gz[idx - N], ws.row_weight[idx - N])
+            };
+            finite &= x.is_finite();
+            if ws.is_marked(idx) {
+                continue;
+            }
+            let lim = p.limits(idx).ok_or(())?;
+            for (up, viol) in [
+                (true, lim.hi.map(|h| x - h)),
+                (false, lim.lo.map(|l| l - x)),
+            ] {
+                let Some(viol) = viol else { continue };
+                if viol > p.set.primal_tol {
+                    let score = viol * viol * weight;
+                    if best.is_none_or(|b| score > b.3) {
+                        best = Some((idx, up, viol, score));
+                    }
+                }
+            }
+        }
+        if !finite || best.is_some_and(|b| !b.2.is_finite()) {
+            return Err(());
+        }
+        Ok(best.map(|b| (b.0, b.1, b.2)))
+    }
+
+    /// Random scans for `pick_violated` against `pick_by_limits`: values and weights on
+    /// coarse grids (ties of the score), bounds and right-hand sides at, beyond and just
+    /// inside ±`inf_bound`, fixed variables, equality rows, random members of W, and now
+    /// and then a non-finite value, a zero tolerance or an overflowing violation. Returns
+    /// (scans, scans with a candidate, scans with `Err`).
+    fn pick_matches_rule<T: Real, const N: usize, const M: usize>(
+        seed: u64,
+        count: usize,
+    ) -> (usize, usize, usize) {
+        let mut rng = XorShift(seed);
+        let (mut picked, mut errors) = (0, 0);
+        let r_inv = [[T::ZERO; N]; N];
+        let m = [[T::ZERO; N]; M];
+        let (pv_b, pv_g) = ([T::ZERO; N], [T::ZERO; M]);
+        let f = [T::ZERO; N];
+        for case in 0..count {
+            let mut set = Settings::<T>::new();
+            if rng.chance(0.2) {
+                set.primal_tol = T::ZERO;
+            } else if rng.chance(0.2) {
+                set.primal_tol = T::from_f64(0.25);
+            }
+            let big = set.inf_bound.to_f64();
+            let grid = |rng: &mut XorShift| T::from_f64((rng.uniform(-8.0, 8.0)).round() * 0.25);
+            let side = |rng: &mut XorShift, sign: f64, x: T| -> T {
+                match rng.next() % 8 {
+                    0 => T::from_f64(sign * big),
+                    1 => T::from_f64(sign * big * 0.5),
+                    2 => T::from_f64(sign * big * 4.0).max(-T::MAX).min(T::MAX),
+                    3 => sign_max::<T>(sign),
+                    _ => x,
+                }
+            };
+            let mut lb = [T::ZERO; N];
+            let mut ub = [T::ZERO; N];
+            for k in 0..N {
+                let (a, b) = (grid(&mut rng), grid(&mut rng));
+                let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+                lb[k] = side(&mut rng, -1.0, lo);
+                ub[k] = if rng.chance(0.15) && lb[k] > -set.inf_bound {
+                    lb[k]
+                } else {
+                    side(&mut rng, 1.0, hi)
+                };
+            }
+            let n_eq = (rng.next() as usize) % (M.min(3) + 1);
+            let mut w = [T::ZERO; M];
+            for (i, wi) in w.iter_mut().enumerate() {
+                let x = grid(&mut rng);
+                *wi = if i < n_eq { x } else { side(&mut rng, 1.0, x) };
+            }
+            let data = QpData {
+                r_inv: &r_inv,
+                m: &m,
+                n_eq,
+                gram: None,
+            };
+            let p = Problem {
+                data: &data,
+                f: &f,
+                w: &w,
+                lb: &lb,
+                ub: &ub,
+                set: &set,
+                pv_b: &pv_b,
+                pv_g: &pv_g,
+                pv_kept: false,
+                proof: None,
+            };
+            assert!(p.inputs_valid(), "case {case}");
+            let mut ws = Workspace::<T, N, M>::new();
+            let weights = [0.5, 1.0, 2.0, 3.0];
+            for k in 0..N {
+                ws.in_b[k] = rng.chance(0.3);
+                ws.bound_weight[k] = T::from_f64(weights[(rng.next() % 4) as usize]);
+            }
+            for i in 0..M {
+                ws.in_g[i] = rng.chance(0.3);
+                ws.row_weight[i] = T::from_f64(weights[(rng.next() % 4) as usize]);
+            }
+            let mut zb: [T; N] = core::array::from_fn(|_| grid(&mut rng));
+            let mut gz: [T; M] = core::array::from_fn(|_| grid(&mut rng));
+            match rng.next() % 40 {
+                0 => zb[(rng.next() as usize) % N] = T::NAN,
+                1 => gz[(rng.next() as usize) % M] = T::MAX * T::from_f64(2.0),
+                2 => zb[(rng.next() as usize) % N] = -T::MAX * T::from_f64(2.0),
+                3 => zb[(rng.next() as usize) % N] = T::MAX,
+                4 => gz[(rng.next() as usize) % M] = -T::MAX,
+                _ => {}
+            }
+            let sides = Sides::new(&p);
+            let got = ws.pick_violated(&p, &sides, &zb, &gz);
+            let want = pick_by_limits(&ws, &p, &zb, &gz);
+            let bits = |r: Result<Option<(usize, bool, T)>, ()>| {
+                r.map(|c| c.map(|(i, up, v)| (i, up, v.to_f64().to_bits())))
+            };
+            assert_eq!(bits(got), bits(want), "case {case}");
+            picked += usize::from(matches!(want, Ok(Some(_))));
+            errors += usize::from(want.is_err());
+        }
+        (count, picked, errors)
+    }
+
+    fn sign_max<T: Real>(sign: f64) -> T {
+        if sign < 0.0 { -T::MAX } else { T::MAX }
+    }
+
+    #[test]
+    fn pick_violated_follows_the_rule() {
+        for (scans, picked, errors) in [
+            pick_matches_rule::<f64, 7, 9>(0x5ca7_0001, 4000),
+            pick_matches_rule::<f32, 7, 9>(0x5ca7_0002, 4000),
+            pick_matches_rule::<f64, 1, 1>(0x5ca7_0003, 1000),
+            pick_matches_rule::<f32, 13, 5>(0x5ca7_0004, 2000),
+        ] {
+            // Both outcomes and the error path are exercised, not only "nothing to add".
+            assert!(picked > scans / 3 && picked < scans, "{picked} of {scans}");
+            assert!(errors > scans / 100, "{errors} errors of {scans}");
+        }
     }
 
     #[test]
