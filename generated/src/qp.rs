@@ -3751,7 +3751,8 @@ mod tests {
     /// Random scans for `pick_violated` against `pick_by_limits`: values and weights on
     /// coarse grids (ties of the score), bounds and right-hand sides at, beyond and just
     /// inside ±`inf_bound`, fixed variables, equality rows, random members of W, and now
-    /// and then a non-finite value, a zero tolerance or an overflowing violation. Returns
+    /// and then a non-finite value, a zero tolerance, a zero weight, a score that overflows
+    /// or a negative or NaN weight. Returns
     /// (scans, scans with a candidate, scans with `Err`).
     fn pick_matches_rule<T: Real, const N: usize, const M: usize>(
         seed: u64,
@@ -3819,14 +3820,15 @@ mod tests {
             };
             assert!(p.inputs_valid(), "case {case}");
             let mut ws = Workspace::<T, N, M>::new();
-            let weights = [0.5, 1.0, 2.0, 3.0];
+            // A zero weight gives a candidate of score 0 (still a candidate).
+            let weights = [0.0, 0.5, 1.0, 2.0, 3.0];
             for k in 0..N {
                 ws.in_b[k] = rng.chance(0.3);
-                ws.bound_weight[k] = T::from_f64(weights[(rng.next() % 4) as usize]);
+                ws.bound_weight[k] = T::from_f64(weights[(rng.next() % 5) as usize]);
             }
             for i in 0..M {
                 ws.in_g[i] = rng.chance(0.3);
-                ws.row_weight[i] = T::from_f64(weights[(rng.next() % 4) as usize]);
+                ws.row_weight[i] = T::from_f64(weights[(rng.next() % 5) as usize]);
             }
             let mut zb: [T; N] = core::array::from_fn(|_| grid(&mut rng));
             let mut gz: [T; M] = core::array::from_fn(|_| grid(&mut rng));
@@ -3836,6 +3838,12 @@ mod tests {
                 2 => zb[(rng.next() as usize) % N] = -T::MAX * T::from_f64(2.0),
                 3 => zb[(rng.next() as usize) % N] = T::MAX,
                 4 => gz[(rng.next() as usize) % M] = -T::MAX,
+                // Finite violations whose square overflows.
+                5 => zb[(rng.next() as usize) % N] = T::MAX * T::EPS,
+                6 => gz[(rng.next() as usize) % M] = -T::MAX * T::EPS,
+                // Weights no setup of the generator gives.
+                7 => ws.bound_weight[(rng.next() as usize) % N] = -T::ONE,
+                8 => ws.row_weight[(rng.next() as usize) % M] = T::NAN,
                 _ => {}
             }
             let sides = Sides::new(&p);
