@@ -1527,7 +1527,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 }
 
 /// The finite sides of every constraint (the rule of [`Problem::limits`]) as plain
-/// arrays for [`Workspace::pick_violated`], built once per [`iterate`] (N + M values): an
+/// arrays for [`Workspace::pick_violated`], built once per [`iterate`] (2N + M values): an
 /// absent side is `T::MAX` (upper) or −`T::MAX` (lower), against which no finite value is
 /// violated (x − MAX ≤ 0 ≤ `primal_tol`; a non-finite value fails the scan's probe anyway).
 struct Sides<T, const N: usize, const M: usize> {
