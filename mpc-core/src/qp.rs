@@ -1417,12 +1417,6 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         gz: &mut [T; M],
     ) -> Result<Option<(usize, bool, T)>, ()> {
         let mut zb = [T::ZERO; N];
-        for k in 0..N {
-            zb[k] = -p.pv_b[k];
-        }
-        for i in 0..M {
-            gz[i] = -p.pv_g[i];
-        }
         let n = self.active_len().min(N);
         let width = N.saturating_add(M);
         // Row `act[w]` of G_all (contiguous: the bounds' entries, then the rows') split
@@ -1436,8 +1430,36 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             Ok((row_b, row_g, c))
         };
         // Four working-set rows per pass over the values (one load and store of each
-        // value per four rows), then the remaining ones singly.
+        // value per four rows), then the remaining ones singly. The first pass starts
+        // from −A v itself (−(A v)ᵢ − …, the same operations as seeding the values with
+        // −A v and subtracting, without a pass of its own).
         let mut w = 0usize;
+        if n >= 4 {
+            let (b0, g0, c0) = entry(0)?;
+            let (b1, g1, c1) = entry(1)?;
+            let (b2, g2, c2) = entry(2)?;
+            let (b3, g3, c3) = entry(3)?;
+            let c = [c0, c1, c2, c3];
+            seed_sub_combination4(&mut zb, p.pv_b, [b0, b1, b2, b3], c);
+            seed_sub_combination4(gz, p.pv_g, [g0, g1, g2, g3], c);
+            w = 4;
+        } else if n >= 1 {
+            let (row_b, row_g, c) = entry(0)?;
+            for ((zk, pk), gk) in zb.iter_mut().zip(p.pv_b.iter()).zip(row_b.iter()) {
+                *zk = -*pk - c * *gk;
+            }
+            for ((gi, pi), gk) in gz.iter_mut().zip(p.pv_g.iter()).zip(row_g.iter()) {
+                *gi = -*pi - c * *gk;
+            }
+            w = 1;
+        } else {
+            for k in 0..N {
+                zb[k] = -p.pv_b[k];
+            }
+            for i in 0..M {
+                gz[i] = -p.pv_g[i];
+            }
+        }
         while w + 4 <= n {
             let (b0, g0, c0) = entry(w)?;
             let (b1, g1, c1) = entry(w + 1)?;
@@ -1504,18 +1526,19 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             }
         }
         let n_eq = p.data.n_eq.min(M);
-        for i in 0..M {
+        for i in 0..n_eq {
+            // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one (wᵢ = `hi_g[i]`).
             let gi = gz[i];
-            let up = gi - sides.hi_g[i];
-            if i < n_eq {
-                // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one (wᵢ = `hi_g[i]`).
-                let lo = sides.hi_g[i] - gi;
-                if ((up > tol) | (lo > tol)) && !self.in_g[i] {
-                    let weight = self.row_weight[i];
-                    take(N + i, true, up, weight);
-                    take(N + i, false, lo, weight);
-                }
-            } else if up > tol && !self.in_g[i] {
+            let (up, lo) = (gi - sides.hi_g[i], sides.hi_g[i] - gi);
+            if ((up > tol) | (lo > tol)) && !self.in_g[i] {
+                let weight = self.row_weight[i];
+                take(N + i, true, up, weight);
+                take(N + i, false, lo, weight);
+            }
+        }
+        for i in n_eq..M {
+            let up = gz[i] - sides.hi_g[i];
+            if up > tol && !self.in_g[i] {
                 take(N + i, true, up, self.row_weight[i]);
             }
         }
@@ -1810,6 +1833,17 @@ fn sub_combination4<T: Real>(out: &mut [T], r: [&[T]; 4], c: [T; 4]) {
     let [c0, c1, c2, c3] = c;
     for ((((o, a0), a1), a2), a3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
         *o -= (c0 * *a0 + c1 * *a1) + (c2 * *a2 + c3 * *a3);
+    }
+}
+
+/// out ← −base − Σ₀³ cᵢ rᵢ: [`sub_combination4`] on out = −base, bit for bit, in one pass.
+#[inline]
+fn seed_sub_combination4<T: Real>(out: &mut [T], base: &[T], r: [&[T]; 4], c: [T; 4]) {
+    let [r0, r1, r2, r3] = r;
+    let [c0, c1, c2, c3] = c;
+    let rows = r0.iter().zip(r1).zip(r2).zip(r3);
+    for ((o, b), (((a0, a1), a2), a3)) in out.iter_mut().zip(base).zip(rows) {
+        *o = -*b - ((c0 * *a0 + c1 * *a1) + (c2 * *a2 + c3 * *a3));
     }
 }
 
