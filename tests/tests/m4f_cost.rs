@@ -58,8 +58,10 @@ fn the_shipped_worst_case_is_the_model_at_the_cap_with_a_full_working_set() {
 
 #[test]
 fn a_worst_case_above_the_budget_is_an_error_saying_what_to_change() {
-    let err = generator::pipeline::design(&with_solver("budget_fraction", json!(0.5)))
-        .expect_err("the shipped solver's worst case exceeds T/2")
+    // With this test's 1,000 certificate samples the cap is about 70 iterations, whose
+    // certified cost (about 9.5 ms since the session-7 solver) fits T/2 but not T/5.
+    let err = generator::pipeline::design(&with_solver("budget_fraction", json!(0.2)))
+        .expect_err("the shipped solver's worst case exceeds T/5")
         .to_string();
     eprintln!("{err}");
     for needle in [
