@@ -240,34 +240,25 @@ fn item_declaration(item: &Item, k: usize) -> TokenStream {
 /// bits little-endian (see `mpc_core::integrity`).
 pub fn constants_crc32(input: &EmitInput) -> u32 {
     let mut crc = mpc_core::integrity::Crc32::new();
-    for item in &input.items {
-        match input.scalar {
-            Scalar::F64 => crc.update(&item.values),
-            Scalar::F32 => {
-                // `to_scalar` rounds to the nearest f32, so the cast back is exact.
-                let v: Vec<f32> = item
-                    .values
-                    .iter()
-                    .map(|x| to_scalar(*x, Scalar::F32) as f32)
-                    .collect();
-                crc.update(&v);
-            }
+    // Values as the module holds them: f64, or rounded to the nearest f32 (`to_scalar`, so
+    // the cast back is exact).
+    let real = |crc: &mut mpc_core::integrity::Crc32, v: &[f64]| match input.scalar {
+        Scalar::F64 => crc.update(v),
+        Scalar::F32 => {
+            let v: Vec<f32> = v
+                .iter()
+                .map(|x| to_scalar(*x, Scalar::F32) as f32)
+                .collect();
+            crc.update(&v);
         }
+    };
+    for item in &input.items {
+        real(&mut crc, &item.values);
     }
     for (_, _, values, _) in &input.index_arrays {
         crc.update(values);
     }
     if let Some(t) = &input.explicit {
-        let real = |crc: &mut mpc_core::integrity::Crc32, v: &[f64]| match input.scalar {
-            Scalar::F64 => crc.update(v),
-            Scalar::F32 => {
-                let v: Vec<f32> = v
-                    .iter()
-                    .map(|x| to_scalar(*x, Scalar::F32) as f32)
-                    .collect();
-                crc.update(&v);
-            }
-        };
         real(&mut crc, &t.half_width);
         real(&mut crc, &t.normals.concat());
         real(&mut crc, &t.offsets);
