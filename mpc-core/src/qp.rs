@@ -1163,32 +1163,37 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// vectorises: the final check behind [`Status::Solved`], where the Gram scan at this u
     /// has just found nothing, almost always ends here; `false` hands the values to the
     /// full choice, which then decides (so the outcome is exactly the choice's).
-    fn nothing_violated(&self, p: &Problem<'_, T, N, M>, zb: &[T; N], gz: &[T; M]) -> bool {
+    /// The sides are [`Sides`]' (an absent one ±`T::MAX`, which no finite value violates),
+    /// the same that the choice tests.
+    fn nothing_violated(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        sides: &Sides<T, N, M>,
+        zb: &[T; N],
+        gz: &[T; M],
+    ) -> bool {
         let tol = p.set.primal_tol;
-        let inf = p.set.inf_bound;
         let mut bad = !(all_finite(zb) & all_finite(gz));
         for (((zi, lo), hi), member) in zb
             .iter()
-            .zip(p.lb.iter())
-            .zip(p.ub.iter())
+            .zip(sides.lo_b.iter())
+            .zip(sides.hi_b.iter())
             .zip(self.in_b.iter())
         {
             let (zi, lo, hi) = (*zi, *lo, *hi);
-            let violated = ((hi < inf) & (zi - hi > tol)) | ((lo > -inf) & (lo - zi > tol));
-            bad |= !*member & violated;
+            bad |= !*member & ((zi - hi > tol) | (lo - zi > tol));
         }
-        // Equality rows (both sides), then the inequality rows (upper side, if finite).
+        // Equality rows (both sides at wᵢ), then the inequality rows (upper side).
         let n_eq = p.data.n_eq.min(M);
         let (g_eq, g_in) = gz.split_at(n_eq);
-        let (w_eq, w_in) = p.w.split_at(n_eq);
+        let (w_eq, w_in) = sides.hi_g.split_at(n_eq);
         let (m_eq, m_in) = self.in_g.split_at(n_eq);
         for ((gi, wi), member) in g_eq.iter().zip(w_eq.iter()).zip(m_eq.iter()) {
             let (gi, wi) = (*gi, *wi);
             bad |= !*member & ((gi - wi > tol) | (wi - gi > tol));
         }
         for ((gi, wi), member) in g_in.iter().zip(w_in.iter()).zip(m_in.iter()) {
-            let (gi, wi) = (*gi, *wi);
-            bad |= !*member & (wi < inf) & (gi - wi > tol);
+            bad |= !*member & (*gi - *wi > tol);
         }
         !bad
     }
@@ -1303,7 +1308,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 gz[i] = dot(&p.data.m[i], &y);
             }
         }
-        if formed && self.nothing_violated(p, &self.z, &gz) {
+        if formed && self.nothing_violated(p, sides, &self.z, &gz) {
             // The final check's common outcome, decided without the choice's branches.
             return Ok(None);
         }
