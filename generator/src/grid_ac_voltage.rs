@@ -87,9 +87,9 @@ pub fn validate(grid: &Grid, p_max_mvar: f64) -> Result<(), GenError> {
             }
         }
     }
-    for (m, _, _) in regulated_ends(grid) {
+    for (m, _, end, _) in regulated_ends(grid) {
         let link = &grid.hvdc[m / 2];
-        let id = regulator_id(&link.id, if m % 2 == 0 { "from" } else { "to" });
+        let id = regulator_id(&link.id, end);
         if let Some(k) = grid.static_generators.iter().position(|u| u.id == id) {
             return Err(GenError::Invalid {
                 element: format!("static_generators[{k}]"),
@@ -106,15 +106,15 @@ pub fn validate(grid: &Grid, p_max_mvar: f64) -> Result<(), GenError> {
 }
 
 /// The converter ends under AC-voltage control: (end index m in [`Grid::converter_bus`]
-/// order, bus id, control).
-fn regulated_ends(grid: &Grid) -> Vec<(usize, u32, &AcVoltageControl)> {
+/// order, bus id, `"from"` or `"to"`, control).
+fn regulated_ends(grid: &Grid) -> Vec<(usize, u32, &'static str, &AcVoltageControl)> {
     let mut out = Vec::new();
     for (k, h) in grid.hvdc.iter().enumerate() {
         if let Some(c) = &h.ac_voltage_from {
-            out.push((2 * k, h.from_bus, c));
+            out.push((2 * k, h.from_bus, "from", c));
         }
         if let Some(c) = &h.ac_voltage_to {
-            out.push((2 * k + 1, h.to_bus, c));
+            out.push((2 * k + 1, h.to_bus, "to", c));
         }
     }
     out
@@ -133,8 +133,8 @@ pub fn any(grid: &Grid) -> bool {
 pub fn with_converter_regulators(grid: &Grid) -> Grid {
     let mut g = grid.clone();
     let base = grid.system.base_mva;
-    for (m, bus, c) in regulated_ends(grid) {
-        let (link, end) = (&grid.hvdc[m / 2], if m % 2 == 0 { "from" } else { "to" });
+    for (m, bus, end, c) in regulated_ends(grid) {
+        let link = &grid.hvdc[m / 2];
         g.static_generators.push(StaticGenerator {
             id: regulator_id(&link.id, end),
             bus,
@@ -156,7 +156,7 @@ pub fn with_converter_regulators(grid: &Grid) -> Grid {
 /// and is dropped).
 pub fn move_to_converters(grid: &Grid, mut pf: PowerFlow) -> PowerFlow {
     let n_file = grid.static_generators.len();
-    for ((m, _, _), s) in regulated_ends(grid)
+    for ((m, _, _, _), s) in regulated_ends(grid)
         .into_iter()
         .zip(pf.static_s_pu.iter().skip(n_file))
     {
