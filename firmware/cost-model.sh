@@ -71,14 +71,17 @@ for line in open(f"{out}/counts"):
 base = counts[0]
 rows = []
 for line in open(f"{out}/out"):
-    m = re.match(r"fw: cost (\d+) iterations=(\d+) working_set=(\d+) status=(\d+)", line)
+    m = re.match(r"fw: cost (\d+) iterations=(\d+) working_set=(\d+) seeded=(\d+) status=(\d+)", line)
     if m:
-        k, it, w, st = map(int, m.groups())
-        rows.append((counts[k + 1] - base, it, w, st))
+        k, it, w, sd, st = map(int, m.groups())
+        rows.append((counts[k + 1] - base, it, w, st, sd))
 y = np.array([r[0] for r in rows], float)
 it = np.array([r[1] for r in rows], float)
 w = np.array([r[2] for r in rows], float)
-A = np.column_stack([np.ones_like(it), it, it * w])
+sd = np.array([r[4] for r in rows], float)
+# The seed of s entries (qp::Workspace::seed_working_set) factorises them from scratch:
+# Σₖ k Gram entries and a forward substitution of k²/2 per entry, ≈ s²/2 and s³/6.
+A = np.column_stack([np.ones_like(it), it, it * w, sd * sd, sd * sd * sd])
 coef, *_ = np.linalg.lstsq(A, y, rcond=None)
 pred = A @ coef
 rel = np.abs(pred - y) / y
@@ -88,10 +91,13 @@ model = {
     "format": "m4f-cost/1",
     "nz": dim("NZ"),
     "nc": dim("NC"),
-    "what": "instructions of one f32 mpc::step on the emulated Cortex-M4F (QEMU mps2-an386, insncount plugin, markers excluded), cold, as a + b·iterations + c·iterations·|W| (|W| the final working-set size)",
+    "what": "instructions of one f32 mpc::step on the emulated Cortex-M4F (QEMU mps2-an386, insncount plugin, markers excluded), cold, as a + b·iterations + c·iterations·|W| + d·s² + e·s³ (|W| the final working-set size, s the entries seeded from the base guess)",
     "a": round(float(coef[0]), 1),
     "b": round(float(coef[1]), 3),
     "c": round(float(coef[2]), 3),
+    "d": round(float(coef[3]), 4),
+    "e": round(float(coef[4]), 5),
+    "seeded_max": int(sd.max()),
     "steps": len(rows),
     "iterations_max": int(it.max()),
     "working_set_max": int(w.max()),
@@ -107,5 +113,5 @@ with open("generator/data/m4f_cost.json", "w") as f:
     f.write("\n")
 print(json.dumps(model, indent=2, ensure_ascii=False))
 for r in sorted(rows, key=lambda r: r[1])[:: max(1, len(rows) // 12)]:
-    print("steps: instructions %9d  iterations %3d  |W| %2d  status %d" % r)
+    print("steps: instructions %9d  iterations %3d  |W| %2d  status %d  seeded %2d" % r)
 PY

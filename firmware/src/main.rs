@@ -157,9 +157,10 @@ fn cost_model(controller: &mut ctrl::Controller, line: &mut Line) {
         fw_step_end(out.iterations);
         let _ = writeln!(
             line,
-            "fw: cost {k} iterations={} working_set={} status={}",
+            "fw: cost {k} iterations={} working_set={} seeded={} status={}",
             out.iterations,
             controller.working_set_len(),
+            controller.seeded_len(),
             out.status as u8
         );
         line.flush();

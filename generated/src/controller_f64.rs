@@ -5,9 +5,9 @@
 //! Case: Kundur two-area system (Example 12.6) with a VSC-HVDC link 7-9 in parallel with the weak tie. Scalar type: `f64`.
 //! All arrays are row-major. States x = (θ₁…θ_NG rad, θ̇₁…θ̇_NG rad/s); inputs u = (Re I_h… , Im I_h…) pu on the system base.
 //!
-//! Iteration cap `MAX_ITERATIONS` = 105: sampling certificate: n = 100000 QPs (50000 independent), none above 105 iterations: P(iterations > 105) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
+//! Iteration cap `MAX_ITERATIONS` = 104: sampling certificate: n = 100000 QPs (50000 independent), none above 104 iterations: P(iterations > 104) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
 //!
-//! Certified worst case on the Cortex-M4F (f32): 105 iterations with |W| ≤ 41: 2.350e6 instructions (a + b·it + c·it·|W|, a = 26686, b = 4605, c = 427.3; `generator/data/m4f_cost.json`) ≈ 2.350e6 cycles at 1 cycle/instruction = 13.99 ms at 168 MHz, 0.70 × the budget 20.00 ms, 14.0 × 1 ms.
+//! Certified worst case on the Cortex-M4F (f32): 104 iterations with |W| ≤ 41 after a seed of ≤ 35 entries: 2.593e6 instructions (a + b·it + c·it·|W| + d·s² + e·s³, a = 35863, b = 2137, c = 473.2, d = 259.28, e = 0.000 (d, e ≥ 0); `generator/data/m4f_cost.json`) ≈ 2.593e6 cycles at 1 cycle/instruction = 15.44 ms at 168 MHz, 0.77 × the budget 20.00 ms, 15.4 × 1 ms.
 use crate::fast::{FastLaw, SetupMaps};
 use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
@@ -77,8 +77,8 @@ pub const CURRENT_PLAUSIBLE_PU: Real = 50.0;
 pub const FREQUENCY_PLAUSIBLE_HZ: Real = 6.0;
 /// K: samples without a usable measurement (or QP) before the command falls back to u_ss.
 pub const MAX_LOST_SAMPLES: u32 = 5;
-/// Iteration cap of the QP solver: the worst case seen on the host, no margin; sampling certificate: n = 100000 QPs (50000 independent), none above 105 iterations: P(iterations > 105) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone).
-pub const MAX_ITERATIONS: u32 = 105;
+/// Iteration cap of the QP solver: the worst case seen on the host, no margin; sampling certificate: n = 100000 QPs (50000 independent), none above 104 iterations: P(iterations > 104) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone).
+pub const MAX_ITERATIONS: u32 = 104;
 /// T in µs: the grid of the PMU time stamps the estimator accepts.
 pub const DT_US: u32 = 20000;
 /// Samples a time stamp waits for missing frames before the estimator uses the ones it has.

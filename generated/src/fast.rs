@@ -100,6 +100,63 @@ pub fn solve_on_base<T: Real, const NX: usize, const NZ: usize, const NC: usize>
     Some(z)
 }
 
+/// The constraints that the base solution z = K p + k violates, as a guess of the QP's
+/// optimal working set, written into `guess` (at most NZ entries: W₀'s pinned bounds
+/// first, then the violated bounds of the free entries, then the violated rows, in index
+/// order, cut at NZ) and counted. Each entry is (constraint index, upper side), numbered as
+/// in [`crate::qp`] (k < NZ the bound on zₖ, NZ + i row i). Costs (NZ + NC)·NX
+/// multiply-adds, the margins [`solve_on_base`] would test, all of them. On the shipped
+/// design's sampled states (N = 10) the guess holds a median 96 % of entries of the
+/// optimal working set and finds 80 % of it (see `docs/design.md`, "The base guess").
+/// A non-finite margin counts as no violation (the solver's own checks handle the data).
+pub fn base_violations<T: Real, const NX: usize, const NZ: usize, const NC: usize>(
+    law: &FastLaw<'_, T, NX, NZ, NC>,
+    p: &[T; NX],
+    z_lower: &[T; NZ],
+    z_upper: &[T; NZ],
+    settings: &Settings<T>,
+    guess: &mut [(usize, bool); NZ],
+) -> usize {
+    let tol = settings.primal_tol;
+    let first = law.pinned_first.min(NZ);
+    let mut count = 0usize;
+    let mut push = |idx: usize, upper: bool| {
+        if let Some(slot) = guess.get_mut(count) {
+            *slot = (idx, upper);
+            count += 1;
+        }
+    };
+    for i in first..NZ {
+        push(i, false);
+    }
+    for (i, ((row, off), (lo, hi))) in law
+        .gain
+        .iter()
+        .zip(law.offset.iter())
+        .zip(z_lower.iter().zip(z_upper.iter()))
+        .enumerate()
+        .take(first)
+    {
+        let v = affine(row, p, *off);
+        if v - *hi > tol {
+            push(i, true);
+        } else if *lo - v > tol {
+            push(i, false);
+        }
+    }
+    for (i, (row, off)) in law
+        .row_margin_gain
+        .iter()
+        .zip(law.row_margin_offset.iter())
+        .enumerate()
+    {
+        if affine(row, p, *off) < -tol {
+            push(NZ.saturating_add(i), true);
+        }
+    }
+    count
+}
+
 /// The solver's per-solve setup as maps affine in the parameter p, precomputed by the
 /// generator (`generator/src/setup_maps.rs`; the emitted `SETUP_*` items): with
 /// f = F p + f₀ the linear term of the QP,

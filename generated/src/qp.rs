@@ -536,6 +536,8 @@ pub struct Workspace<T, const N: usize, const M: usize> {
     /// its drift must not reach the rounding bound of `refine`, past which every solve
     /// would pay a refinement and the full check behind `Solved`).
     updates: usize,
+    /// Entries placed by the last [`Self::seed_working_set`] (0 if it kept W or none ran).
+    seeded: usize,
     /// 1/‖aᵢ‖² of every bound row (row i of R⁻¹) and general row (row i of M), for the
     /// normalised choice of the constraint to add ([`Workspace::set_row_weights`]); set at
     /// the start of every solve.
@@ -583,6 +585,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             u: [T::ZERO; N],
             z: [T::ZERO; N],
             updates: 0,
+            seeded: 0,
             bound_weight: [T::ZERO; N],
             row_weight: [T::ZERO; M],
         }
@@ -930,6 +933,77 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         true
     }
 
+    /// Start the next solve from the working set `entries` ((index, upper side) each, as
+    /// [`crate::fast::base_violations`] gives them) instead of the kept one: factorised from
+    /// scratch here (Σₖ k multiply-adds per entry with the Gram table, |W|·N without),
+    /// skipping an entry that is repeated, has no such side, or is dependent on those
+    /// before it; λ = 0. The solve then treats it as any warm start (`run`: refused when
+    /// stale, `iterate` from λ = 0 otherwise). Without a Gram table the workspace is left
+    /// cold. The kept working set stays instead when it differs from `entries` in at most
+    /// `keep_within` constraints (|W Δ entries|, by index): along a closed loop it is
+    /// the better start. Returns whether W was replaced.
+    pub fn seed_working_set(
+        &mut self,
+        data: &QpData<'_, T, N, M>,
+        lb: &[T; N],
+        ub: &[T; N],
+        w: &[T; M],
+        entries: &[(usize, bool)],
+        keep_within: usize,
+    ) -> bool {
+        let n_prev = self.active_len();
+        if n_prev > 0 && self.is_sane() {
+            let listed = entries.len().min(N);
+            let mut shared = 0usize;
+            for &(idx, _) in entries.iter().take(N) {
+                shared += usize::from(idx < N.saturating_add(M) && self.is_marked(idx));
+            }
+            let distance = (listed - shared.min(listed)) + (n_prev - shared.min(n_prev));
+            if distance <= keep_within {
+                self.seeded = 0;
+                return false;
+            }
+        }
+        self.clear_working_set();
+        self.seeded = 0;
+        if data.gram.is_none() {
+            return true;
+        }
+        let n_eq = data.n_eq.min(M);
+        for &(idx, upper) in entries.iter().take(N) {
+            if idx >= N.saturating_add(M) || self.is_marked(idx) {
+                continue;
+            }
+            // Inequalities only (a row's upper side; a bound that is not fixed): the solve
+            // checks the sides themselves again (`factor_reusable`) and rebuilds if needed.
+            let inequality = if idx < N {
+                lb.get(idx) != ub.get(idx)
+            } else {
+                upper && idx - N >= n_eq && w.get(idx - N).is_some()
+            };
+            if !inequality {
+                continue;
+            }
+            if let Ok(piv) = self.factor_row(data, idx, upper, T::DEFAULT_ZERO_TOL) {
+                self.push_entry(idx, upper, false, piv, T::ZERO);
+            }
+        }
+        self.updates = 0;
+        self.seeded = self.active_len();
+        true
+    }
+
+    /// The entries the last [`Self::seed_working_set`] placed (0 when it kept the working
+    /// set): the cost model counts them (`firmware/cost-model.sh`).
+    pub const fn seeded_len(&self) -> usize {
+        self.seeded
+    }
+
+    /// Forget the count of [`Self::seeded_len`] (a solve that seeds nothing).
+    pub fn forget_seed(&mut self) {
+        self.seeded = 0;
+    }
+
     /// Remove working-set entry `pos`, downdating the LDLᵀ factors.
     fn remove(&mut self, pos: usize) {
         // Every loop below runs over a range ending at N and every `[r + 1]`/`[c + 1]` is
@@ -1158,7 +1232,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     }
 
     /// Whether [`Self::pick_violated`] at these values would find nothing: every value
-    /// finite (its probe) and no side of a constraint outside W violated by more than
+    /// finite (stricter than the choice, which lets −∞ pass on an inequality row) and no side of a constraint outside W violated by more than
     /// `primal_tol` (its candidates; a proven row's Gram value clears its bound by δᵢ ≥ 0,
     /// so it is no candidate either way). Branch-free (all tests combined with `&`), so it
     /// vectorises: the final check behind [`Status::Solved`], where the Gram scan at this u
@@ -1400,7 +1474,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 continue;
             }
             let delta = proof.row_norm[i] * (k_s + k_q) + k_pi * p.pv_g[i].abs();
-            proven[i] = gz[i] + delta - wi <= tol;
+            // A non-finite Gram value proves nothing (−∞ would pass the test).
+            proven[i] = gz[i].is_finite() && gz[i] + delta - wi <= tol;
             #[cfg(test)]
             if proven[i] {
                 tests::PROVEN_ROWS.with(|c| c.set(c.get() + 1));
@@ -1494,11 +1569,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// [`Problem::limits`] (bounds first, upper side before lower, then the rows), written
     /// as tight loops over the finite sides of [`Sides`] (an absent side is ±`T::MAX`,
     /// which no finite value violates, so no comparison with `inf_bound` per value). One
-    /// branch per constraint, rarely taken: whether either side is violated; the members
-    /// of W (which sit on their side, to rounding) are skipped inside it, so that the
-    /// common path carries no test of membership. `Err` if a value is not finite (one
-    /// multiply-add per value: x·0 is 0 for finite x and NaN otherwise) or the largest
-    /// violation overflows.
+    /// branch per constraint, rarely taken: whether some side fails to hold, written as
+    /// "not every side ≤ `primal_tol`", which a NaN also fails (no comparison with NaN
+    /// holds), so that a non-finite value is caught inside the branch at no cost per
+    /// value; the members of W (which sit on their side, to rounding) are skipped inside
+    /// it too, so that the common path carries no test of membership. `Err` if a value is
+    /// not finite, with one exception, or the largest violation overflows. The exception:
+    /// −∞ on an inequality row (upper side only) is a value that satisfies its row and
+    /// is no candidate: every other non-finite value fails some side's test (x − MAX and
+    /// −MAX − x are ±∞ or NaN for x = ±∞ or NaN), but −∞ − wᵢ holds. The choice only
+    /// guides the iteration; the final check takes a row as proven by its Gram value only
+    /// when that value is finite ([`Self::rows_proven_by_gram`]), so a −∞ from a corrupt
+    /// table can prove nothing.
     fn pick_violated(
         &self,
         p: &Problem<'_, T, N, M>,
@@ -1519,16 +1601,18 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 }
             }
         };
-        // Σ x·0 over every value (0 unless one is not finite), in four partial sums, apart
-        // from the scan so that the scan carries no chain of dependent additions.
-        let probe = dot_prefix(zb, &[T::ZERO; N], N) + dot_prefix(gz, &[T::ZERO; M], M);
         for i in 0..N {
             let zi = zb[i];
             let (up, lo) = (zi - sides.hi_b[i], sides.lo_b[i] - zi);
-            if ((up > tol) | (lo > tol)) && !self.in_b[i] {
-                let weight = self.bound_weight[i];
-                take(i, true, up, weight);
-                take(i, false, lo, weight);
+            if !((up <= tol) & (lo <= tol)) {
+                if !zi.is_finite() {
+                    return Err(());
+                }
+                if !self.in_b[i] {
+                    let weight = self.bound_weight[i];
+                    take(i, true, up, weight);
+                    take(i, false, lo, weight);
+                }
             }
         }
         let n_eq = p.data.n_eq.min(M);
@@ -1536,19 +1620,29 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one (wᵢ = `hi_g[i]`).
             let gi = gz[i];
             let (up, lo) = (gi - sides.hi_g[i], sides.hi_g[i] - gi);
-            if ((up > tol) | (lo > tol)) && !self.in_g[i] {
-                let weight = self.row_weight[i];
-                take(N + i, true, up, weight);
-                take(N + i, false, lo, weight);
+            if !((up <= tol) & (lo <= tol)) {
+                if !gi.is_finite() {
+                    return Err(());
+                }
+                if !self.in_g[i] {
+                    let weight = self.row_weight[i];
+                    take(N + i, true, up, weight);
+                    take(N + i, false, lo, weight);
+                }
             }
         }
         for i in n_eq..M {
             let up = gz[i] - sides.hi_g[i];
-            if up > tol && !self.in_g[i] {
-                take(N + i, true, up, self.row_weight[i]);
+            if !(up <= tol) {
+                if !gz[i].is_finite() {
+                    return Err(());
+                }
+                if !self.in_g[i] {
+                    take(N + i, true, up, self.row_weight[i]);
+                }
             }
         }
-        if probe != T::ZERO || !best.is_finite() {
+        if !best.is_finite() {
             return Err(());
         }
         Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
@@ -1558,7 +1652,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 /// The finite sides of every constraint (the rule of [`Problem::limits`]) as plain
 /// arrays for [`Workspace::pick_violated`], built once per [`iterate`] (2N + M values): an
 /// absent side is `T::MAX` (upper) or −`T::MAX` (lower), against which no finite value is
-/// violated (x − MAX ≤ 0 ≤ `primal_tol`; a non-finite value fails the scan's probe anyway).
+/// violated (x − MAX ≤ 0 ≤ `primal_tol`; a non-finite value is caught by the scan's own tests, see there).
 struct Sides<T, const N: usize, const M: usize> {
     /// Upper bound ubₖ of each zₖ (N, units of z), `T::MAX` where ubₖ ≥ `inf_bound`.
     hi_b: [T; N],
@@ -1975,35 +2069,6 @@ fn rows_dot<T: Real, const N: usize, const R: usize>(
     for k in i..R {
         out[k] = dot_from(&rows[k], x, start(k));
     }
-}
-
-/// Σⱼ aⱼbⱼ over j < `len` (clamped to N) with four independent partial sums (entries
-/// j ≡ 0, 1, 2, 3 mod 4, added pairwise at the end, then the tail), where one running sum
-/// would be bound by the latency of the addition instead of its throughput. Used for the
-/// scan's finiteness probe only: in the triangular solves the changed rounding turned
-/// QADLITTL at cond(H) = 1e7 (`tests/tests/maros_meszaros.rs`) into a `NumericalError`.
-#[inline]
-fn dot_prefix<T: Real, const N: usize>(a: &[T; N], b: &[T; N], len: usize) -> T {
-    let len = len.min(N);
-    let (Some(a), Some(b)) = (a.get(..len), b.get(..len)) else {
-        return T::NAN;
-    };
-    let (mut s0, mut s1, mut s2, mut s3) = (T::ZERO, T::ZERO, T::ZERO, T::ZERO);
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        if let ([x0, x1, x2, x3], [y0, y1, y2, y3]) = (x, y) {
-            s0 += *x0 * *y0;
-            s1 += *x1 * *y1;
-            s2 += *x2 * *y2;
-            s3 += *x3 * *y3;
-        }
-    }
-    let mut s = (s0 + s1) + (s2 + s3);
-    for (x, y) in ra.iter().zip(rb.iter()) {
-        s += *x * *y;
-    }
-    s
 }
 
 /// out ← out − Σ₀³ cᵢ rᵢ (entry by entry, as (c₀r₀ + c₁r₁) + (c₂r₂ + c₃r₃)), over the
@@ -4015,7 +4080,9 @@ mod tests {
             } else {
                 (gz[idx - N], ws.row_weight[idx - N])
             };
-            finite &= x.is_finite();
+            // −∞ on an inequality row satisfies it (the one non-finite value allowed).
+            let one_sided_row = idx >= N + p.data.n_eq;
+            finite &= x.is_finite() || (one_sided_row && x < -T::MAX);
             if ws.is_marked(idx) {
                 continue;
             }
@@ -4135,6 +4202,9 @@ mod tests {
                 // Weights no setup of the generator gives.
                 7 => ws.bound_weight[(rng.next() as usize) % N] = -T::ONE,
                 8 => ws.row_weight[(rng.next() as usize) % M] = T::NAN,
+                // −∞ on a row: allowed on an inequality row, an error on an equality row.
+                9 => gz[(rng.next() as usize) % M] = -T::MAX * T::from_f64(2.0),
+                10 => gz[(rng.next() as usize) % M] = T::NAN,
                 _ => {}
             }
             let sides = Sides::new(&p);

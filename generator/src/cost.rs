@@ -34,6 +34,13 @@ pub struct CostModel {
     pub b: f64,
     /// c: instructions per iteration and working-set entry.
     pub c: f64,
+    /// d: instructions per squared seeded entry (the start from the base guess, s entries
+    /// factorised from scratch: ≈ s²/2 Gram entries); 0 in a model without the seed.
+    #[serde(default)]
+    pub d: f64,
+    /// e: instructions per cubed seeded entry (its forward substitutions, ≈ s³/6).
+    #[serde(default)]
+    pub e: f64,
     /// Steps measured.
     pub steps: usize,
     /// Largest iteration count among them.
@@ -54,7 +61,10 @@ pub struct WorstCase {
     pub iterations: u32,
     /// |W| assumed: NZ, the most the working set can hold.
     pub working_set: usize,
-    /// Instructions: a + b·cap + c·cap·NZ.
+    /// The most entries a step can seed from the base guess: ⌊7/8·NZ⌋
+    /// (`mpc::SEED_LIMIT_NUM`/`SEED_LIMIT_DEN`).
+    pub seeded: usize,
+    /// Instructions: a + b·cap + c·cap·NZ + d·s² + e·s³ at s = `seeded` (d, e taken ≥ 0).
     pub instructions: f64,
     /// Cycles, at one cycle per instruction (a lower bound).
     pub cycles: f64,
@@ -62,21 +72,25 @@ pub struct WorstCase {
     pub time_s: f64,
     /// budget_fraction · T, s.
     pub budget_s: f64,
-    /// The model's coefficients (a, b, c).
-    pub model: (f64, f64, f64),
+    /// The model's coefficients (a, b, c, d, e) as the bound uses them (d, e clipped at 0:
+    /// a negative fitted seed term would lower the bound).
+    pub model: (f64, f64, f64, f64, f64),
 }
 
 impl WorstCase {
     /// One line for the report and the preamble.
     pub fn summary(&self, cpu_hz: f64) -> String {
         format!(
-            "Certified worst case on the Cortex-M4F (f32): {} iterations with |W| ≤ {}: {:.3e} instructions (a + b·it + c·it·|W|, a = {:.0}, b = {:.0}, c = {:.1}; `generator/data/m4f_cost.json`) ≈ {:.3e} cycles at 1 cycle/instruction = {:.2} ms at {:.0} MHz, {:.2} × the budget {:.2} ms, {:.1} × 1 ms",
+            "Certified worst case on the Cortex-M4F (f32): {} iterations with |W| ≤ {} after a seed of ≤ {} entries: {:.3e} instructions (a + b·it + c·it·|W| + d·s² + e·s³, a = {:.0}, b = {:.0}, c = {:.1}, d = {:.2}, e = {:.3} (d, e ≥ 0); `generator/data/m4f_cost.json`) ≈ {:.3e} cycles at 1 cycle/instruction = {:.2} ms at {:.0} MHz, {:.2} × the budget {:.2} ms, {:.1} × 1 ms",
             self.iterations,
             self.working_set,
+            self.seeded,
             self.instructions,
             self.model.0,
             self.model.1,
             self.model.2,
+            self.model.3,
+            self.model.4,
             self.cycles,
             self.time_s * 1e3,
             cpu_hz / 1e6,
@@ -102,15 +116,19 @@ pub fn worst_case(
         return None;
     }
     let it = f64::from(cap.cap);
-    let instructions = m.a + m.b * it + m.c * it * nz as f64;
+    let seeded = nz.saturating_mul(mpc_core::mpc::SEED_LIMIT_NUM) / mpc_core::mpc::SEED_LIMIT_DEN;
+    let s = seeded as f64;
+    let instructions =
+        m.a + m.b * it + m.c * it * nz as f64 + m.d.max(0.0) * s * s + m.e.max(0.0) * s * s * s;
     Some(WorstCase {
         iterations: cap.cap,
         working_set: nz,
+        seeded,
         instructions,
         cycles: instructions,
         time_s: instructions / cpu_hz,
         budget_s: budget_fraction * dt_s,
-        model: (m.a, m.b, m.c),
+        model: (m.a, m.b, m.c, m.d.max(0.0), m.e.max(0.0)),
     })
 }
 

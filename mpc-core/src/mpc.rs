@@ -301,6 +301,12 @@ impl<T: Real, const NX: usize, const NU: usize, const NZ: usize, const NC: usize
         self.workspace.active_len()
     }
 
+    /// The entries the last step's solve started from the base guess (0 when it kept the
+    /// warm start, took the fast path or seeded nothing; see `qp::Workspace::seeded_len`).
+    pub fn seeded_len(&self) -> usize {
+        self.workspace.seeded_len()
+    }
+
     /// Write a NaN into the solver's warm start and the plan (tests of the poisoning guard).
     #[doc(hidden)]
     pub fn poison_for_test(&mut self) {
@@ -357,6 +363,7 @@ pub fn solve_qp<
     ws: &mut Workspace<T, NZ, NC>,
     p: &[T; NX],
 ) -> qp::SolveInfo<T> {
+    ws.forget_seed();
     let mut lam = [T::ZERO; NZ];
     if let Some(z) = fast::solve_on_base(
         &data.fast,
@@ -385,6 +392,27 @@ pub fn solve_qp<
         }
     }
     let (f, w) = qp_vectors(data, p);
+    // The base solution's violated constraints as the start, unless the kept working
+    // set (the last solve's) nearly agrees with them.
+    let mut guess = [(0usize, false); NZ];
+    let listed = fast::base_violations(
+        &data.fast,
+        p,
+        data.z_lower,
+        data.z_upper,
+        &data.settings,
+        &mut guess,
+    );
+    if listed.saturating_mul(SEED_LIMIT_DEN) <= NZ.saturating_mul(SEED_LIMIT_NUM) {
+        ws.seed_working_set(
+            &data.qp,
+            data.z_lower,
+            data.z_upper,
+            &w,
+            guess.get(..listed).unwrap_or(&[]),
+            SEED_KEEP_WITHIN,
+        );
+    }
     let setup = data.setup.at(p);
     qp::solve_with_setup(
         &data.qp,
@@ -397,6 +425,20 @@ pub fn solve_qp<
         ws,
     )
 }
+
+/// A kept working set that differs from the base guess in at most this many constraints
+/// is kept (see [`qp::Workspace::seed_working_set`]): 0, keep it only when it is the guess.
+pub const SEED_KEEP_WITHIN: usize = 0;
+
+/// The base guess seeds the solve only when it lists at most
+/// `SEED_LIMIT_NUM / SEED_LIMIT_DEN` (7/8) of NZ entries. A longer guess comes from a base
+/// solution far from the optimum (it is cut at NZ, bounds before rows) and is a poor
+/// start: on the shipped design's certificate, seeding every guess raised the iteration
+/// cap from 105 to 114; with the 7/8 limit it is 104, and at N = 20 it stays 213 (see
+/// `docs/design.md`, "The base guess").
+pub const SEED_LIMIT_NUM: usize = 7;
+/// See [`SEED_LIMIT_NUM`].
+pub const SEED_LIMIT_DEN: usize = 8;
 
 /// The QP's parameter-dependent vectors at p: f = F p + f₀ (NZ) and w = w₀ + S p (NC).
 fn qp_vectors<

@@ -4,7 +4,9 @@
 //! The reference is `qp::solve` from a cold workspace on f = F p + f₀, w = w₀ + S p (the
 //! solver's own path, which uses neither the fast law nor a kept factor). From a fresh
 //! workspace the solver needs at least one iteration on every one of these QPs (the slack
-//! bound enters), so a zero-iteration answer of `mpc::solve_qp` is the fast path.
+//! bound enters), so a zero-iteration answer of `mpc::solve_qp` that seeded nothing from
+//! the base guess (`Workspace::seeded_len() == 0`, see `tests/tests/base_guess.rs`) is the
+//! fast path.
 
 use generated::mpc::{self, ControllerData};
 use generated::qp::{self, Real, Status, Workspace};
@@ -89,7 +91,7 @@ fn fast_path_answers_equal_the_cold_solver_f64() {
             "case {k} (iterations {}): |z − z_cold| = {err:e}",
             info.iterations
         );
-        if info.iterations == 0 {
+        if info.iterations == 0 && ws.seeded_len() == 0 {
             hits += 1;
         } else {
             misses += 1;
@@ -125,7 +127,7 @@ fn fast_path_answers_equal_the_cold_solver_f32() {
             .fold(0.0, f32::max);
         // The two f32 evaluations round differently (cond(H) amplifies it): 1e-3 pu.
         assert!(err <= 1e-3, "case {k}: |z − z_cold| = {err:e}");
-        hits += usize::from(info.iterations == 0);
+        hits += usize::from(info.iterations == 0 && ws.seeded_len() == 0);
     }
     assert!(hits >= 20, "fast path used: {hits}");
 }

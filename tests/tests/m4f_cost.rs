@@ -39,7 +39,15 @@ fn the_shipped_worst_case_is_the_model_at_the_cap_with_a_full_working_set() {
         "{model}"
     );
     let cap = f64::from(designed.cap.cap);
-    let expect = f("a") + f("b") * cap + f("c") * cap * nz as f64;
+    // The seed from the base guess: at most 7/8 of NZ entries (mpc::SEED_LIMIT_*).
+    let s = (nz * 7 / 8) as f64;
+    assert_eq!(
+        s as usize,
+        nz * generated::mpc::SEED_LIMIT_NUM / generated::mpc::SEED_LIMIT_DEN
+    );
+    let g = |k: &str| f(k).max(0.0);
+    let expect =
+        f("a") + f("b") * cap + f("c") * cap * nz as f64 + g("d") * s * s + g("e") * s * s * s;
     let w = generator::cost::worst_case(&designed.cap, nz, nc, 0.02, 168e6, 1.0)
         .expect("model applies");
     eprintln!("{}", w.summary(168e6));
