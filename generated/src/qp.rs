@@ -1049,23 +1049,11 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         back_solve_rows(&self.l, n, &mut self.lam_star);
     }
 
-    /// u ← −A_Wᵀ λ*.
+    /// u ← −A_Wᵀ σλ* (N·|W| multiply-adds at most, over the rows of R⁻¹ and M); `false`
+    /// if an entry's row does not exist.
     fn primal_from_lam_star(&mut self, p: &Problem<'_, T, N, M>) -> bool {
-        self.u = [T::ZERO; N];
         let n = self.active_len();
-        for k in 0..N {
-            if k >= n {
-                break;
-            }
-            let Some(a) = p.row(self.act[k]) else {
-                return false;
-            };
-            let c = sign::<T>(self.upper[k]) * self.lam_star[k];
-            for j in row_start::<N>(self.act[k])..N {
-                self.u[j] -= c * a[j];
-            }
-        }
-        true
+        primal_from(p, &self.act, &self.upper, &self.lam_star, n, &mut self.u)
     }
 
     /// y = u − v and ½‖y‖², shared by [`Self::primal_z`] and
@@ -1199,9 +1187,21 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         !bad
     }
 
-    /// ½‖u‖², the dual objective at a primal point.
+    /// ½‖u‖² of u = −A_Wᵀσλ* (the dual objective at a primal point, where λ = λ*), from
+    /// λ* alone: A_W A_Wᵀ λ* = −d_W gives ‖u‖² = λ*ᵀ(A_W A_Wᵀ)λ* = −λ*ᵀd_W, so
+    /// ½‖u‖² = −½ Σₖ λ*ₖ dₖ over W (|W| multiply-adds, in increasing k; equal to ½‖u‖² in
+    /// exact arithmetic, to the rounding of the λ* solve otherwise). u itself need not be
+    /// formed (see [`RecentAdds`]).
     fn half_norm_sq_u(&self) -> T {
-        T::HALF * dot(&self.u, &self.u)
+        let n = self.active_len();
+        let mut lam_d = T::ZERO;
+        for k in 0..N {
+            if k >= n {
+                break;
+            }
+            lam_d += self.lam_star[k] * self.dw[k];
+        }
+        -(T::HALF * lam_d)
     }
 
     /// The largest violation at z of any constraint, inside W or not (bounds zᵢ = rᵢ·y and
@@ -2561,6 +2561,9 @@ fn iterate<T: Real, const N: usize, const M: usize>(
     let mut recent = RecentAdds::<T>::new();
     // z lags u (the Gram scan does not need it): form it before returning at the cap.
     let mut z_stale = false;
+    // With a Gram table u lags λ* as well (the scan reads λ* only): the last dual-feasible
+    // iterate's W and λ*, from which u is formed where it is read.
+    let mut lag = LaggingPrimal::<T, N>::new();
     ws.lam = [T::ZERO; N];
     // The finite sides of every constraint for the scans, once per call.
     let sides = Sides::new(p);
@@ -2582,7 +2585,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 AddOutcome::Singular => {
                     if iter >= max_iter {
-                        return capped(p, ws, iter, z_stale);
+                        return capped(p, ws, iter, z_stale, &mut lag);
                     }
                     match singular_step(p, ws) {
                         Some(t) => {
@@ -2590,10 +2593,14 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                             iter += 1;
                             continue;
                         }
-                        None if infeasibility_certified(p, ws, idx, up) => {
-                            return (Status::Infeasible, iter, true);
-                        }
                         None => {
+                            // The certificate's scale is the dual-feasible iterate's u.
+                            if !lag.form(p, ws) {
+                                return (Status::NumericalError, iter, true);
+                            }
+                            if infeasibility_certified(p, ws, idx, up) {
+                                return (Status::Infeasible, iter, true);
+                            }
                             // The dependence is numerical only (no Farkas certificate):
                             // add the constraint on its small but positive pivot.
                             if !matches!(ws.try_add_tol(p, idx, up, T::ZERO), AddOutcome::Added) {
@@ -2643,11 +2650,9 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 ws.lam[k] = if ws.eq[k] { ls[k] } else { ls[k].max(T::ZERO) };
             }
-            if !ws.primal_from_lam_star(p) {
-                return (Status::NumericalError, iter, true);
-            }
-            // With a Gram table the candidate comes from it (z is formed only when needed);
-            // "nothing violated" is always decided by the scan from the rows at z.
+            // With a Gram table the candidate comes from it, at λ* (u and z are formed
+            // only where read: `lag`); "nothing violated" is always decided by the scan
+            // from the rows at z, so u and z are formed then (without a Gram table always).
             let mut candidate = None;
             let mut have_gram_values = false;
             if let Some(g) = p.data.gram {
@@ -2658,7 +2663,13 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 z_stale = candidate.is_some();
             }
-            if candidate.is_none() {
+            if candidate.is_some() {
+                lag.record(ws);
+            } else {
+                lag.lagging = false;
+                if !ws.primal_from_lam_star(p) {
+                    return (Status::NumericalError, iter, true);
+                }
                 z_stale = false;
                 let _ = ws.primal_z(p);
                 if !ws.z.iter().all(|x| x.is_finite()) {
@@ -2677,7 +2688,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 None => return (Status::NumericalError, iter, true),
                 Some((idx, up, _)) => {
                     if iter >= max_iter {
-                        return capped(p, ws, iter, z_stale);
+                        return capped(p, ws, iter, z_stale, &mut lag);
                     }
                     if recent.stalled(idx, up, ws.half_norm_sq_u()) {
                         return (Status::NumericalError, iter, true);
@@ -2689,7 +2700,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         } else {
             // Step from λ towards λ* until the first inequality multiplier reaches zero.
             if iter >= max_iter {
-                return capped(p, ws, iter, z_stale);
+                return capped(p, ws, iter, z_stale, &mut lag);
             }
             let mut best: Option<(usize, T, T)> = None; // (pos, alpha, λ*)
             for k in 0..N {
@@ -2723,21 +2734,112 @@ fn iterate<T: Real, const N: usize, const M: usize>(
             iter += 1;
         }
     }
-    capped(p, ws, iter, z_stale)
+    capped(p, ws, iter, z_stale, &mut lag)
 }
 
-/// The return at the iteration cap: z is the primal point of the last dual-feasible
-/// iterate (formed now if the Gram scan skipped it), as without a Gram table.
+/// The return at the iteration cap: u and z are the primal point of the last
+/// dual-feasible iterate (formed now from `lag` if the Gram scan skipped them), as
+/// without a Gram table.
 fn capped<T: Real, const N: usize, const M: usize>(
     p: &Problem<'_, T, N, M>,
     ws: &mut Workspace<T, N, M>,
     iter: u32,
     z_stale: bool,
+    lag: &mut LaggingPrimal<T, N>,
 ) -> (Status, u32, bool) {
+    #[cfg(test)]
+    if lag.lagging && (lag.n != ws.n || lag.act != ws.act || lag.upper != ws.upper) {
+        tests::LAGGED_CAPS.with(|c| c.set(c.get() + 1));
+    }
+    if !lag.form(p, ws) {
+        return (Status::NumericalError, iter, true);
+    }
     if z_stale {
         let _ = ws.primal_z(p);
     }
     (Status::MaxIterations, iter, true)
+}
+
+/// u ← −Σₖ σₖλₖ aₖ over the first `n` entries of a working set (`act`, `upper`; aₖ a row
+/// of R⁻¹ or M, σₖ = ±1 its side): the primal point of the multipliers `lam`, N·n
+/// multiply-adds at most (a bound's row of R⁻¹ from its diagonal on). `false` if an
+/// entry's row does not exist.
+fn primal_from<T: Real, const N: usize, const M: usize>(
+    p: &Problem<'_, T, N, M>,
+    act: &[usize; N],
+    upper: &[bool; N],
+    lam: &[T; N],
+    n: usize,
+    u: &mut [T; N],
+) -> bool {
+    *u = [T::ZERO; N];
+    for k in 0..N {
+        if k >= n {
+            break;
+        }
+        let Some(a) = p.row(act[k]) else {
+            return false;
+        };
+        let c = sign::<T>(upper[k]) * lam[k];
+        for j in row_start::<N>(act[k])..N {
+            u[j] -= c * a[j];
+        }
+    }
+    true
+}
+
+/// The working set W and λ* of the last dual-feasible iterate whose primal point
+/// u = −A_Wᵀσλ* has not been formed (`lagging`). With a Gram table the scan chooses the
+/// constraint to add from λ* alone, so [`iterate`] records W and λ* here (a copy of 2N
+/// values and N flags, against the N·|W| multiply-adds of forming u) and forms u only
+/// where it is read: before the final check (there from the current W and λ*, which are
+/// the same), before the Farkas test of [`infeasibility_certified`] (which scales its
+/// margin by ‖u‖∞) and at the cap ([`capped`]), by now possibly after W changed. u is
+/// formed from the same W and λ* by the same operations as at the iterate itself
+/// ([`primal_from`]), so it is bit for bit the u the solver formed at every iterate
+/// before, and every reader sees the same value. The anti-cycling guard reads ½‖u‖²,
+/// which it takes from λ* (see [`RecentAdds`]).
+struct LaggingPrimal<T, const N: usize> {
+    lagging: bool,
+    n: usize,
+    act: [usize; N],
+    upper: [bool; N],
+    lam_star: [T; N],
+}
+
+impl<T: Real, const N: usize> LaggingPrimal<T, N> {
+    fn new() -> Self {
+        Self {
+            lagging: false,
+            n: 0,
+            act: [0; N],
+            upper: [false; N],
+            lam_star: [T::ZERO; N],
+        }
+    }
+
+    /// Record the current W and λ* as the lagging primal point.
+    fn record<const M: usize>(&mut self, ws: &Workspace<T, N, M>) {
+        self.lagging = true;
+        self.n = ws.active_len();
+        self.act = ws.act;
+        self.upper = ws.upper;
+        self.lam_star = ws.lam_star;
+    }
+
+    /// Form the lagging u into `ws.u` (nothing if u is current); `false` if a row is
+    /// missing (as [`Workspace::primal_from_lam_star`]).
+    fn form<const M: usize>(
+        &mut self,
+        p: &Problem<'_, T, N, M>,
+        ws: &mut Workspace<T, N, M>,
+    ) -> bool {
+        if !self.lagging {
+            return true;
+        }
+        self.lagging = false;
+        primal_from(p, &self.act, &self.upper, &self.lam_star, self.n, &mut ws.u)
+    }
 }
 
 /// How many recent additions [`RecentAdds`] remembers.
@@ -2753,6 +2855,16 @@ const CYCLE_REPEATS: u8 = 3;
 /// `CYCLE_REPEATS` times with ½‖u‖² not above its value at the previous addition (to
 /// 1000·ε relative) is a cycle: the solve stops with [`Status::NumericalError`] instead of
 /// running to the cap.
+///
+/// The value is ½‖u‖² taken from λ*, −½λ*ᵀd_W ([`Workspace::half_norm_sq_u`], |W|
+/// multiply-adds), not from u: with a Gram table u is not formed at an addition at all
+/// (see [`LaggingPrimal`]), and forming it for the guard alone would cost the N·|W|
+/// multiply-adds the lazy u saves. The two agree in exact arithmetic and differ by the
+/// rounding of the λ* solve, far below the growth of a step that makes progress; in a
+/// cycle both repeat to rounding, so both stall. Without a Gram table the guard takes the
+/// same value (one rule for both). It changes the path only where it fires: on the
+/// Maros–Meszaros runs of `tests/tests/maros_meszaros.rs` (which stop cycles of QADLITTL,
+/// QSHARE2B, …) every status and iteration count is the same as with ½‖u‖² from u.
 struct RecentAdds<T> {
     entries: [(usize, bool, T, u8); CYCLE_MEMORY],
     next: usize,
@@ -3155,6 +3267,9 @@ mod tests {
         /// Scans from the rows (`most_violated`) in this test thread.
         pub(super) static DIRECT_SCANS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
         pub(super) static PROVEN_ROWS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
+        /// Returns at the cap whose u was formed there from `LaggingPrimal`'s W and λ*, W
+        /// having changed since they were recorded.
+        pub(super) static LAGGED_CAPS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
         /// (solves, row scans, iterations) of the Gram solves in this test thread.
         static SCANS: core::cell::Cell<(u32, u32, u32)> = const { core::cell::Cell::new((0, 0, 0)) };
     }
@@ -3721,6 +3836,101 @@ mod tests {
         let info = solve_f64(&p, &s, &mut ws);
         assert_eq!(info.status, Status::Solved);
         assert!(close(ws.z(), &[1.0, 1.0], 1e-14));
+    }
+
+    /// With a Gram table u is formed only where it is read (`LaggingPrimal`): at every
+    /// cap k (returns at the cap after a dual-feasible scan and after steps towards λ*,
+    /// where W has changed since the last dual-feasible iterate) and at `Solved`, the Gram
+    /// solve's z must be the
+    /// one of the solve without a table, which forms u at every iterate (to rounding: the
+    /// table's entries differ from the rows' dot products in the last bits). A stale u
+    /// (the one of an earlier iterate, or of the previous solve) fails this.
+    #[test]
+    fn lazily_formed_u_is_the_solve_without_gram_table_at_every_cap() {
+        const N: usize = 6;
+        const M: usize = 10;
+        let mut rng = XorShift(4242);
+        let (mut compared, mut capped_compared, mut solved_compared) = (0, 0, 0);
+        LAGGED_CAPS.with(|c| c.set(0));
+        for _case in 0..120 {
+            let p = random_problem::<N, M>(&mut rng, false);
+            let pre = precompute::<f64, N, M>(&p.h, &p.g);
+            let table = gram_vec(&pre);
+            let plain = QpData {
+                r_inv: &pre.r_inv,
+                m: &pre.m,
+                n_eq: p.n_eq,
+                gram: None,
+            };
+            let with = QpData {
+                gram: Some(&table),
+                ..plain
+            };
+            // A workspace whose u and z are far from any iterate of this problem: a
+            // lagging u never formed would show.
+            let poisoned = || {
+                let mut ws = Workspace::<f64, N, M>::new();
+                ws.u = [1e3; N];
+                ws.z = [-1e3; N];
+                ws
+            };
+            let full = solve(
+                &plain,
+                &p.f,
+                &p.w,
+                &p.lb,
+                &p.ub,
+                &Settings::default(),
+                &mut poisoned(),
+            );
+            for k in 0..=full.iterations {
+                let set = Settings {
+                    max_iter: k,
+                    ..Settings::default()
+                };
+                let (mut ws_plain, mut ws_gram) = (poisoned(), poisoned());
+                let a = solve(&plain, &p.f, &p.w, &p.lb, &p.ub, &set, &mut ws_plain);
+                let b = solve(&with, &p.f, &p.w, &p.lb, &p.ub, &set, &mut ws_gram);
+                assert_eq!(
+                    (a.status, a.iterations),
+                    (b.status, b.iterations),
+                    "cap {k}"
+                );
+                let same_w = ws_plain.active_len() == ws_gram.active_len()
+                    && (0..ws_plain.active_len()).all(|j| {
+                        let (x, y) = (ws_plain.active(j).unwrap(), ws_gram.active(j).unwrap());
+                        (x.index, x.upper) == (y.index, y.upper)
+                    });
+                if !same_w || a.status == Status::MaxIterations && k == 0 {
+                    // Different paths (rounding), or no iterate at all (z is the caller's).
+                    continue;
+                }
+                assert!(
+                    close(ws_gram.z(), ws_plain.z(), 1e-9),
+                    "cap {k} {b:?}: z {:?} vs {:?} without the table",
+                    ws_gram.z(),
+                    ws_plain.z()
+                );
+                compared += 1;
+                match b.status {
+                    Status::MaxIterations => capped_compared += 1,
+                    Status::Solved => solved_compared += 1,
+                    _ => {}
+                }
+            }
+        }
+        let lagged = LAGGED_CAPS.with(|c| c.get());
+        std::println!(
+            "{compared} compared: {capped_compared} capped, {solved_compared} solved; {lagged} lagged"
+        );
+        assert!(compared > 400, "{compared}");
+        assert!(
+            capped_compared > 200 && solved_compared > 80,
+            "{capped_compared} {solved_compared}"
+        );
+        // The caps after W changed since the last dual-feasible iterate, where u is formed
+        // from the recorded W and λ*, are exercised.
+        assert!(lagged > 40, "{lagged}");
     }
 
     #[test]
