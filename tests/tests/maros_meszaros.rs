@@ -494,6 +494,7 @@ fn maros_meszaros_small() {
 #[test]
 fn ill_conditioned_statuses_are_never_wrong() {
     let mut failures = Vec::new();
+    let mut at_cap = Vec::new();
     for &(name, expected) in &EXPECTED {
         let mm = load(name);
         if !mm.p_singular {
@@ -512,6 +513,9 @@ fn ill_conditioned_statuses_are_never_wrong() {
             };
             let out = run(&mm, mode);
             line(&mm, &format!("P+{eps:.0e}I"), &out);
+            if out.status == Status::MaxIterations {
+                at_cap.push(format!("{name} P+{eps:.0e}I"));
+            }
             let tol = OBJ_TOL * mm.f_opt.abs().max(1.0);
             let x_sq: f64 = mm.x_ref.iter().map(|x| x * x).sum();
             failures.extend(wrong_status(
@@ -526,4 +530,13 @@ fn ill_conditioned_statuses_are_never_wrong() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // The anti-cycling guard (`RecentAdds` in qp.rs) ends the cycles of rows swapping
+    // through rounding early with `NumericalError`: only these two runs reach the cap
+    // (without the guard five more do: QADLITTL at 1e12 and with 1e-8·I, QAFIRO at 1e12,
+    // QSHARE2B at 1e10 and with 1e-8·I).
+    assert_eq!(
+        at_cap,
+        ["QADLITTL P+2e-9I", "QSHARE2B P+5e-11I"],
+        "runs reaching the cap of 10,000"
+    );
 }
