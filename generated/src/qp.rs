@@ -32,7 +32,9 @@
 //! * If λ* ≥ 0 on the inequalities of W, the primal point u = −A_Wᵀ λ* is formed and the
 //!   constraint outside W of largest normalised violation (violation / ‖aₖ‖, the distance
 //!   of u to it, as DAQP) is added (or, if none is violated by more than
-//!   [`Settings::primal_tol`], the problem is solved).
+//!   [`Settings::primal_tol`], the problem is solved). With a Gram table the values come
+//!   from λ* directly and u is formed only where it is read (`LaggingPrimal`: the final
+//!   check, the Farkas test, the cap), bit for bit the same u.
 //! * A warm start with more than half of its inequality entries of the wrong sign
 //!   (λ* < 0) at the new data is refused: the solve starts cold (see `docs/design.md`,
 //!   "The iteration count").
@@ -76,9 +78,9 @@
 //!   check fails again the status is [`Status::NumericalError`].
 //!
 //! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
-//! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
-//! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
-//! of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
+//! re-added three times without the dual objective ½‖u‖² = −½λ*ᵀd_W growing, as rounding
+//! makes two nearly dependent rows swap forever) ends the solve early with
+//! `NumericalError` instead of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
 //! regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`), no status is
 //! wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`), which is why
 //! the generator rejects cond(H) > 1e7.
@@ -2587,6 +2589,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                     if iter >= max_iter {
                         return capped(p, ws, iter, z_stale, &mut lag);
                     }
+                    lag.keep_working_set(ws);
                     match singular_step(p, ws) {
                         Some(t) => {
                             pending = Some((idx, up, lam0 + t));
@@ -2624,6 +2627,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         // λ* = −(A_W A_Wᵀ)⁻¹ d_W.
         let n = ws.active_len();
         if !ws.lam_star_fresh {
+            lag.keep_lam_star(ws);
             ws.solve_lam_star();
         }
         ws.lam_star_fresh = false;
@@ -2730,6 +2734,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 let lk = ws.lam[k] + alpha * (ls[k] - ws.lam[k]);
                 ws.lam[k] = if ws.eq[k] { lk } else { lk.max(T::ZERO) };
             }
+            lag.keep_working_set(ws);
             ws.remove(j);
             iter += 1;
         }
@@ -2748,7 +2753,7 @@ fn capped<T: Real, const N: usize, const M: usize>(
     lag: &mut LaggingPrimal<T, N>,
 ) -> (Status, u32, bool) {
     #[cfg(test)]
-    if lag.lagging && (lag.n != ws.n || lag.act != ws.act || lag.upper != ws.upper) {
+    if lag.lagging && lag.have_lam {
         tests::LAGGED_CAPS.with(|c| c.set(c.get() + 1));
     }
     if !lag.form(p, ws) {
@@ -2790,18 +2795,26 @@ fn primal_from<T: Real, const N: usize, const M: usize>(
 
 /// The working set W and λ* of the last dual-feasible iterate whose primal point
 /// u = −A_Wᵀσλ* has not been formed (`lagging`). With a Gram table the scan chooses the
-/// constraint to add from λ* alone, so [`iterate`] records W and λ* here (a copy of 2N
-/// values and N flags, against the N·|W| multiply-adds of forming u) and forms u only
-/// where it is read: before the final check (there from the current W and λ*, which are
-/// the same), before the Farkas test of [`infeasibility_certified`] (which scales its
-/// margin by ‖u‖∞) and at the cap ([`capped`]), by now possibly after W changed. u is
-/// formed from the same W and λ* by the same operations as at the iterate itself
-/// ([`primal_from`]), so it is bit for bit the u the solver formed at every iterate
-/// before, and every reader sees the same value. The anti-cycling guard reads ½‖u‖²,
-/// which it takes from λ* (see [`RecentAdds`]).
+/// constraint to add from λ* alone, so [`iterate`] only notes |W| here and forms u where
+/// it is read: before the final check (from the current W and λ*, still the same), before
+/// the Farkas test of [`infeasibility_certified`] (which scales its margin by ‖u‖∞) and
+/// at the cap ([`capped`]), by then possibly after W and λ* changed. So that u can be
+/// formed then, λ* is copied before it is first overwritten (the λ* solve after the next
+/// addition, N values) and W before its first removal (N indices and sides, and λ* if not
+/// yet: a removal shifts the entries); an addition only appends, leaving the first |W|
+/// entries alone. That is N to 3N copies per addition against the N·|W| multiply-adds of
+/// forming u. u is formed from the same W and λ* by the same operations as at the iterate
+/// itself ([`primal_from`]), so it is bit for bit the u the solver formed at every
+/// iterate before, and every reader sees the same value. The anti-cycling guard reads
+/// ½‖u‖², which it takes from λ* (see [`RecentAdds`]).
 struct LaggingPrimal<T, const N: usize> {
     lagging: bool,
+    /// |W| at the iterate.
     n: usize,
+    /// Whether `lam_star` (else `Workspace::lam_star`) holds the iterate's λ*.
+    have_lam: bool,
+    /// Whether `act`, `upper` (else the workspace's) hold the iterate's W.
+    have_w: bool,
     act: [usize; N],
     upper: [bool; N],
     lam_star: [T; N],
@@ -2812,19 +2825,39 @@ impl<T: Real, const N: usize> LaggingPrimal<T, N> {
         Self {
             lagging: false,
             n: 0,
+            have_lam: false,
+            have_w: false,
             act: [0; N],
             upper: [false; N],
             lam_star: [T::ZERO; N],
         }
     }
 
-    /// Record the current W and λ* as the lagging primal point.
+    /// The current W and λ* are the lagging primal point's (nothing is copied yet).
     fn record<const M: usize>(&mut self, ws: &Workspace<T, N, M>) {
         self.lagging = true;
         self.n = ws.active_len();
-        self.act = ws.act;
-        self.upper = ws.upper;
-        self.lam_star = ws.lam_star;
+        self.have_lam = false;
+        self.have_w = false;
+    }
+
+    /// Before λ* is overwritten: keep the lagging point's λ*.
+    fn keep_lam_star<const M: usize>(&mut self, ws: &Workspace<T, N, M>) {
+        if self.lagging && !self.have_lam {
+            self.lam_star = ws.lam_star;
+            self.have_lam = true;
+        }
+    }
+
+    /// Before an entry leaves W (which shifts the entries after it): keep the lagging
+    /// point's W and λ*.
+    fn keep_working_set<const M: usize>(&mut self, ws: &Workspace<T, N, M>) {
+        self.keep_lam_star(ws);
+        if self.lagging && !self.have_w {
+            self.act = ws.act;
+            self.upper = ws.upper;
+            self.have_w = true;
+        }
     }
 
     /// Form the lagging u into `ws.u` (nothing if u is current); `false` if a row is
@@ -2838,7 +2871,14 @@ impl<T: Real, const N: usize> LaggingPrimal<T, N> {
             return true;
         }
         self.lagging = false;
-        primal_from(p, &self.act, &self.upper, &self.lam_star, self.n, &mut ws.u)
+        let act = if self.have_w { &self.act } else { &ws.act };
+        let upper = if self.have_w { &self.upper } else { &ws.upper };
+        let lam = if self.have_lam {
+            &self.lam_star
+        } else {
+            &ws.lam_star
+        };
+        primal_from(p, act, upper, lam, self.n, &mut ws.u)
     }
 }
 
@@ -3267,8 +3307,8 @@ mod tests {
         /// Scans from the rows (`most_violated`) in this test thread.
         pub(super) static DIRECT_SCANS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
         pub(super) static PROVEN_ROWS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
-        /// Returns at the cap whose u was formed there from `LaggingPrimal`'s W and λ*, W
-        /// having changed since they were recorded.
+        /// Returns at the cap whose u was formed there from `LaggingPrimal`'s copy of λ*
+        /// (λ*, and maybe W, having changed since the iterate).
         pub(super) static LAGGED_CAPS: core::cell::Cell<u32> = const { core::cell::Cell::new(0) };
         /// (solves, row scans, iterations) of the Gram solves in this test thread.
         static SCANS: core::cell::Cell<(u32, u32, u32)> = const { core::cell::Cell::new((0, 0, 0)) };

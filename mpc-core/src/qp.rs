@@ -31,7 +31,9 @@
 //! * If λ* ≥ 0 on the inequalities of W, the primal point u = −A_Wᵀ λ* is formed and the
 //!   constraint outside W of largest normalised violation (violation / ‖aₖ‖, the distance
 //!   of u to it, as DAQP) is added (or, if none is violated by more than
-//!   [`Settings::primal_tol`], the problem is solved).
+//!   [`Settings::primal_tol`], the problem is solved). With a Gram table the values come
+//!   from λ* directly and u is formed only where it is read (`LaggingPrimal`: the final
+//!   check, the Farkas test, the cap), bit for bit the same u.
 //! * A warm start with more than half of its inequality entries of the wrong sign
 //!   (λ* < 0) at the new data is refused: the solve starts cold (see `docs/design.md`,
 //!   "The iteration count").
@@ -75,9 +77,9 @@
 //!   check fails again the status is [`Status::NumericalError`].
 //!
 //! [`Status::Infeasible`] requires the certificate above. A cycle (the same constraint
-//! re-added three times without the dual objective ½‖u‖² growing, as rounding makes two
-//! nearly dependent rows swap forever) ends the solve early with `NumericalError` instead
-//! of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
+//! re-added three times without the dual objective ½‖u‖² = −½λ*ᵀd_W growing, as rounding
+//! makes two nearly dependent rows swap forever) ends the solve early with
+//! `NumericalError` instead of running to the cap. On the Maros–Meszaros problems with n ≤ 100 with singular P,
 //! regularised to cond(H) = 1e6 … 1e12 (`tests/tests/maros_meszaros.rs`), no status is
 //! wrong; all are `Solved` up to 1e7 but one (QSHARE2B, `NumericalError`), which is why
 //! the generator rejects cond(H) > 1e7.
