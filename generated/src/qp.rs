@@ -2903,8 +2903,10 @@ const CYCLE_REPEATS: u8 = 3;
 /// rounding of the λ* solve, far below the growth of a step that makes progress; in a
 /// cycle both repeat to rounding, so both stall. Without a Gram table the guard takes the
 /// same value (one rule for both). It changes the path only where it fires: on the
-/// Maros–Meszaros runs of `tests/tests/maros_meszaros.rs` (which stop cycles of QADLITTL,
-/// QSHARE2B, …) every status and iteration count is the same as with ½‖u‖² from u.
+/// Maros–Meszaros runs of `tests/tests/maros_meszaros.rs`, where it stops the cycles of
+/// eight ill-conditioned runs (CVXQP3_S, QADLITTL, QAFIRO, QSHARE2B; without it they run
+/// to the cap, which that test rejects), every status, iteration count and error is the
+/// same as with ½‖u‖² from u, and so is every iteration count of the issue-10 batches.
 struct RecentAdds<T> {
     entries: [(usize, bool, T, u8); CYCLE_MEMORY],
     next: usize,

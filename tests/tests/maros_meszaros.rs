@@ -532,8 +532,8 @@ fn ill_conditioned_statuses_are_never_wrong() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     // The anti-cycling guard (`RecentAdds` in qp.rs) ends the cycles of rows swapping
     // through rounding early with `NumericalError`: only these two runs reach the cap
-    // (without the guard five more do: QADLITTL at 1e12 and with 1e-8·I, QAFIRO at 1e12,
-    // QSHARE2B at 1e10 and with 1e-8·I).
+    // (without the guard eight more do: CVXQP3_S at 1e8, 1e10 and 1e12, QADLITTL at 1e12
+    // and with 1e-8·I, QAFIRO at 1e12, QSHARE2B at 1e10 and with 1e-8·I).
     assert_eq!(
         at_cap,
         ["QADLITTL P+2e-9I", "QSHARE2B P+5e-11I"],
