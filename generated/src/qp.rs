@@ -1411,8 +1411,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
 
     /// [`Self::most_violated`] from the Gram table `g` (see [`QpData::gram`]): the values
     /// of all constraints at u = −A_Wᵀσλ* are −Σ_W σₖλ*ₖ G_all[:, Wₖ] − A v, (N + M)·|W|
-    /// multiply-adds. Only the choice of the constraint to add rests on it; a `None`
-    /// (nothing violated) is confirmed by [`Self::most_violated`].
+    /// multiply-adds ([`Self::gram_values`]). Only the choice of the constraint to add
+    /// rests on it; a `None` (nothing violated) is confirmed by [`Self::most_violated`].
     /// The rows' values are left in `gz` (for the final check's proof, see
     /// [`Self::rows_proven_by_gram`]).
     fn most_violated_gram(
@@ -1423,70 +1423,52 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         gz: &mut [T; M],
     ) -> Result<Option<(usize, bool, T)>, ()> {
         let mut zb = [T::ZERO; N];
-        let n = self.active_len().min(N);
-        let width = N.saturating_add(M);
-        // Row `act[w]` of G_all (contiguous: the bounds' entries, then the rows') split
-        // there, and its coefficient σ_w λ*_w.
-        let entry = |w: usize| -> Result<(&[T], &[T], T), ()> {
-            let col = *self.act.get(w).ok_or(())?;
-            let c = sign::<T>(*self.upper.get(w).ok_or(())?) * *self.lam_star.get(w).ok_or(())?;
-            let start = col.saturating_mul(width);
-            let row = g.get(start..start.saturating_add(width)).ok_or(())?;
-            let (row_b, row_g) = row.split_at(N.min(row.len()));
-            Ok((row_b, row_g, c))
-        };
-        // Four working-set rows per pass over the values (one load and store of each
-        // value per four rows), then the remaining ones singly. The first pass starts
-        // from −A v itself (−(A v)ᵢ − …, the same operations as seeding the values with
-        // −A v and subtracting, without a pass of its own).
-        let mut w = 0usize;
-        if n >= 4 {
-            let (b0, g0, c0) = entry(0)?;
-            let (b1, g1, c1) = entry(1)?;
-            let (b2, g2, c2) = entry(2)?;
-            let (b3, g3, c3) = entry(3)?;
-            let c = [c0, c1, c2, c3];
-            seed_sub_combination4(&mut zb, p.pv_b, [b0, b1, b2, b3], c);
-            seed_sub_combination4(gz, p.pv_g, [g0, g1, g2, g3], c);
-            w = 4;
-        } else if n >= 1 {
-            let (row_b, row_g, c) = entry(0)?;
-            for ((zk, pk), gk) in zb.iter_mut().zip(p.pv_b.iter()).zip(row_b.iter()) {
-                *zk = -*pk - c * *gk;
-            }
-            for ((gi, pi), gk) in gz.iter_mut().zip(p.pv_g.iter()).zip(row_g.iter()) {
-                *gi = -*pi - c * *gk;
-            }
-            w = 1;
-        } else {
-            for k in 0..N {
-                zb[k] = -p.pv_b[k];
-            }
-            for i in 0..M {
-                gz[i] = -p.pv_g[i];
-            }
-        }
-        while w + 4 <= n {
-            let (b0, g0, c0) = entry(w)?;
-            let (b1, g1, c1) = entry(w + 1)?;
-            let (b2, g2, c2) = entry(w + 2)?;
-            let (b3, g3, c3) = entry(w + 3)?;
-            let c = [c0, c1, c2, c3];
-            sub_combination4(&mut zb, [b0, b1, b2, b3], c);
-            sub_combination4(gz, [g0, g1, g2, g3], c);
-            w += 4;
-        }
-        while w < n {
-            let (row_b, row_g, c) = entry(w)?;
-            for (zk, gk) in zb.iter_mut().zip(row_b.iter()) {
-                *zk -= c * *gk;
-            }
-            for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
-                *gi -= c * *gk;
-            }
-            w += 1;
-        }
+        self.gram_values(p, g, &mut zb, gz)?;
         self.pick_violated(p, sides, &zb, gz)
+    }
+
+    /// The values of every constraint at u = −A_Wᵀσλ* from the Gram table `g`: the
+    /// bounds' in `zb`, the rows' in `gz`, each −(A v)ᵢ − t₀ − t₁ − … (left to right)
+    /// with one term per group of four working-set rows in W's order,
+    /// (c₀G̃ᵢ₀ + c₁G̃ᵢ₁) + (c₂G̃ᵢ₂ + c₃G̃ᵢ₃) (cₖ = σₖλ*ₖ), then one term cₖG̃ᵢₖ per remaining
+    /// row (|W| mod 4). The passes over the values ([`sub_rows`]) take two groups each
+    /// (one load and store of each value per eight rows), and the last one also the
+    /// remaining rows; the first starts from −A v. `Err` if W names a row outside `g`.
+    fn gram_values(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        g: &[T],
+        zb: &mut [T; N],
+        gz: &mut [T; M],
+    ) -> Result<(), ()> {
+        let n = self.active_len().min(N);
+        let (quads, rest) = (n / 4, n % 4);
+        let mut pass = GramPass {
+            ws: self,
+            g,
+            w: 0,
+            base: Some((p.pv_b, p.pv_g)),
+            placeholder: (p.pv_b, p.pv_g),
+            zb,
+            gz,
+        };
+        let mut left = quads;
+        while left >= 2 {
+            pass.run::<2, 0>()?;
+            left -= 2;
+        }
+        match (left, rest) {
+            (1, 0) => pass.run::<1, 0>(),
+            (1, 1) => pass.run::<1, 1>(),
+            (1, 2) => pass.run::<1, 2>(),
+            (1, _) => pass.run::<1, 3>(),
+            (_, 1) => pass.run::<0, 1>(),
+            (_, 2) => pass.run::<0, 2>(),
+            (_, 3) => pass.run::<0, 3>(),
+            // Nothing left; without any row (n = 0) the values are −A v.
+            _ if pass.base.is_some() => pass.run::<0, 0>(),
+            _ => Ok(()),
+        }
     }
 
     /// The most violated constraint outside W given the bounds' values `zb` (z) and the
@@ -2006,25 +1988,100 @@ fn dot_prefix<T: Real, const N: usize>(a: &[T; N], b: &[T; N], len: usize) -> T 
     s
 }
 
-/// out ← out − Σ₀³ cᵢ rᵢ (entry by entry, as (c₀r₀ + c₁r₁) + (c₂r₂ + c₃r₃)), over the
-/// shortest of the five slices.
-#[inline]
-fn sub_combination4<T: Real>(out: &mut [T], r: [&[T]; 4], c: [T; 4]) {
-    let [r0, r1, r2, r3] = r;
-    let [c0, c1, c2, c3] = c;
-    for ((((o, a0), a1), a2), a3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
-        *o -= (c0 * *a0 + c1 * *a1) + (c2 * *a2 + c3 * *a3);
+/// The state of [`Workspace::gram_values`] between its passes: the next working-set
+/// position `w`, and −A v (`base`) until the first pass has started from it.
+struct GramPass<'a, 'p, T, const N: usize, const M: usize> {
+    ws: &'a Workspace<T, N, M>,
+    g: &'a [T],
+    w: usize,
+    base: Option<(&'p [T; N], &'p [T; M])>,
+    /// Stand-ins for the rows of an array being built (never read: any failure is `Err`).
+    placeholder: (&'p [T; N], &'p [T; M]),
+    zb: &'a mut [T; N],
+    gz: &'a mut [T; M],
+}
+
+impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N, M> {
+    /// Row `act[w]` of G_all (width N + M: the bounds' entries, then the rows') split
+    /// there, and its coefficient σ_w λ*_w.
+    fn entry(&self, w: usize) -> Result<(&'a [T; N], &'a [T; M], T), ()> {
+        let ws = self.ws;
+        let col = *ws.act.get(w).ok_or(())?;
+        let c = sign::<T>(*ws.upper.get(w).ok_or(())?) * *ws.lam_star.get(w).ok_or(())?;
+        let width = N.saturating_add(M);
+        let start = col.saturating_mul(width);
+        let row = self.g.get(start..start.saturating_add(width)).ok_or(())?;
+        let (row_b, row_g) = row.split_at(N.min(row.len()));
+        let row_b = <&[T; N]>::try_from(row_b).map_err(|_| ())?;
+        let row_g = <&[T; M]>::try_from(row_g).map_err(|_| ())?;
+        Ok((row_b, row_g, c))
+    }
+
+    /// One pass over the values: `Q` groups of four rows and then `S` single rows, from
+    /// position `w` on (4Q + S rows).
+    fn run<const Q: usize, const S: usize>(&mut self) -> Result<(), ()> {
+        let (pb, pg) = self.placeholder;
+        let mut failed = false;
+        let mut get = |w: usize| {
+            self.entry(w).unwrap_or_else(|()| {
+                failed = true;
+                (pb, pg, T::ZERO)
+            })
+        };
+        let w0 = self.w;
+        let quads: [_; Q] = core::array::from_fn(|q| {
+            let at = w0.saturating_add(4 * q);
+            let e = [get(at), get(at + 1), get(at + 2), get(at + 3)];
+            (e.map(|x| x.0), e.map(|x| x.1), e.map(|x| x.2))
+        });
+        let singles: [_; S] = core::array::from_fn(|s| get(w0.saturating_add(4 * Q + s)));
+        if failed {
+            return Err(());
+        }
+        let base = self.base.take();
+        let quads_b = quads.map(|q| (q.0, q.2));
+        let singles_b = singles.map(|s| (s.0, s.2));
+        sub_rows(self.zb, base.map(|b| b.0), &quads_b, &singles_b);
+        let quads_g = quads.map(|q| (q.1, q.2));
+        let singles_g = singles.map(|s| (s.1, s.2));
+        sub_rows(self.gz, base.map(|b| b.1), &quads_g, &singles_g);
+        self.w = w0.saturating_add(4 * Q + S);
+        Ok(())
     }
 }
 
-/// out ← −base − Σ₀³ cᵢ rᵢ: [`sub_combination4`] on out = −base, bit for bit, in one pass.
+/// One pass of the Gram scan over `L` values: outᵢ ← xᵢ − t₀ − t₁ − … (left to right)
+/// with xᵢ = −baseᵢ (with a `base`) or outᵢ, one term (c₀r₀ᵢ + c₁r₁ᵢ) + (c₂r₂ᵢ + c₃r₃ᵢ)
+/// per group of `quads`, then one term c rᵢ per entry of `singles`: the same operations
+/// in the same order as one pass per group and per single row (bit for bit), with one
+/// load and store of each value.
 #[inline]
-fn seed_sub_combination4<T: Real>(out: &mut [T], base: &[T], r: [&[T]; 4], c: [T; 4]) {
-    let [r0, r1, r2, r3] = r;
-    let [c0, c1, c2, c3] = c;
-    let rows = r0.iter().zip(r1).zip(r2).zip(r3);
-    for ((o, b), (((a0, a1), a2), a3)) in out.iter_mut().zip(base).zip(rows) {
-        *o = -*b - ((c0 * *a0 + c1 * *a1) + (c2 * *a2 + c3 * *a3));
+fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
+    out: &mut [T; L],
+    base: Option<&[T; L]>,
+    quads: &[([&[T; L]; 4], [T; 4]); Q],
+    singles: &[(&[T; L], T); S],
+) {
+    let terms = |i: usize, mut x: T| -> T {
+        for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads {
+            x = x - ((*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]));
+        }
+        for (r, c) in singles {
+            x = x - *c * r[i];
+        }
+        x
+    };
+    match base {
+        Some(b) => {
+            for i in 0..L {
+                out[i] = terms(i, -b[i]);
+            }
+        }
+        None => {
+            for i in 0..L {
+                out[i] = terms(i, out[i]);
+            }
+        }
     }
 }
 
