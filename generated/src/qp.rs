@@ -2064,10 +2064,10 @@ fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
 ) {
     let terms = |i: usize, mut x: T| -> T {
         for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads {
-            x = x - ((*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]));
+            x -= (*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]);
         }
         for (r, c) in singles {
-            x = x - *c * r[i];
+            x -= *c * r[i];
         }
         x
     };
@@ -4222,6 +4222,130 @@ mod tests {
             // Both outcomes and the error path are exercised, not only "nothing to add".
             assert!(picked > scans / 3 && picked < scans, "{picked} of {scans}");
             assert!(errors > scans / 100, "{errors} errors of {scans}");
+        }
+    }
+
+    /// The Gram scan's values ([`Workspace::gram_values`]) for random working sets of
+    /// every size 0 … N (so every pass shape and remainder runs): bit for bit the order
+    /// of its doc (−(A v)ᵢ, then one term per group of four rows, then one per remaining
+    /// row, left to right, as one pass per group before the passes were merged), and
+    /// against the constraint values aᵢ·(u − v), u − v = −Σ_W σₖλ*ₖ aₖ, evaluated directly
+    /// from the rows in f64, within the rounding bound of `rows_proven_by_gram` without its
+    /// v term (v is exact here): 2ε[(2|W| + N + 6)‖aᵢ‖S + (|W| + 2)|(A v)ᵢ|].
+    fn gram_values_match_rows<T: Real, const N: usize, const M: usize>(seed: u64) -> usize {
+        let mut rng = XorShift(seed);
+        let mut checked = 0;
+        for _case in 0..12 {
+            let p = random_problem::<N, M>(&mut rng, false);
+            let pre = precompute::<T, N, M>(&p.h, &p.g);
+            let table = gram_vec(&pre);
+            let data = QpData {
+                r_inv: &pre.r_inv,
+                m: &pre.m,
+                n_eq: 0,
+                gram: Some(&table),
+            };
+            let v: [T; N] = core::array::from_fn(|_| T::from_f64(rng.uniform(-2.0, 2.0)));
+            let a_f64 = |k: usize| -> [f64; N] {
+                let row = if k < N { &pre.r_inv[k] } else { &pre.m[k - N] };
+                row.map(|x| x.to_f64())
+            };
+            let av = |k: usize| -> f64 { (0..N).map(|j| a_f64(k)[j] * v[j].to_f64()).sum() };
+            let pv_b: [T; N] = core::array::from_fn(|k| T::from_f64(av(k)));
+            let pv_g: [T; M] = core::array::from_fn(|i| T::from_f64(av(N + i)));
+            let (f, w, lb, ub) = ([T::ZERO; N], [T::ONE; M], [-T::ONE; N], [T::ONE; N]);
+            let set = Settings::<T>::default();
+            let prob = Problem {
+                data: &data,
+                f: &f,
+                w: &w,
+                lb: &lb,
+                ub: &ub,
+                set: &set,
+                pv_b: &pv_b,
+                pv_g: &pv_g,
+                pv_kept: true,
+                proof: None,
+            };
+            for n in 0..=N {
+                let mut ws = Workspace::<T, N, M>::new();
+                // n distinct constraints, bounds and rows mixed, in random order.
+                let mut pool: Vec<usize> = (0..N + M).collect();
+                for k in 0..n {
+                    let j = k + (rng.next() as usize) % (N + M - k);
+                    pool.swap(k, j);
+                    ws.act[k] = pool[k];
+                    ws.upper[k] = rng.chance(0.5);
+                    ws.lam_star[k] = T::from_f64(rng.uniform(0.0, 3.0));
+                }
+                ws.n = n;
+                let coef = |k: usize| sign::<T>(ws.upper[k]) * ws.lam_star[k];
+                let (mut zb, mut gz) = ([T::NAN; N], [T::NAN; M]);
+                assert_eq!(ws.gram_values(&prob, &table, &mut zb, &mut gz), Ok(()));
+                for idx in 0..N + M {
+                    let got = if idx < N { zb[idx] } else { gz[idx - N] };
+                    let pv = if idx < N { pv_b[idx] } else { pv_g[idx - N] };
+                    let width = N + M;
+                    let gk = |k: usize| table[ws.act[k] * width + idx];
+                    // The documented order, one operation at a time.
+                    let mut x = -pv;
+                    let quads = n / 4;
+                    for q in 0..quads {
+                        let k = 4 * q;
+                        x -= (coef(k) * gk(k) + coef(k + 1) * gk(k + 1))
+                            + (coef(k + 2) * gk(k + 2) + coef(k + 3) * gk(k + 3));
+                    }
+                    for k in 4 * quads..n {
+                        x -= coef(k) * gk(k);
+                    }
+                    assert_eq!(
+                        got.to_f64().to_bits(),
+                        x.to_f64().to_bits(),
+                        "n {n} idx {idx}"
+                    );
+                    // Against the rows.
+                    let ai = a_f64(idx);
+                    let norm = |a: &[f64; N]| a.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    let mut u_minus_v = [0.0; N];
+                    let mut s = 0.0;
+                    for k in 0..n {
+                        let ak = a_f64(ws.act[k]);
+                        let c = coef(k).to_f64();
+                        s += c.abs() * norm(&ak);
+                        for j in 0..N {
+                            u_minus_v[j] -= c * ak[j];
+                        }
+                    }
+                    let exact: f64 = (0..N).map(|j| ai[j] * (u_minus_v[j] - v[j].to_f64())).sum();
+                    let eps = T::EPS.to_f64();
+                    let (n_f, dim) = (n as f64, N as f64);
+                    let bound = 2.0
+                        * eps
+                        * ((2.0 * n_f + dim + 6.0) * norm(&ai) * s
+                            + (n_f + 2.0) * pv.to_f64().abs());
+                    let err = (got.to_f64() - exact).abs();
+                    assert!(
+                        err <= bound,
+                        "n {n} idx {idx}: {got:?} vs {exact}, bound {bound}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        checked
+    }
+
+    #[test]
+    fn gram_values_follow_their_order_and_the_rows() {
+        // N = 13: |W| up to 13 takes three merged passes, every remainder 0 … 3, and a
+        // lone group of four with and without single rows.
+        for checked in [
+            gram_values_match_rows::<f64, 13, 9>(0x6a4a_0001),
+            gram_values_match_rows::<f32, 13, 9>(0x6a4a_0002),
+            gram_values_match_rows::<f64, 9, 17>(0x6a4a_0003),
+            gram_values_match_rows::<f32, 5, 3>(0x6a4a_0004),
+        ] {
+            assert!(checked > 500, "{checked}");
         }
     }
 
