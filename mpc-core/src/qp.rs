@@ -2020,52 +2020,62 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
     /// position `w` on (4Q + S rows).
     fn run<const Q: usize, const S: usize>(&mut self) -> Result<(), ()> {
         let (pb, pg) = self.placeholder;
-        let mut failed = false;
-        let mut get = |w: usize| {
-            self.entry(w).unwrap_or_else(|()| {
-                failed = true;
-                (pb, pg, T::ZERO)
-            })
-        };
-        let w0 = self.w;
-        let quads: [_; Q] = core::array::from_fn(|q| {
-            let at = w0.saturating_add(4 * q);
-            let e = [get(at), get(at + 1), get(at + 2), get(at + 3)];
-            (e.map(|x| x.0), e.map(|x| x.1), e.map(|x| x.2))
-        });
-        let singles: [_; S] = core::array::from_fn(|s| get(w0.saturating_add(4 * Q + s)));
-        if failed {
-            return Err(());
+        let (mut quads_b, mut quads_g, mut quads_c) =
+            ([[pb; 4]; Q], [[pg; 4]; Q], [[T::ZERO; 4]; Q]);
+        let (mut singles_b, mut singles_g, mut singles_c) = ([pb; S], [pg; S], [T::ZERO; S]);
+        let mut w = self.w;
+        for q in 0..Q {
+            for j in 0..4 {
+                (quads_b[q][j], quads_g[q][j], quads_c[q][j]) = self.entry(w)?;
+                w = w.saturating_add(1);
+            }
         }
+        for s in 0..S {
+            (singles_b[s], singles_g[s], singles_c[s]) = self.entry(w)?;
+            w = w.saturating_add(1);
+        }
+        self.w = w;
         let base = self.base.take();
-        let quads_b = quads.map(|q| (q.0, q.2));
-        let singles_b = singles.map(|s| (s.0, s.2));
-        sub_rows(self.zb, base.map(|b| b.0), &quads_b, &singles_b);
-        let quads_g = quads.map(|q| (q.1, q.2));
-        let singles_g = singles.map(|s| (s.1, s.2));
-        sub_rows(self.gz, base.map(|b| b.1), &quads_g, &singles_g);
-        self.w = w0.saturating_add(4 * Q + S);
+        sub_rows(
+            self.zb,
+            base.map(|b| b.0),
+            &quads_b,
+            &quads_c,
+            &singles_b,
+            &singles_c,
+        );
+        sub_rows(
+            self.gz,
+            base.map(|b| b.1),
+            &quads_g,
+            &quads_c,
+            &singles_g,
+            &singles_c,
+        );
         Ok(())
     }
 }
 
 /// One pass of the Gram scan over `L` values: outᵢ ← xᵢ − t₀ − t₁ − … (left to right)
 /// with xᵢ = −baseᵢ (with a `base`) or outᵢ, one term (c₀r₀ᵢ + c₁r₁ᵢ) + (c₂r₂ᵢ + c₃r₃ᵢ)
-/// per group of `quads`, then one term c rᵢ per entry of `singles`: the same operations
+/// per group of `quads` (coefficients `quads_c`), then one term c rᵢ per entry of
+/// `singles` (coefficients `singles_c`): the same operations
 /// in the same order as one pass per group and per single row (bit for bit), with one
 /// load and store of each value.
 #[inline]
 fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
     out: &mut [T; L],
     base: Option<&[T; L]>,
-    quads: &[([&[T; L]; 4], [T; 4]); Q],
-    singles: &[(&[T; L], T); S],
+    quads: &[[&[T; L]; 4]; Q],
+    quads_c: &[[T; 4]; Q],
+    singles: &[&[T; L]; S],
+    singles_c: &[T; S],
 ) {
     let terms = |i: usize, mut x: T| -> T {
-        for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads {
+        for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads.iter().zip(quads_c) {
             x -= (*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]);
         }
-        for (r, c) in singles {
+        for (r, c) in singles.iter().zip(singles_c) {
             x -= *c * r[i];
         }
         x
