@@ -4347,8 +4347,9 @@ mod tests {
 
     #[test]
     fn gram_values_follow_their_order_and_the_rows() {
-        // N = 13: |W| up to 13 takes three merged passes, every remainder 0 … 3, and a
-        // lone group of four with and without single rows.
+        // N = 13: every pass shape of `gram_values` runs: |W| = 0 … 3 one pass of single
+        // rows (or −A v alone), 4 … 7 one group and 0 … 3 single rows, 8 two groups,
+        // 9 … 11 two groups then 1 … 3 single rows, 12 and 13 two passes.
         for checked in [
             gram_values_match_rows::<f64, 13, 9>(0x6a4a_0001),
             gram_values_match_rows::<f32, 13, 9>(0x6a4a_0002),
