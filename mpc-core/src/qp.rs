@@ -1332,8 +1332,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// wᵢ + `primal_tol` holds exactly. A non-finite value proves nothing (the
     /// comparison fails) and the row is evaluated from its row.
     ///
-    /// With `formed`, `gz` already holds ĝ at this u, summed in another order (the four-row
-    /// passes of [`Self::most_violated_gram`]): the bound above is the one of any order of
+    /// With `formed`, `gz` already holds ĝ at this u, summed in another order (the passes
+    /// of [`Self::gram_values`], groups of four rows): the bound above is the one of any order of
     /// summation of the |W| + 1 terms (every term passes through at most |W| additions), so
     /// the same δᵢ proves the row; only S is formed here (|W| multiply-adds).
     #[inline(never)]
