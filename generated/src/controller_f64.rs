@@ -7,7 +7,7 @@
 //!
 //! Iteration cap `MAX_ITERATIONS` = 105: sampling certificate: n = 100000 QPs (50000 independent), none above 105 iterations: P(iterations > 105) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
 //!
-//! Certified worst case on the Cortex-M4F (f32): 105 iterations with |W| ≤ 41: 2.350e6 instructions (a + b·it + c·it·|W|, a = 26686, b = 4605, c = 427.3; `generator/data/m4f_cost.json`) ≈ 2.350e6 cycles at 1 cycle/instruction = 13.99 ms at 168 MHz, 0.70 × the budget 20.00 ms, 14.0 × 1 ms.
+//! Certified worst case on the Cortex-M4F (f32): 105 iterations with |W| ≤ 41: 2.302e6 instructions (a + b·it + c·it·|W|, a = 25843, b = 4472, c = 419.7; `generator/data/m4f_cost.json`) ≈ 2.302e6 cycles at 1 cycle/instruction = 13.70 ms at 168 MHz, 0.69 × the budget 20.00 ms, 13.7 × 1 ms.
 use crate::fast::{FastLaw, SetupMaps};
 use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
