@@ -220,7 +220,7 @@ def main():
                 it = iters.get(key, iters["daqp_internal"])
                 its = sorted(it[j] for j in idx)
                 print(f"| {kind} ({len(idx)}) | {name} | {q[0]:.2f} | {q[1]:.2f} | {q[2]:.2f} | {q[0] / base[0]:.2f} | {q[2] / base[2]:.2f} | {its[len(its) // 2]} / {its[-1]} | {e:.1e} |")
-        print(f"\ngenerated step: {fast_hits} of {K} instances solved with no iteration (fast path or the kept working set), {fails['gen_step']} not solved (first repetition)")
+        print(f"\ngenerated step: {fast_hits} of {K} instances solved with no iteration (fast path, the kept working set, or a base-guess seed that was already optimal), {fails['gen_step']} not solved (first repetition)")
         print(f"failures (not optimal): daqp cold {fails['daqp']}, daqp warm {fails['daqp_warm']}, quadprog {fails['quadprog']} (over all repetitions)")
 
 
