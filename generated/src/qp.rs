@@ -1588,7 +1588,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         for i in 0..N {
             let zi = zb[i];
             let (up, lo) = (zi - sides.hi_b[i], sides.lo_b[i] - zi);
-            if !((up <= tol) & (lo <= tol)) {
+            if !(holds(up, tol) & holds(lo, tol)) {
                 if !zi.is_finite() {
                     return Err(());
                 }
@@ -1604,7 +1604,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             // An equality row: both sides, −gᵢ z ≤ −wᵢ the lower one (wᵢ = `hi_g[i]`).
             let gi = gz[i];
             let (up, lo) = (gi - sides.hi_g[i], sides.hi_g[i] - gi);
-            if !((up <= tol) & (lo <= tol)) {
+            if !(holds(up, tol) & holds(lo, tol)) {
                 if !gi.is_finite() {
                     return Err(());
                 }
@@ -1617,7 +1617,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         }
         for i in n_eq..M {
             let up = gz[i] - sides.hi_g[i];
-            if !(up <= tol) {
+            if !holds(up, tol) {
                 if !gz[i].is_finite() {
                     return Err(());
                 }
@@ -1631,6 +1631,12 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         }
         Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
     }
+}
+
+/// x ≤ tol: a side that holds (`false` for a NaN, as every comparison with one).
+#[inline(always)]
+fn holds<T: Real>(x: T, tol: T) -> bool {
+    x <= tol
 }
 
 /// The finite sides of every constraint (the rule of [`Problem::limits`]) as plain
