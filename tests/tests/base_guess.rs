@@ -5,6 +5,7 @@
 //! Checked here against an independent computation (nalgebra on the emitted H, f, G and
 //! w, not the fast-law tables) and against the cold solver (`qp::solve` from a fresh
 //! workspace, which uses neither the fast law nor a seed).
+#![allow(clippy::expect_used, clippy::needless_range_loop)] // test helpers outside #[test] fns
 
 use generated::controller_f64 as c64;
 use generated::fast;
