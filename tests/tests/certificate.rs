@@ -203,7 +203,7 @@ fn the_certified_counts_are_the_generated_controllers() {
                 ws.reset();
             }
             worst = worst.max(info.iterations);
-            fast += usize::from(info.iterations == 0);
+            fast += usize::from(info.iterations == 0 && ws.seeded_len() == 0);
         }
         eprintln!(
             "{:?}: chunk {} replayed, worst {worst}, {fast} by the fast path",
@@ -212,7 +212,8 @@ fn the_certified_counts_are_the_generated_controllers() {
         assert_eq!(worst, f.worst, "{:?}", f.family);
         replayed_worst.push(worst);
     }
-    // Pinned from the replay above (issue 10 (a), session 6).
-    assert_eq!(replayed_worst, [86, 78, 102, 105]);
-    assert_eq!(designed.cap.cap, 105);
+    // Pinned from the replay above (issue 10 (a), session 6; session 8: the base-guess
+    // seed lowered the closed-loop family's worst from 105 to 104, the others unchanged).
+    assert_eq!(replayed_worst, [86, 78, 102, 104]);
+    assert_eq!(designed.cap.cap, 104);
 }
