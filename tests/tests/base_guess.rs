@@ -124,6 +124,14 @@ fn cold(p: &[f64; NX]) -> (Status, [f64; NZ], u32) {
     (info.status, *ws.z(), info.iterations)
 }
 
+/// max |aᵢ − bᵢ|.
+fn max_abs_diff(a: &[f64; NZ], b: &[f64; NZ]) -> f64 {
+    a.iter()
+        .zip(b.iter())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
 #[test]
 fn seeded_solves_equal_the_cold_solver_and_save_iterations() {
     let d = &c64::DATA;
@@ -141,12 +149,7 @@ fn seeded_solves_equal_the_cold_solver_and_save_iterations() {
         }
         let info = mpc::solve_qp(d, &mut ws, &p);
         assert_eq!(info.status, Status::Solved, "case {k}");
-        let err = ws
-            .z()
-            .iter()
-            .zip(zc.iter())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = max_abs_diff(ws.z(), &zc);
         assert!(err <= 1e-9, "case {k}: |z − z_cold| = {err:e}");
         if it_cold > 1 {
             solver_calls += 1;
@@ -202,12 +205,7 @@ fn a_seed_of_junk_entries_still_gives_the_solution() {
             &mut ws,
         );
         assert_eq!(info.status, Status::Solved, "case {k}");
-        let err = ws
-            .z()
-            .iter()
-            .zip(zc.iter())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = max_abs_diff(ws.z(), &zc);
         assert!(err <= 1e-9, "case {k}: |z − z_cold| = {err:e}");
     }
 }
