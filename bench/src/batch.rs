@@ -165,6 +165,15 @@ fn solve_batch<const NZ: usize, const NC: usize>(
     let mut step_fast = 0usize;
     let mut step_unsolved = 0usize;
     let mut step_err: f64 = 0.0;
+    // One untimed pass first, on a scratch workspace. `run_peers.py` starts this process
+    // anew for every repetition, so without it the first instance would pay the first
+    // touch of the tables and of the workspace in every repetition (instance 0 of the
+    // N = 10 batch: 118–121 µs for 12 iterations, against about 8 µs warm), which DAQP's
+    // Python process, kept across the repetitions, pays once.
+    let mut scratch: Box<Workspace<f64, NZ, NC>> = Box::default();
+    for x0 in &x0s {
+        black_box(mpc::solve_qp(ctrl_data, &mut scratch, black_box(x0)));
+    }
     for rep in 0..reps {
         ws.reset();
         for k in 0..inst.len() {
