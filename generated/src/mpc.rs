@@ -409,7 +409,6 @@ pub fn solve_qp<
             &data.qp,
             data.z_lower,
             data.z_upper,
-            &w,
             guess.get(..listed).unwrap_or(&[]),
             SEED_KEEP_WITHIN,
         );

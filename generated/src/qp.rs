@@ -949,7 +949,6 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         data: &QpData<'_, T, N, M>,
         lb: &[T; N],
         ub: &[T; N],
-        w: &[T; M],
         entries: &[(usize, bool)],
         keep_within: usize,
     ) -> bool {
@@ -981,7 +980,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             let inequality = if idx < N {
                 lb.get(idx) != ub.get(idx)
             } else {
-                upper && idx - N >= n_eq && w.get(idx - N).is_some()
+                upper && idx - N >= n_eq
             };
             if !inequality {
                 continue;

@@ -13,19 +13,12 @@ use generated::mpc;
 use generated::qp::{self, Status, Workspace};
 use nalgebra::{DMatrix, DVector};
 
+mod common;
+use common::Rng;
+
 const NZ: usize = c64::NZ;
 const NC: usize = c64::NC;
 const NX: usize = c64::NX;
-
-struct Rng(u64);
-impl Rng {
-    fn sym(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
 
 fn parameter(rng: &mut Rng, scale: f64) -> [f64; NX] {
     let mut p = [0.0; NX];
@@ -192,7 +185,7 @@ fn a_seed_of_junk_entries_still_gives_the_solution() {
             (NZ - 1, false),
             (usize::MAX, true),
         ];
-        assert!(ws.seed_working_set(&d.qp, d.z_lower, d.z_upper, &w, &junk, 0));
+        assert!(ws.seed_working_set(&d.qp, d.z_lower, d.z_upper, &junk, 0));
         let setup = d.setup.at(&p);
         let info = qp::solve_with_setup(
             &d.qp,
