@@ -366,8 +366,12 @@ pub fn solve_qp<
 ) -> qp::SolveInfo<T> {
     ws.forget_seed();
     let mut lam = [T::ZERO; NZ];
-    if let Some(z) = fast::solve_on_base(
+    // z = K p + k and the row margins once, for the fast path's test and, if it fails,
+    // the base guess.
+    let base = fast::BaseValues::at(&data.fast, p);
+    if fast::solve_on_base_values(
         &data.fast,
+        &base,
         p,
         data.z_lower,
         data.z_upper,
@@ -380,7 +384,7 @@ pub fn solve_qp<
             &data.qp,
             data.z_lower,
             data.z_upper,
-            &z,
+            &base.z,
             data.fast.pinned_first,
             lam.get(..pinned).unwrap_or(&[]),
         );
@@ -396,9 +400,9 @@ pub fn solve_qp<
     // The base solution's violated constraints as the start, unless the kept working
     // set (the last solve's) nearly agrees with them.
     let mut guess = [(0usize, false); NZ];
-    let listed = fast::base_violations(
+    let listed = fast::base_violations_of(
         &data.fast,
-        p,
+        &base,
         data.z_lower,
         data.z_upper,
         &data.settings,

@@ -130,11 +130,11 @@ pub fn add_items(emitted: &mut EmitInput, law: &FastLaw) {
         Item::matrix(
             "FAST_GAIN",
             &format!(
-                " K (NZ × NX): z = K p + FAST_OFFSET, the QP's solution on W₀ (pu per rad, pu per rad/s; zero rows on W₀); K = −H_FF⁻¹F_F.{stage}"
+                " Kᵀ (NX × NZ, row j = column j of K): z = K p + FAST_OFFSET, the QP's solution on W₀ (pu per rad, pu per rad/s; zero columns on W₀); K = −H_FF⁻¹F_F. Transposed: each column pⱼ·(row j) is added to every output in one pass (fast::affine_map).{stage}"
             ),
-            "NZ",
             "NX",
-            &law.gain,
+            "NZ",
+            &law.gain.transpose(),
         ),
         Item::vector(
             "FAST_OFFSET",
@@ -145,11 +145,11 @@ pub fn add_items(emitted: &mut EmitInput, law: &FastLaw) {
         Item::matrix(
             "FAST_ROW_MARGIN_GAIN",
             &format!(
-                " Σ = S − G K (NC × NX): the row margins w − G z on W₀ per unit parameter (units of w per rad, per rad/s).{stage}"
+                " Σᵀ (NX × NC), Σ = S − G K: the row margins w − G z on W₀ per unit parameter (units of w per rad, per rad/s).{stage}"
             ),
-            "NC",
             "NX",
-            &law.row_margin_gain,
+            "NC",
+            &law.row_margin_gain.transpose(),
         ),
         Item::vector(
             "FAST_ROW_MARGIN_OFFSET",

@@ -122,10 +122,10 @@ pub fn add_items(emitted: &mut EmitInput, maps: &SetupMaps) {
     emitted.items.extend([
         Item::matrix(
             "SETUP_V_GAIN",
-            &format!(" V = R⁻ᵀF (NZ × NX): the solver's v = R⁻ᵀ f = V p + SETUP_V_OFFSET (√cost per rad, per rad/s).{stage}"),
-            "NZ",
+            &format!(" Vᵀ (NX × NZ, row j = column j of V), V = R⁻ᵀF: the solver's v = R⁻ᵀ f = V p + SETUP_V_OFFSET (√cost per rad, per rad/s). Transposed: each column pⱼ·(row j) is added to every output in one pass (fast::affine_map).{stage}"),
             "NX",
-            &maps.v_gain,
+            "NZ",
+            &maps.v_gain.transpose(),
         ),
         Item::vector(
             "SETUP_V_OFFSET",
@@ -135,10 +135,10 @@ pub fn add_items(emitted: &mut EmitInput, maps: &SetupMaps) {
         ),
         Item::matrix(
             "SETUP_BOUND_GAIN",
-            &format!(" R⁻¹V = H⁻¹F (NZ × NX): A v of the bound rows per unit parameter (pu per rad, per rad/s), the Gram scan's seed.{stage}"),
-            "NZ",
+            &format!(" (R⁻¹V)ᵀ (NX × NZ), R⁻¹V = H⁻¹F: A v of the bound rows per unit parameter (pu per rad, per rad/s), the Gram scan's seed.{stage}"),
             "NX",
-            &maps.bound_gain,
+            "NZ",
+            &maps.bound_gain.transpose(),
         ),
         Item::vector(
             "SETUP_BOUND_OFFSET",
@@ -148,10 +148,10 @@ pub fn add_items(emitted: &mut EmitInput, maps: &SetupMaps) {
         ),
         Item::matrix(
             "SETUP_ROW_GAIN",
-            &format!(" M V = G H⁻¹F (NC × NX): A v of the general rows per unit parameter (units of w per rad, per rad/s).{stage}"),
-            "NC",
+            &format!(" (M V)ᵀ (NX × NC), M V = G H⁻¹F: A v of the general rows per unit parameter (units of w per rad, per rad/s).{stage}"),
             "NX",
-            &maps.row_gain,
+            "NC",
+            &maps.row_gain.transpose(),
         ),
         Item::vector(
             "SETUP_ROW_OFFSET",

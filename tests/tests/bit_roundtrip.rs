@@ -100,9 +100,12 @@ fn design_values() -> Vec<(&'static str, Vec<f64>)> {
     }
     let law = generator::fast_law::fast_law(qp).expect("fast law");
     vec![
-        ("FAST_GAIN", row_major(&law.gain)),
+        ("FAST_GAIN", row_major(&law.gain.transpose())),
         ("FAST_OFFSET", vector(&law.offset)),
-        ("FAST_ROW_MARGIN_GAIN", row_major(&law.row_margin_gain)),
+        (
+            "FAST_ROW_MARGIN_GAIN",
+            row_major(&law.row_margin_gain.transpose()),
+        ),
         ("FAST_ROW_MARGIN_OFFSET", vector(&law.row_margin_offset)),
         ("FAST_DUAL_GAIN", row_major(&law.dual_gain)),
         ("FAST_DUAL_OFFSET", vector(&law.dual_offset)),
