@@ -647,24 +647,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// finite)? Of L only the part that is ever read is checked: the strict lower
     /// triangle of the first |W| rows (the rest is scratch, overwritten before use).
     fn is_sane(&self) -> bool {
-        if self.n > N {
+        if !self.indices_sane() {
             return false;
         }
         let n = self.active_len();
-        // Indices in range and pairwise distinct, by marking each one seen (n steps, not
-        // the n²/2 comparisons of every pair).
-        let (mut seen_b, mut seen_g) = ([false; N], [false; M]);
-        for &idx in self.act.iter().take(n) {
-            let seen = if idx < N {
-                seen_b.get_mut(idx)
-            } else {
-                seen_g.get_mut(idx - N)
-            };
-            match seen {
-                Some(s) if !*s => *s = true,
-                _ => return false,
-            }
-        }
         // Branch-free probes (see `all_finite`), all of them: the common case is a sane
         // workspace, where an early exit saves nothing.
         let mut ok = true;
@@ -686,6 +672,30 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             ok &= row.get(..k).is_some_and(all_finite);
         }
         ok
+    }
+
+    /// Is W's structure plausible (|W| ≤ N, indices in range and pairwise distinct)? The
+    /// first part of [`Self::is_sane`], which adds the finiteness of every value.
+    fn indices_sane(&self) -> bool {
+        if self.n > N {
+            return false;
+        }
+        let n = self.active_len();
+        // Indices in range and pairwise distinct, by marking each one seen (n steps, not
+        // the n²/2 comparisons of every pair).
+        let (mut seen_b, mut seen_g) = ([false; N], [false; M]);
+        for &idx in self.act.iter().take(n) {
+            let seen = if idx < N {
+                seen_b.get_mut(idx)
+            } else {
+                seen_g.get_mut(idx - N)
+            };
+            match seen {
+                Some(s) if !*s => *s = true,
+                _ => return false,
+            }
+        }
+        true
     }
 
     fn mark(&mut self, idx: usize, on: bool) {
@@ -952,7 +962,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         keep_within: usize,
     ) -> bool {
         let n_prev = self.active_len();
-        if n_prev > 0 && self.is_sane() {
+        // Only W's indices and markers are read here: its values are checked by the
+        // solve before any use (`is_sane` in `solve_with_setup`), whichever W it finds.
+        if n_prev > 0 && self.indices_sane() {
             let listed = entries.len().min(N);
             let mut shared = 0usize;
             for &(idx, _) in entries.iter().take(N) {
@@ -1551,7 +1563,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// [`Problem::limits`] (bounds first, upper side before lower, then the rows), written
     /// as tight loops over the finite sides of [`Sides`] (an absent side is ±`T::MAX`,
     /// which no finite value violates, so no comparison with `inf_bound` per value). One
-    /// branch per constraint, rarely taken: whether some side fails to hold, written as
+    /// branch per bound, and per group of [`PICK_GROUP`] inequality rows after a
+    /// branch-free screen of the group (it vectorises; the rows of a group that fails it
+    /// are then taken one by one), rarely taken: whether some side fails to hold, written as
     /// "not every side ≤ `primal_tol`", which a NaN also fails (no comparison with NaN
     /// holds), so that a non-finite value is caught inside the branch at no cost per
     /// value; the members of W (which sit on their side, to rounding) are skipped inside
@@ -1571,18 +1585,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         gz: &[T; M],
     ) -> Result<Option<(usize, bool, T)>, ()> {
         let tol = p.set.primal_tol;
-        let (mut best_idx, mut best_up, mut best, mut best_score) =
-            (usize::MAX, false, T::ZERO, T::ZERO);
-        // A violation above `primal_tol` is a candidate; the largest violation² · weight
-        // wins, the first one on a tie (the scan's order).
-        let mut take = |idx: usize, up: bool, viol: T, weight: T| {
-            if viol > tol {
-                let score = viol * viol * weight;
-                if best_idx == usize::MAX || score > best_score {
-                    (best_idx, best_up, best, best_score) = (idx, up, viol, score);
-                }
-            }
-        };
+        let mut best = Choice::<T>::new(tol);
+        // The bounds (both sides), one branch each: at an iterate far from the optimum
+        // many are violated (about a quarter on the shipped design's hard instances),
+        // so a screen of groups of them saves nothing.
         for i in 0..N {
             let zi = zb[i];
             let (up, lo) = (zi - sides.hi_b[i], sides.lo_b[i] - zi);
@@ -1592,8 +1598,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 }
                 if !self.in_b[i] {
                     let weight = self.bound_weight[i];
-                    take(i, true, up, weight);
-                    take(i, false, lo, weight);
+                    best.take(i, true, up, weight);
+                    best.take(i, false, lo, weight);
                 }
             }
         }
@@ -1608,26 +1614,97 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 }
                 if !self.in_g[i] {
                     let weight = self.row_weight[i];
-                    take(N + i, true, up, weight);
-                    take(N + i, false, lo, weight);
+                    best.take(N + i, true, up, weight);
+                    best.take(N + i, false, lo, weight);
                 }
             }
         }
-        for i in n_eq..M {
-            let up = gz[i] - sides.hi_g[i];
+        // An inequality row (upper side only): −∞ holds (see above).
+        let row = |best: &mut Choice<T>, i: usize| -> Result<(), ()> {
+            let (Some(&gi), Some(&hi)) = (gz.get(i), sides.hi_g.get(i)) else {
+                return Err(());
+            };
+            let up = gi - hi;
             if !holds(up, tol) {
-                if !gz[i].is_finite() {
+                if !gi.is_finite() {
                     return Err(());
                 }
-                if !self.in_g[i] {
-                    take(N + i, true, up, self.row_weight[i]);
+                if !self.in_g.get(i).copied().unwrap_or(true) {
+                    let weight = self.row_weight.get(i).copied().unwrap_or(T::NAN);
+                    best.take(N.saturating_add(i), true, up, weight);
                 }
             }
+            Ok(())
+        };
+        let (g_in, w_in) = (
+            gz.get(n_eq..).unwrap_or(&[]),
+            sides.hi_g.get(n_eq..).unwrap_or(&[]),
+        );
+        let mut r = n_eq;
+        for (gs, ws) in g_in
+            .chunks_exact(PICK_GROUP)
+            .zip(w_in.chunks_exact(PICK_GROUP))
+        {
+            let mut fails = false;
+            for (gi, wi) in gs.iter().zip(ws) {
+                fails |= !holds(*gi - *wi, tol);
+            }
+            if fails {
+                for i in r..r.saturating_add(PICK_GROUP) {
+                    row(&mut best, i)?;
+                }
+            }
+            r = r.saturating_add(PICK_GROUP);
         }
-        if !best.is_finite() {
+        for i in r..M {
+            row(&mut best, i)?;
+        }
+        best.result()
+    }
+}
+
+/// Values per group of [`Workspace::pick_violated`]'s screen: one branch per group, in
+/// the common case of no violation in it (a multiple of the SIMD width of f32 and f64).
+const PICK_GROUP: usize = 8;
+
+/// The running choice of [`Workspace::pick_violated`]: a violation above `primal_tol` is
+/// a candidate; the largest violation² · weight wins, the first one on a tie (the scan's
+/// order).
+struct Choice<T> {
+    tol: T,
+    idx: usize,
+    upper: bool,
+    viol: T,
+    score: T,
+}
+
+impl<T: Real> Choice<T> {
+    fn new(tol: T) -> Self {
+        Self {
+            tol,
+            idx: usize::MAX,
+            upper: false,
+            viol: T::ZERO,
+            score: T::ZERO,
+        }
+    }
+
+    #[inline(always)]
+    fn take(&mut self, idx: usize, upper: bool, viol: T, weight: T) {
+        if viol > self.tol {
+            let score = viol * viol * weight;
+            if self.idx == usize::MAX || score > self.score {
+                (self.idx, self.upper, self.viol, self.score) = (idx, upper, viol, score);
+            }
+        }
+    }
+
+    /// The choice; `Err` if the chosen violation overflowed.
+    fn result(self) -> Result<Option<(usize, bool, T)>, ()> {
+        if !self.viol.is_finite() {
             return Err(());
         }
-        Ok((best_idx != usize::MAX).then_some((best_idx, best_up, best)))
+        Ok((self.idx != usize::MAX).then_some((self.idx, self.upper, self.viol)))
     }
 }
 
@@ -2077,14 +2154,20 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
     /// there, and its coefficient σ_w λ*_w.
     fn entry(&self, w: usize) -> Result<(&'a [T; N], &'a [T; M], T), ()> {
         let ws = self.ws;
-        let col = *ws.act.get(w).ok_or(())?;
-        let c = sign::<T>(*ws.upper.get(w).ok_or(())?) * *ws.lam_star.get(w).ok_or(())?;
-        let width = N.saturating_add(M);
-        let start = col.saturating_mul(width);
-        let row = self.g.get(start..start.saturating_add(width)).ok_or(())?;
-        let (row_b, row_g) = row.split_at(N.min(row.len()));
-        let row_b = <&[T; N]>::try_from(row_b).map_err(|_| ())?;
-        let row_g = <&[T; M]>::try_from(row_g).map_err(|_| ())?;
+        let (Some(&col), Some(&upper), Some(&lam)) =
+            (ws.act.get(w), ws.upper.get(w), ws.lam_star.get(w))
+        else {
+            return Err(());
+        };
+        let c = sign::<T>(upper) * lam;
+        // One length test per half (the rows' entries follow the bounds').
+        let start = col.checked_mul(N.saturating_add(M)).ok_or(())?;
+        let (row_b, rest) = self
+            .g
+            .get(start..)
+            .and_then(<[T]>::split_first_chunk::<N>)
+            .ok_or(())?;
+        let (row_g, _) = rest.split_first_chunk::<M>().ok_or(())?;
         Ok((row_b, row_g, c))
     }
 
@@ -2768,7 +2851,8 @@ fn iterate<T: Real, const N: usize, const M: usize>(
         }
         ws.lam_star_fresh = false;
         let ls = &ws.lam_star;
-        if !ls.iter().all(|x| x.is_finite()) {
+        // Branch-free (see `all_finite`): λ* is finite in the common case.
+        if !all_finite(ls) {
             return (Status::NumericalError, iter, true);
         }
         // Most negative inequality multiplier.
@@ -4433,11 +4517,13 @@ mod tests {
     /// coarse grids (ties of the score), bounds and right-hand sides at, beyond and just
     /// inside ±`inf_bound`, fixed variables, equality rows, random members of W, and now
     /// and then a non-finite value, a zero tolerance, a zero weight, a score that overflows
-    /// or a negative or NaN weight. Returns
+    /// or a negative or NaN weight; with `sparse`, most rows' values at or inside their
+    /// side, so that most groups of `pick_violated`'s screen hold. Returns
     /// (scans, scans with a candidate, scans with `Err`).
     fn pick_matches_rule<T: Real, const N: usize, const M: usize>(
         seed: u64,
         count: usize,
+        sparse: bool,
     ) -> (usize, usize, usize) {
         let mut rng = XorShift(seed);
         let (mut picked, mut errors) = (0, 0);
@@ -4513,6 +4599,13 @@ mod tests {
             }
             let mut zb: [T; N] = core::array::from_fn(|_| grid(&mut rng));
             let mut gz: [T; M] = core::array::from_fn(|_| grid(&mut rng));
+            if sparse {
+                for (gi, wi) in gz.iter_mut().zip(w.iter()) {
+                    if rng.chance(0.97) && wi.abs() < set.inf_bound {
+                        *gi = *wi - T::from_f64(0.25 * (rng.next() % 3) as f64);
+                    }
+                }
+            }
             match rng.next() % 40 {
                 0 => zb[(rng.next() as usize) % N] = T::NAN,
                 1 => gz[(rng.next() as usize) % M] = T::MAX * T::from_f64(2.0),
@@ -4550,10 +4643,14 @@ mod tests {
     #[test]
     fn pick_violated_follows_the_rule() {
         for (scans, picked, errors) in [
-            pick_matches_rule::<f64, 7, 9>(0x5ca7_0001, 4000),
-            pick_matches_rule::<f32, 7, 9>(0x5ca7_0002, 4000),
-            pick_matches_rule::<f64, 1, 1>(0x5ca7_0003, 1000),
-            pick_matches_rule::<f32, 13, 5>(0x5ca7_0004, 2000),
+            pick_matches_rule::<f64, 7, 9>(0x5ca7_0001, 4000, false),
+            pick_matches_rule::<f32, 7, 9>(0x5ca7_0002, 4000, false),
+            pick_matches_rule::<f64, 1, 1>(0x5ca7_0003, 1000, false),
+            pick_matches_rule::<f32, 13, 5>(0x5ca7_0004, 2000, false),
+            // Several groups of the rows' screen and a remainder, mostly holding.
+            pick_matches_rule::<f64, 9, 43>(0x5ca7_0005, 3000, true),
+            pick_matches_rule::<f32, 5, 35>(0x5ca7_0006, 3000, true),
+            pick_matches_rule::<f64, 41, 80>(0x5ca7_0007, 1000, true),
         ] {
             // Both outcomes and the error path are exercised, not only "nothing to add".
             assert!(picked > scans / 3 && picked < scans, "{picked} of {scans}");
