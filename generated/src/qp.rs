@@ -1182,7 +1182,34 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     fn primal_z_with_magnitudes(&mut self, p: &Problem<'_, T, N, M>, mag: &mut [T; N]) -> T {
         let (y, half_sq) = self.u_minus_v();
         let mut lin = T::ZERO;
-        for i in 0..N {
+        // Four rows side by side ([`dot_mag_from4`], each sum in increasing j as one row
+        // at a time), then the remaining ones singly; fᵀz in increasing i.
+        let mut i = 0usize;
+        while i + 4 <= N {
+            let (Some(r0), Some(r1), Some(r2), Some(r3)) = (
+                p.data.r_inv.get(i),
+                p.data.r_inv.get(i + 1),
+                p.data.r_inv.get(i + 2),
+                p.data.r_inv.get(i + 3),
+            ) else {
+                break;
+            };
+            let (zs, ms) = dot_mag_from4([r0, r1, r2, r3], &y, [i, i + 1, i + 2, i + 3]);
+            let (Some(zo), Some(mo), Some(fs)) = (
+                self.z.get_mut(i..i + 4),
+                mag.get_mut(i..i + 4),
+                p.f.get(i..i + 4),
+            ) else {
+                break;
+            };
+            zo.copy_from_slice(&zs);
+            mo.copy_from_slice(&ms);
+            for (fi, zi) in fs.iter().zip(zs.iter()) {
+                lin += *fi * *zi;
+            }
+            i += 4;
+        }
+        for i in i..N {
             let (mut zi, mut mi) = (T::ZERO, T::ZERO);
             let ri = &p.data.r_inv[i];
             for j in i..N {
@@ -1330,15 +1357,38 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
                 consider(lo - zi, round * (mag + lo.abs()));
             }
         }
-        for (i, mi) in p.data.m.iter().enumerate() {
-            let Some(lim) = p.limits(N + i) else { continue };
-            let (gz, mag) = value_and_magnitude(mi);
+        let mut check_row = |i: usize, gz: T, mag: T| {
+            let Some(lim) = p.limits(N.saturating_add(i)) else {
+                return;
+            };
             if let Some(hi) = lim.hi {
                 consider(gz - hi, round * (mag + hi.abs()));
             }
             if let Some(lo) = lim.lo {
                 consider(lo - gz, round * (mag + lo.abs()));
             }
+        };
+        // Four rows side by side ([`dot_mag_from4`]: each sum in increasing j, as
+        // `value_and_magnitude`), then the remaining ones singly; in increasing i.
+        let mut i = 0usize;
+        while i + 4 <= M {
+            let (Some(r0), Some(r1), Some(r2), Some(r3)) = (
+                p.data.m.get(i),
+                p.data.m.get(i + 1),
+                p.data.m.get(i + 2),
+                p.data.m.get(i + 3),
+            ) else {
+                break;
+            };
+            let (vals, mags) = dot_mag_from4([r0, r1, r2, r3], &y, [0; 4]);
+            for (k, (gz, mag)) in vals.iter().zip(mags.iter()).enumerate() {
+                check_row(i + k, *gz, *mag);
+            }
+            i += 4;
+        }
+        for (i, mi) in p.data.m.iter().enumerate().skip(i) {
+            let (gz, mag) = value_and_magnitude(mi);
+            check_row(i, gz, mag);
         }
         worst
     }
@@ -2058,8 +2108,9 @@ fn dot_from4<T: Real, const N: usize>(a: [&[T; N]; 4], b: &[T; N], start: [usize
 }
 
 /// [`dot_from4`] and, for each row, Σⱼ|aⱼbⱼ| over the same entries, summed in the same
-/// order (the rounding bound of the dot product).
-#[inline]
+/// order (the rounding bound of the dot product). Always inlined: its callers' loops
+/// run a few times per solve, where a call per group of four rows costs more than it saves.
+#[inline(always)]
 fn dot_mag_from4<T: Real, const N: usize>(
     a: [&[T; N]; 4],
     b: &[T; N],
