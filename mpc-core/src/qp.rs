@@ -4358,6 +4358,50 @@ mod tests {
         }
     }
 
+    /// `seed_working_set` checks only W's indices: after it, a workspace with corrupt
+    /// indices or values still solves to the fresh workspace's point, whether the seed
+    /// keeps its W (the same entries) or replaces it (another guess). (The solve's own
+    /// `is_sane` is one of several guards here: with it removed this test still passes,
+    /// the stale test and the cold start catch these NaNs too.)
+    #[test]
+    fn seeding_a_poisoned_workspace_never_uses_it() {
+        let p = two_d([[1.0, 1.0]], [1.0], 0);
+        let pre = precompute::<f64, 2, 1>(&p.h, &p.g);
+        let table = gram_vec(&pre);
+        let data = QpData {
+            r_inv: &pre.r_inv,
+            m: &pre.m,
+            n_eq: 0,
+            gram: Some(&table),
+        };
+        let set = Settings::default();
+        let solve_on =
+            |ws: &mut Workspace<f64, 2, 1>| solve(&data, &p.f, &p.w, &p.lb, &p.ub, &set, ws);
+        let mut fresh = Workspace::new();
+        assert!(solve_on(&mut fresh).status.is_solved());
+        // The row is the one active constraint at the optimum (0.5, 0.5).
+        assert_eq!(fresh.active_len(), 1);
+        for hook in [0, 1] {
+            for (guess, keep_within) in [(&[(2usize, true)][..], 2usize), (&[(0, true)][..], 0)] {
+                let mut ws = fresh.clone();
+                if hook == 0 {
+                    ws.poison_for_test();
+                } else {
+                    ws.poison_values_for_test();
+                }
+                let _ = ws.seed_working_set(&data, &p.lb, &p.ub, guess, keep_within);
+                let info = solve_on(&mut ws);
+                assert!(info.status.is_solved(), "hook {hook}, {guess:?}: {info:?}");
+                assert!(
+                    close(ws.z(), &[0.5, 0.5], 1e-14),
+                    "hook {hook}: {:?}",
+                    ws.z()
+                );
+                check_kkt(&p, &ws, 1e-12);
+            }
+        }
+    }
+
     #[test]
     fn bad_data_is_a_numerical_error() {
         let p = two_d([[1.0, 1.0]], [1.0], 0);
