@@ -12,14 +12,17 @@
 //!
 //! If every margin (the rows, and z_lo ≤ z ≤ z_hi on the free entries) is ≥ −primal_tol
 //! and λ_P ≥ −dual_tol, z satisfies the KKT conditions of the QP and is its solution: the
-//! step then costs (NZ − |P| + NC + |P|)·NX multiply-adds and the comparisons, and no
-//! solver iteration. The first failed comparison ends the check (the solver takes over).
+//! step then costs (NZ + NC + |P|)·NX multiply-adds and the comparisons, and no solver
+//! iteration. z and the row margins are formed whole, once per step ([`BaseValues`], from
+//! the transposed gains by `affine_map`), and tested without a branch per value; if a
+//! test fails the solver takes over, seeded from what the same values violate
+//! ([`base_violations_of`]).
 
 use crate::qp::{Real, RowProof, Settings, Setup};
 
 /// The precomputed fast law of one controller (see the module docs). Its gains are
 /// stored transposed (one row per parameter entry), so that every output of a map is
-/// formed in one pass over contiguous columns ([`affine_map`]).
+/// formed in one pass over contiguous columns (`affine_map`).
 #[derive(Clone, Copy, Debug)]
 pub struct FastLaw<'a, T, const NX: usize, const NZ: usize, const NC: usize> {
     /// Kᵀ, NX × NZ (row j is column j of K): z = K p + k on W₀ (pu per rad and per
