@@ -1185,15 +1185,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         // at a time), then the remaining ones singly; fᵀz in increasing i.
         let mut i = 0usize;
         while i + 4 <= N {
-            let (Some(r0), Some(r1), Some(r2), Some(r3)) = (
-                p.data.r_inv.get(i),
-                p.data.r_inv.get(i + 1),
-                p.data.r_inv.get(i + 2),
-                p.data.r_inv.get(i + 3),
-            ) else {
+            let Some(rows) = four_rows(p.data.r_inv, i) else {
                 break;
             };
-            let (zs, ms) = dot_mag_from4([r0, r1, r2, r3], &y, [i, i + 1, i + 2, i + 3]);
+            let (zs, ms) = dot_mag_from4(rows, &y, [i, i + 1, i + 2, i + 3]);
             let (Some(zo), Some(mo), Some(fs)) = (
                 self.z.get_mut(i..i + 4),
                 mag.get_mut(i..i + 4),
@@ -1371,15 +1366,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         // `value_and_magnitude`), then the remaining ones singly; in increasing i.
         let mut i = 0usize;
         while i + 4 <= M {
-            let (Some(r0), Some(r1), Some(r2), Some(r3)) = (
-                p.data.m.get(i),
-                p.data.m.get(i + 1),
-                p.data.m.get(i + 2),
-                p.data.m.get(i + 3),
-            ) else {
+            let Some(rows) = four_rows(p.data.m, i) else {
                 break;
             };
-            let (vals, mags) = dot_mag_from4([r0, r1, r2, r3], &y, [0; 4]);
+            let (vals, mags) = dot_mag_from4(rows, &y, [0; 4]);
             for (k, (gz, mag)) in vals.iter().zip(mags.iter()).enumerate() {
                 check_row(i + k, *gz, *mag);
             }
@@ -2109,6 +2099,16 @@ fn dot_from4<T: Real, const N: usize>(a: [&[T; N]; 4], b: &[T; N], start: [usize
 /// [`dot_from4`] and, for each row, Σⱼ|aⱼbⱼ| over the same entries, summed in the same
 /// order (the rounding bound of the dot product). Always inlined: its callers' loops
 /// run a few times per solve, where a call per group of four rows costs more than it saves.
+/// Rows i … i + 3 of a table, `None` past its end: the groups of four of
+/// [`dot_from4`] and [`dot_mag_from4`].
+#[inline(always)]
+fn four_rows<T, const C: usize>(rows: &[[T; C]], i: usize) -> Option<[&[T; C]; 4]> {
+    match rows.get(i..i.checked_add(4)?)? {
+        [r0, r1, r2, r3] => Some([r0, r1, r2, r3]),
+        _ => None,
+    }
+}
+
 #[inline(always)]
 fn dot_mag_from4<T: Real, const N: usize>(
     a: [&[T; N]; 4],
@@ -2169,17 +2169,11 @@ fn rows_dot<T: Real, const N: usize, const R: usize>(
     let start = |i: usize| if triangular { i } else { 0 };
     let mut i = 0usize;
     while i + 4 <= R {
-        let (Some(r0), Some(r1), Some(r2), Some(r3), Some(o)) = (
-            rows.get(i),
-            rows.get(i + 1),
-            rows.get(i + 2),
-            rows.get(i + 3),
-            out.get_mut(i..i + 4),
-        ) else {
+        let (Some(four), Some(o)) = (four_rows(rows, i), out.get_mut(i..i + 4)) else {
             return;
         };
         let st = [start(i), start(i + 1), start(i + 2), start(i + 3)];
-        o.copy_from_slice(&dot_from4([r0, r1, r2, r3], x, st));
+        o.copy_from_slice(&dot_from4(four, x, st));
         i += 4;
     }
     for k in i..R {
