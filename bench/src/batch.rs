@@ -110,6 +110,11 @@ fn solve_batch<const NZ: usize, const NC: usize>(
         m,
         n_eq: qp_d.n_eq,
         gram: Some(Vec::leak(gram)),
+        mirror: qp::Mirror {
+            pairs: qp_d.mirror.pairs,
+            var: qp_d.mirror.var,
+            coef: qp_d.mirror.coef,
+        },
     };
     let settings = Settings {
         primal_tol: tp,

@@ -298,6 +298,51 @@ pub struct QpData<'a, T, const N: usize, const M: usize> {
     /// from the rows themselves. `None`: every product is formed from the rows. A table of
     /// another length gives [`Status::InvalidInput`].
     pub gram: Option<&'a [T]>,
+    /// Mirrored pairs among the last rows of G, which the Gram scan forms from their
+    /// partners instead of from the table ([`Mirror`]); [`Mirror::NONE`] for none.
+    pub mirror: Mirror<T>,
+}
+
+/// Mirrored row pairs of G (see [`QpData::mirror`]): with P = `pairs`, the rows
+/// M − P + k (k < P) are gₘ₋ₚ₊ₖ = −gₘ₋₂ₚ₊ₖ + κ e_j, κ = `coef`, j = `var`, so that
+/// gₘ₋ₚ₊ₖ z = κ zⱼ − gₘ₋₂ₚ₊ₖ z. The soft pairs −δ − s ≤ θ ≤ δ + s, written as
+/// θ − s ≤ δ and −θ − s ≤ δ with one shared slack s = zⱼ, are such pairs with κ = −2.
+///
+/// The declaration only guides the iteration: the Gram scan at each iteration forms the
+/// values of the last P rows as κ zⱼ − gₘ₋₂ₚ₊ₖ z from the values it forms from the
+/// table (M − P rows instead of M), and the most violated constraint is chosen on those.
+/// The check behind [`Status::Solved`] forms the Gram values of every row from the
+/// table, so a false declaration can cost iterations, never a wrong status. The pairs
+/// must be inequalities (2P ≤ M − `n_eq`), j < N and κ finite, and they need the Gram
+/// table; otherwise the solve is [`Status::InvalidInput`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mirror<T> {
+    /// P, the number of pairs (0: none).
+    pub pairs: usize,
+    /// j, the variable of the pairs' shared term (a slack; 0 when `pairs` is 0).
+    pub var: usize,
+    /// κ, its coefficient in gₘ₋ₚ₊ₖ + gₘ₋₂ₚ₊ₖ = κ e_j (dimensionless; −2 for a shared
+    /// slack with coefficient −1 in both rows).
+    pub coef: T,
+}
+
+impl<T: Real> Mirror<T> {
+    /// No mirrored rows: every row is formed from the table.
+    pub const NONE: Self = Self {
+        pairs: 0,
+        var: 0,
+        coef: T::ZERO,
+    };
+
+    /// Whether the declaration fits N variables, M rows of which `n_eq` equalities, and
+    /// the table's presence `has_gram` (see [`Mirror`]).
+    fn fits(&self, n: usize, m: usize, n_eq: usize, has_gram: bool) -> bool {
+        self.pairs == 0
+            || (has_gram
+                && self.pairs.saturating_mul(2) <= m.saturating_sub(n_eq)
+                && self.var < n
+                && self.coef.is_finite())
+    }
 }
 
 /// Length of the [`QpData::gram`] table for `n` bounds and `m` rows: (n + m)²
@@ -1477,10 +1522,15 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         };
         let width = N.saturating_add(M);
         let n = self.active_len();
-        if !formed {
-            for i in 0..M {
-                gz[i] = -p.pv_g[i];
-            }
+        // With `formed`, the mirrored rows' values in `gz` came from their partners
+        // ([`Mirror`]), not from the table: those are formed from the table here.
+        let from = if formed {
+            M.saturating_sub(p.data.mirror.pairs)
+        } else {
+            0
+        };
+        for i in from..M {
+            gz[i] = -p.pv_g[i];
         }
         let mut s = T::ZERO;
         for w in 0..N {
@@ -1496,14 +1546,17 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             };
             let Some(norm) = norm else { return proven };
             s += c.abs() * *norm;
-            if formed {
+            if from >= M {
                 continue;
             }
             let start = col.saturating_mul(width).saturating_add(N);
-            let Some(row_g) = g.get(start..start.saturating_add(M)) else {
+            let (Some(row_g), Some(gz_from)) = (
+                g.get(start.saturating_add(from)..start.saturating_add(M)),
+                gz.get_mut(from..),
+            ) else {
                 return proven;
             };
-            for (gi, gk) in gz.iter_mut().zip(row_g.iter()) {
+            for (gi, gk) in gz_from.iter_mut().zip(row_g.iter()) {
                 *gi -= c * *gk;
             }
         }
@@ -1579,6 +1632,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             placeholder: (p.pv_b, p.pv_g),
             zb,
             gz,
+            rows_len: M.saturating_sub(p.data.mirror.pairs),
         };
         let mut left = quads;
         while left >= 2 {
@@ -1596,7 +1650,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             // Nothing left; without any row (n = 0) the values are −A v.
             _ if pass.base.is_some() => pass.run::<0, 0>(),
             _ => Ok(()),
-        }
+        }?;
+        mirror_values(&p.data.mirror, zb, gz);
+        Ok(())
     }
 
     /// The most violated constraint outside W given the bounds' values `zb` (z) and the
@@ -1881,6 +1937,13 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
             return false;
         }
         if self.data.gram.is_some_and(|g| g.len() != gram_len(N, M)) {
+            return false;
+        }
+        if !self
+            .data
+            .mirror
+            .fits(N, M, self.data.n_eq, self.data.gram.is_some())
+        {
             return false;
         }
         // Every test of every entry, combined without a branch per entry (the inputs are
@@ -2193,6 +2256,8 @@ struct GramPass<'a, 'p, T, const N: usize, const M: usize> {
     placeholder: (&'p [T; N], &'p [T; M]),
     zb: &'a mut [T; N],
     gz: &'a mut [T; M],
+    /// The rows formed from the table: the first M − P (the mirrored P follow them).
+    rows_len: usize,
 }
 
 impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N, M> {
@@ -2239,6 +2304,7 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
         let base = self.base.take();
         sub_rows(
             self.zb,
+            N,
             base.map(|b| b.0),
             &quads_b,
             &quads_c,
@@ -2247,6 +2313,7 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
         );
         sub_rows(
             self.gz,
+            self.rows_len,
             base.map(|b| b.1),
             &quads_g,
             &quads_c,
@@ -2257,7 +2324,7 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
     }
 }
 
-/// One pass of the Gram scan over `L` values: outᵢ ← xᵢ − t₀ − t₁ − … (left to right)
+/// One pass of the Gram scan over the first `len` of `L` values: outᵢ ← xᵢ − t₀ − t₁ − … (left to right)
 /// with xᵢ = −baseᵢ (with a `base`) or outᵢ, one term (c₀r₀ᵢ + c₁r₁ᵢ) + (c₂r₂ᵢ + c₃r₃ᵢ)
 /// per group of `quads` (coefficients `quads_c`), then one term c rᵢ per entry of
 /// `singles` (coefficients `singles_c`): the same operations
@@ -2266,12 +2333,14 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
 #[inline]
 fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
     out: &mut [T; L],
+    len: usize,
     base: Option<&[T; L]>,
     quads: &[[&[T; L]; 4]; Q],
     quads_c: &[[T; 4]; Q],
     singles: &[&[T; L]; S],
     singles_c: &[T; S],
 ) {
+    let len = len.min(L);
     let terms = |i: usize, mut x: T| -> T {
         for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads.iter().zip(quads_c) {
             x -= (*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]);
@@ -2283,15 +2352,43 @@ fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
     };
     match base {
         Some(b) => {
-            for i in 0..L {
+            for i in 0..len {
                 out[i] = terms(i, -b[i]);
             }
         }
         None => {
-            for i in 0..L {
+            for i in 0..len {
                 out[i] = terms(i, out[i]);
             }
         }
+    }
+}
+
+/// The values of the mirrored rows (see [`Mirror`]) from their partners' and the shared
+/// variable's: gzₘ₋ₚ₊ₖ = κ zbⱼ − gzₘ₋₂ₚ₊ₖ (k < P). Nothing for P = 0 or a declaration
+/// outside the arrays (the solve has refused those: [`Mirror`]).
+#[inline]
+fn mirror_values<T: Real, const N: usize, const M: usize>(
+    mirror: &Mirror<T>,
+    zb: &[T; N],
+    gz: &mut [T; M],
+) {
+    let pairs = mirror.pairs;
+    if pairs == 0 {
+        return;
+    }
+    let (Some(&shared), Some(mid)) = (zb.get(mirror.var), M.checked_sub(pairs)) else {
+        return;
+    };
+    let term = mirror.coef * shared;
+    let Some((head, mirrored)) = gz.split_at_mut_checked(mid) else {
+        return;
+    };
+    let Some(partners) = mid.checked_sub(pairs).and_then(|first| head.get(first..)) else {
+        return;
+    };
+    for (b, a) in mirrored.iter_mut().zip(partners) {
+        *b = term - *a;
     }
 }
 
@@ -3530,6 +3627,7 @@ mod tests {
             m: &pre.m,
             n_eq: p.n_eq,
             gram: None,
+            mirror: Mirror::NONE,
         };
         // The same solve with the Gram table, from the same warm start: same status, and
         // on `Solved` the same z (to 1e-9) and objective.
@@ -4169,6 +4267,7 @@ mod tests {
                 m: &pre.m,
                 n_eq: p.n_eq,
                 gram: None,
+                mirror: Mirror::NONE,
             };
             let with = QpData {
                 gram: Some(&table),
@@ -4316,6 +4415,7 @@ mod tests {
                 m: &pre.m,
                 n_eq: 0,
                 gram: Some(&short),
+                mirror: Mirror::NONE,
             };
             let mut ws = Workspace::new();
             let info = solve(
@@ -4368,6 +4468,7 @@ mod tests {
             m: &pre.m,
             n_eq: 0,
             gram: Some(&table),
+            mirror: Mirror::NONE,
         };
         let set = Settings::default();
         let solve_on =
@@ -4407,6 +4508,7 @@ mod tests {
             m: &m,
             n_eq: 0,
             gram: None,
+            mirror: Mirror::NONE,
         };
         let mut ws = Workspace::new();
         let info = solve(
@@ -4483,6 +4585,7 @@ mod tests {
                         m: &pre.m,
                         n_eq: p.n_eq,
                         gram: Some(&table),
+                        mirror: Mirror::NONE,
                     };
                     let c = |a: &[f64; N]| a.map(|x| x.clamp(-1e35, 1e35) as f32);
                     let mut ws32 = Workspace::<f32, N, M>::new();
@@ -4662,6 +4765,7 @@ mod tests {
                 m: &m,
                 n_eq,
                 gram: None,
+                mirror: Mirror::NONE,
             };
             let p = Problem {
                 data: &data,
@@ -4767,6 +4871,7 @@ mod tests {
                 m: &pre.m,
                 n_eq: 0,
                 gram: Some(&table),
+                mirror: Mirror::NONE,
             };
             let v: [T; N] = core::array::from_fn(|_| T::from_f64(rng.uniform(-2.0, 2.0)));
             let a_f64 = |k: usize| -> [f64; N] {
@@ -5087,6 +5192,7 @@ mod tests {
                 m: &pre.m,
                 n_eq: p.n_eq,
                 gram: Some(&table),
+                mirror: Mirror::NONE,
             };
             let c = |a: &[f64; N]| a.map(|x| x.clamp(-1e35, 1e35) as f32);
             let (f, w, lb, ub) = (c(&p.f), p.w.map(|x| x as f32), c(&p.lb), c(&p.ub));
@@ -5149,6 +5255,227 @@ mod tests {
         assert!(
             solved > 100 && proven as usize > 2 * solved,
             "{solved} solved, {proven} proven"
+        );
+    }
+    // ----- mirrored row pairs (`Mirror`) -----
+
+    #[test]
+    fn mirror_values_are_the_partners_reflected() {
+        // N = 2, M = 4, one pair (rows 2 and 3) sharing z₁ with κ = −2: gz₃ = −2·zb₁ − gz₂.
+        let mirror = Mirror {
+            pairs: 1,
+            var: 1,
+            coef: -2.0,
+        };
+        let zb = [3.0, 0.5];
+        let mut gz = [7.0, 1.25, 0.75, 99.0];
+        mirror_values(&mirror, &zb, &mut gz);
+        assert_eq!(gz, [7.0, 1.25, 0.75, -1.75]);
+        // Two pairs: rows 2, 3 mirror rows 0, 1.
+        let two = Mirror { pairs: 2, ..mirror };
+        let mut gz = [7.0, 1.25, 99.0, 99.0];
+        mirror_values(&two, &zb, &mut gz);
+        assert_eq!(gz, [7.0, 1.25, -8.0, -2.25]);
+        // None declared: nothing changes.
+        let mut gz = [7.0, 1.25, 0.75, 99.0];
+        mirror_values(&Mirror::NONE, &zb, &mut gz);
+        assert_eq!(gz, [7.0, 1.25, 0.75, 99.0]);
+    }
+
+    /// A random problem whose last 2P rows are P soft pairs θ − s ≤ δ, −θ − s ≤ δ on the
+    /// slack s = z_{N−1} ≥ 0 (κ = −2), after M − 2P unpaired inequality rows.
+    fn mirrored_problem<const N: usize, const M: usize>(
+        rng: &mut XorShift,
+        pairs: usize,
+    ) -> Prob<N, M> {
+        let mut p = random_problem::<N, M>(rng, false);
+        p.n_eq = 0;
+        let s = N - 1;
+        let first = M - 2 * pairs;
+        for k in 0..pairs {
+            let (a, b) = (first + k, first + pairs + k);
+            let mut g = [0.0; N];
+            for x in g.iter_mut().take(s) {
+                *x = rng.uniform(-1.0, 1.0);
+            }
+            let mut ga = g;
+            ga[s] = -1.0;
+            let mut gb = g.map(|x| -x);
+            gb[s] = -1.0;
+            let delta = rng.uniform(0.05, 1.0);
+            (p.g[a], p.g[b], p.w[a], p.w[b]) = (ga, gb, delta, delta);
+        }
+        for i in 0..first {
+            p.w[i] = p.w[i].abs() + rng.uniform(0.0, 0.5);
+        }
+        p.lb[s] = 0.0;
+        p.ub[s] = INF;
+        p.h[s] = [0.0; N];
+        for i in 0..N {
+            p.h[i][s] = 0.0;
+        }
+        p.h[s][s] = 2.0;
+        p.f[s] = rng.uniform(0.5, 5.0);
+        p
+    }
+
+    #[test]
+    fn mirrored_rows_solve_as_the_plain_table() {
+        const N: usize = 7;
+        const M: usize = 10;
+        const P: usize = 4;
+        let mut rng = XorShift(4242);
+        let (mut solved, mut same_path) = (0usize, 0usize);
+        let cases = 300;
+        for case in 0..cases {
+            let p = mirrored_problem::<N, M>(&mut rng, P);
+            let pre = precompute::<f64, N, M>(&p.h, &p.g);
+            let table = gram_vec(&pre);
+            let plain = QpData {
+                r_inv: &pre.r_inv,
+                m: &pre.m,
+                n_eq: 0,
+                gram: Some(&table),
+                mirror: Mirror::NONE,
+            };
+            let mirrored = QpData {
+                mirror: Mirror {
+                    pairs: P,
+                    var: N - 1,
+                    coef: -2.0,
+                },
+                ..plain
+            };
+            let set = Settings::default();
+            let mut ws_plain = Workspace::new();
+            let mut ws_mirror = Workspace::new();
+            let a = solve(&plain, &p.f, &p.w, &p.lb, &p.ub, &set, &mut ws_plain);
+            let b = solve(&mirrored, &p.f, &p.w, &p.lb, &p.ub, &set, &mut ws_mirror);
+            assert_eq!(a.status, b.status, "case {case}: {a:?} vs {b:?}");
+            if b.status == Status::Solved {
+                solved += 1;
+                check_kkt(&p, &ws_mirror, 1e-7);
+                assert!(close(ws_mirror.z(), ws_plain.z(), 1e-9), "case {case}");
+                same_path += usize::from(
+                    a.iterations == b.iterations
+                        && ws_mirror.z().map(f64::to_bits) == ws_plain.z().map(f64::to_bits),
+                );
+            }
+        }
+        std::eprintln!("{solved} of {cases} solved, {same_path} on the same path bit for bit");
+        // The values differ from the table's by rounding only: the choices agree except
+        // at near ties.
+        assert!(solved > cases / 2, "{solved} solved");
+        assert!(same_path * 10 >= solved * 9, "{same_path} of {solved}");
+    }
+
+    #[test]
+    fn a_false_mirror_declaration_never_gives_a_wrong_solution() {
+        // Rows that are not mirrored, declared as mirrored: the scan's guidance is wrong,
+        // the final check is not (it forms every row's value from the table).
+        const N: usize = 6;
+        const M: usize = 8;
+        let mut rng = XorShift(99);
+        let (mut solved, mut cases) = (0usize, 0usize);
+        for _ in 0..300 {
+            let mut p = random_problem::<N, M>(&mut rng, false);
+            p.n_eq = 0;
+            let pre = precompute::<f64, N, M>(&p.h, &p.g);
+            let table = gram_vec(&pre);
+            let data = QpData {
+                r_inv: &pre.r_inv,
+                m: &pre.m,
+                n_eq: 0,
+                gram: Some(&table),
+                mirror: Mirror {
+                    pairs: 3,
+                    var: 2,
+                    coef: 1.5,
+                },
+            };
+            let mut ws = Workspace::new();
+            let info = solve(
+                &data,
+                &p.f,
+                &p.w,
+                &p.lb,
+                &p.ub,
+                &Settings::default(),
+                &mut ws,
+            );
+            cases += 1;
+            let (reference, z_ref) = cold(&p);
+            assert_eq!(reference.status, Status::Solved);
+            match info.status {
+                Status::Solved => {
+                    solved += 1;
+                    check_kkt(&p, &ws, 1e-7);
+                    assert!(close(ws.z(), &z_ref, 1e-7));
+                }
+                // Misguided choices can stall the iteration: a failure status, never a
+                // wrong `Solved` (the command is then the caller's safe input).
+                Status::NumericalError | Status::MaxIterations => {}
+                other => panic!("{other:?} under a false declaration"),
+            }
+        }
+        std::eprintln!("{solved} of {cases} solved under a false declaration");
+        assert!(solved > cases / 5, "{solved} of {cases}");
+    }
+
+    #[test]
+    fn a_mirror_that_does_not_fit_is_invalid_input() {
+        const N: usize = 3;
+        const M: usize = 4;
+        let mut rng = XorShift(5);
+        let p = mirrored_problem::<N, M>(&mut rng, 2);
+        let pre = precompute::<f64, N, M>(&p.h, &p.g);
+        let table = gram_vec(&pre);
+        let good = Mirror {
+            pairs: 2,
+            var: N - 1,
+            coef: -2.0,
+        };
+        let data = QpData {
+            r_inv: &pre.r_inv,
+            m: &pre.m,
+            n_eq: 0,
+            gram: Some(&table),
+            mirror: good,
+        };
+        let run = |d: &QpData<'_, f64, N, M>| {
+            let mut ws = Workspace::new();
+            solve(d, &p.f, &p.w, &p.lb, &p.ub, &Settings::default(), &mut ws).status
+        };
+        assert_eq!(run(&data), Status::Solved);
+        let bad = [
+            Mirror { pairs: 3, ..good },
+            Mirror { var: N, ..good },
+            Mirror {
+                coef: f64::NAN,
+                ..good
+            },
+            Mirror {
+                coef: f64::INFINITY,
+                ..good
+            },
+        ];
+        for mirror in bad {
+            assert_eq!(
+                run(&QpData { mirror, ..data }),
+                Status::InvalidInput,
+                "{mirror:?}"
+            );
+        }
+        // Pairs among the equalities, or without the table they guide.
+        assert_eq!(run(&QpData { n_eq: 1, ..data }), Status::InvalidInput);
+        assert_eq!(run(&QpData { gram: None, ..data }), Status::InvalidInput);
+        assert_eq!(
+            run(&QpData {
+                gram: None,
+                mirror: Mirror::NONE,
+                ..data
+            }),
+            Status::Solved
         );
     }
 }

@@ -850,6 +850,7 @@ impl<const N: usize, const M: usize> Padded<N, M> {
             m: &self.m,
             n_eq: self.n_eq,
             gram: None,
+            mirror: qp::Mirror::NONE,
         };
         // f = F p + f₀, w = w₀ + S p.
         qp_data.f.mul_to(p, &mut scratch.f);

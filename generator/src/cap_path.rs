@@ -14,7 +14,8 @@
 //!   fast path's base working set W₀ = the trailing block of bounds is still the slacks),
 //!   with unit rows of R⁻¹, zero cost, bounds ±2·`NO_BOUND` (absent), zero columns in M,
 //!   F, S and the maps: every sum over variables gains exact zeros only;
-//! * the padded rows follow the real ones: zero rows of M with w = 2·`NO_BOUND` (off);
+//! * the padded rows follow the unpaired real ones, before the mirrored pairs (which
+//!   stay the last rows, `qp::Mirror`): zero rows of M with w = 2·`NO_BOUND` (off);
 //! * the padded parameters are zero columns of F, S, the fast law and the maps;
 //! * the real constraints keep their relative order (index ties break the same way).
 //!
@@ -36,7 +37,7 @@ use crate::condense::CondensedQp;
 use crate::fast_law::FastLaw;
 use crate::grid::Scalar;
 use crate::mpc::NO_BOUND;
-use crate::qp::{QpData, Settings, Status, Workspace};
+use crate::qp::{Mirror, QpData, Settings, Status, Workspace};
 use crate::setup_maps::SetupMaps;
 
 /// Call `$go::<X>(args…)` for the tightest parameter size class X ≥ NX, or give `None`.
@@ -98,6 +99,10 @@ pub(crate) struct ControllerQp<const N: usize, const M: usize, const X: usize> {
     nc: usize,
     /// First slack of the exact QP (the fast law's `pinned_first`).
     pinned_first: usize,
+    /// First padded row (= the exact QP's first mirrored row, NC − 2P; NC without pairs).
+    pad_rows_at: usize,
+    /// The mirrored pairs in the padded numbering.
+    mirror: Mirror<f64>,
     r_inv: Box<[[f64; N]; N]>,
     m: Box<[[f64; N]; M]>,
     /// (N + M)², row-major.
@@ -166,7 +171,31 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
                 Some(j - pad)
             }
         };
-        let row = |i: usize| (i < nc).then_some(i);
+        // Exact row of padded row i: the padded rows sit before the mirrored pairs.
+        let pairs = qp.mirror.pairs;
+        let pad_rows_at = nc.checked_sub(2 * pairs)?;
+        let pad_rows = M - nc;
+        let row = |i: usize| {
+            if i < pad_rows_at {
+                Some(i)
+            } else if i < pad_rows_at + pad_rows {
+                None
+            } else {
+                Some(i - pad_rows).filter(|k| *k < nc)
+            }
+        };
+        let mirror = if pairs == 0 {
+            Mirror::NONE
+        } else {
+            // The shared variable is a slack (at or after `pinned_first`) or not.
+            let var = qp.mirror.var;
+            let padded_var = if var < pinned_first { var } else { var + pad };
+            Mirror {
+                pairs,
+                var: padded_var,
+                coef: qp.mirror.coef,
+            }
+        };
         let par = |c: usize| (c < nx).then_some(c);
         // Exact constraint index (bounds, then rows) of padded constraint k.
         let constraint = |k: usize| {
@@ -218,6 +247,8 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
             nz,
             nc,
             pinned_first,
+            pad_rows_at,
+            mirror,
             r_inv: boxed(|i, j| square(&qp.r_inv, i, j))?,
             m: boxed(|i, j| rows_by_var(&qp.m, i, j))?,
             gram: gram_padded,
@@ -299,6 +330,7 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
                 m: &self.m,
                 n_eq: self.n_eq,
                 gram: Some(&self.gram),
+                mirror: self.mirror,
             },
             fast: CoreFastLaw {
                 gain: &self.fast_gain,
@@ -355,6 +387,18 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
         }
     }
 
+    /// The exact row of padded row `i` (None: a padded one; see [`Self::new`]).
+    fn exact_row(&self, i: usize) -> Option<usize> {
+        let pad_rows = M - self.nc;
+        if i < self.pad_rows_at {
+            Some(i)
+        } else if i < self.pad_rows_at + pad_rows {
+            None
+        } else {
+            Some(i - pad_rows).filter(|k| *k < self.nc)
+        }
+    }
+
     /// z of the exact QP (NZ) from the workspace.
     pub(crate) fn z(&self, ws: &Workspace<f64, N, M>) -> DVector<f64> {
         let pad = N - self.nz;
@@ -378,9 +422,7 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
                 let index = if a.index < N {
                     self.exact_var(a.index)
                 } else {
-                    Some(a.index - N)
-                        .filter(|i| *i < self.nc)
-                        .map(|i| self.nz + i)
+                    self.exact_row(a.index - N).map(|i| self.nz + i)
                 };
                 (index.unwrap_or(usize::MAX), a.upper)
             })

@@ -64,6 +64,8 @@ pub struct CondensedQp {
     pub n_eq: usize,
     /// Origin of each row of G.
     pub row_origin: Vec<RowOrigin>,
+    /// The mirrored pairs among the last rows of G ([`RowMirror`]).
+    pub mirror: RowMirror,
     /// z_lo, NZ (±NO_BOUND where unbounded).
     pub z_lower: DVector<f64>,
     /// z_hi, NZ.
@@ -99,8 +101,146 @@ impl CondensedQp {
     }
 }
 
+/// Mirrored row pairs of G, which the embedded solver's Gram scan forms from their
+/// partners (`qp::Mirror` of the emitted crate): with P = `pairs` and NC rows, row
+/// NC − P + k is gᵀ = −g_{NC−2P+k}ᵀ + κ e_j (k < P; κ = `coef`, j = `var`), exactly, in
+/// f64 and so in any rounding of G. The soft pairs of a family with a shared slack s
+/// (rows e z − s ≤ δ and −e z − s ≤ δ, such as the angle bound (36)) are such pairs,
+/// with κ = −2 and j the slack's column.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RowMirror {
+    /// P, the number of pairs (0: none).
+    pub pairs: usize,
+    /// j, the column of the shared variable (0 when `pairs` is 0).
+    pub var: usize,
+    /// κ, the shared variable's coefficient in g_b + g_a (dimensionless).
+    pub coef: f64,
+}
+
+impl RowMirror {
+    /// No pairs.
+    pub const NONE: Self = Self {
+        pairs: 0,
+        var: 0,
+        coef: 0.0,
+    };
+}
+
 /// A row before sorting: (is equality, G row, w₀, S row, origin).
 type PendingRow = (bool, DVector<f64>, f64, DVector<f64>, RowOrigin);
+
+/// Where a row goes in G: equalities, unpaired inequalities, first rows of the pairs,
+/// their partners (in this order; each class keeps the families' order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum RowClass {
+    Equality,
+    Single,
+    PairFirst,
+    PairSecond,
+}
+
+/// The mirrored pairs among the inequality rows (see [`RowMirror`]): each row is paired
+/// with the first earlier unpaired inequality whose negation it equals outside the slack
+/// columns `nuz..` and with which its slack entries sum to κ e_j for one column j; the
+/// (j, κ) of the most pairs is kept (ties: the first found). Returns the class of every
+/// row, the partner (later row) of each first row, and the mirror with P pairs.
+fn find_pairs(rows: &[PendingRow], nuz: usize) -> (Vec<RowClass>, Vec<Option<usize>>, RowMirror) {
+    use std::collections::BTreeMap;
+    let n = rows.len();
+    let key = |g: &DVector<f64>, negate: bool| -> Vec<u64> {
+        g.iter()
+            .take(nuz)
+            .map(|v| {
+                let x = if negate { -*v } else { *v };
+                // +0 and −0 are the same entry.
+                if x == 0.0 { 0 } else { x.to_bits() }
+            })
+            .collect()
+    };
+    // Unpaired earlier inequality rows by their (non-slack) entries.
+    let mut open: BTreeMap<Vec<u64>, Vec<usize>> = BTreeMap::new();
+    let mut found: Vec<(usize, usize, usize, u64)> = Vec::new(); // (a, b, j, κ bits)
+    for (b, (is_eq, g, ..)) in rows.iter().enumerate() {
+        if *is_eq {
+            continue;
+        }
+        let own = key(g, false);
+        // A row whose input part is zero equals its own negation: never paired.
+        if own.iter().all(|v| *v == 0) {
+            continue;
+        }
+        let neg = key(g, true);
+        let mut paired = false;
+        if let Some(list) = open.get_mut(&neg) {
+            for pos in 0..list.len() {
+                let a = list[pos];
+                let Some((_, ga, ..)) = rows.get(a) else {
+                    continue;
+                };
+                // The slack part: g_a + g_b nonzero in exactly one column j.
+                let mut shared = None;
+                let mut ok = true;
+                for col in nuz..g.len() {
+                    let sum = ga[col] + g[col];
+                    if sum != 0.0 {
+                        ok &= shared.is_none();
+                        shared = Some((col, sum));
+                    }
+                }
+                if let (true, Some((j, coef))) = (ok, shared) {
+                    found.push((a, b, j, coef.to_bits()));
+                    list.remove(pos);
+                    paired = true;
+                    break;
+                }
+            }
+        }
+        if !paired {
+            open.entry(own).or_default().push(b);
+        }
+    }
+    // The (j, κ) shared by the most pairs.
+    let mut counts: Vec<((usize, u64), usize)> = Vec::new();
+    for &(_, _, j, c) in &found {
+        match counts.iter_mut().find(|(k, _)| *k == (j, c)) {
+            Some((_, n)) => *n += 1,
+            None => counts.push(((j, c), 1)),
+        }
+    }
+    let mut best: Option<((usize, u64), usize)> = None;
+    for &(k, c) in &counts {
+        if best.is_none_or(|(_, b)| c > b) {
+            best = Some((k, c));
+        }
+    }
+    let mut class: Vec<RowClass> = rows
+        .iter()
+        .map(|r| {
+            if r.0 {
+                RowClass::Equality
+            } else {
+                RowClass::Single
+            }
+        })
+        .collect();
+    let mut partner = vec![None; n];
+    let Some(((var, coef_bits), pairs)) = best else {
+        return (class, partner, RowMirror::NONE);
+    };
+    for &(a, b, j, c) in &found {
+        if (j, c) == (var, coef_bits) {
+            class[a] = RowClass::PairFirst;
+            class[b] = RowClass::PairSecond;
+            partner[a] = Some(b);
+        }
+    }
+    let mirror = RowMirror {
+        pairs,
+        var,
+        coef: f64::from_bits(coef_bits),
+    };
+    (class, partner, mirror)
+}
 
 /// Condense an MPC problem.
 pub fn condense(problem: &MpcProblem) -> Result<CondensedQp, GenError> {
@@ -205,7 +345,28 @@ pub fn condense(problem: &MpcProblem) -> Result<CondensedQp, GenError> {
             }
         }
     }
-    rows_g.sort_by_key(|r| !r.0);
+    // Equalities first, then the unpaired inequalities, then the mirrored pairs (first
+    // rows, then their partners in the same order): see [`RowMirror`].
+    let (class, partner, mirror) = find_pairs(&rows_g, nuz);
+    let mut order: Vec<usize> = (0..rows_g.len())
+        .filter(|&i| class.get(i) != Some(&RowClass::PairSecond))
+        .collect();
+    order.sort_by_key(|&i| class.get(i).copied());
+    let firsts: Vec<usize> = order
+        .iter()
+        .copied()
+        .filter(|&i| class.get(i) == Some(&RowClass::PairFirst))
+        .collect();
+    for a in firsts {
+        if let Some(&Some(b)) = partner.get(a) {
+            order.push(b);
+        }
+    }
+    let mut slots: Vec<Option<PendingRow>> = rows_g.into_iter().map(Some).collect();
+    let rows_g: Vec<PendingRow> = order
+        .iter()
+        .filter_map(|&i| slots.get_mut(i).and_then(Option::take))
+        .collect();
     let nc = rows_g.len();
     let n_eq = rows_g.iter().filter(|r| r.0).count();
     let mut g = DMatrix::zeros(nc, nz);
@@ -255,6 +416,7 @@ pub fn condense(problem: &MpcProblem) -> Result<CondensedQp, GenError> {
         s,
         n_eq,
         row_origin,
+        mirror,
         z_lower,
         z_upper,
         r_chol,

@@ -490,7 +490,7 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
         use crate::fast::{FastLaw, SetupMaps};
         use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
         use crate::mpc::{self, ControllerData, Output};
-        use crate::qp::{QpData, Settings};
+        use crate::qp::{Mirror, QpData, Settings};
 
         #[doc = " The scalar type of this controller."]
         pub type Real = #real;
@@ -550,6 +550,11 @@ pub fn emit(input: &EmitInput) -> Result<String, GenError> {
                 m: &CONSTRAINT_MATRIX_SCALED,
                 n_eq: N_EQ,
                 gram: Some(&CONSTRAINT_GRAM),
+                mirror: Mirror {
+                    pairs: MIRROR_PAIRS,
+                    var: MIRROR_VAR,
+                    coef: MIRROR_COEF,
+                },
             },
             fast: FastLaw {
                 gain: &FAST_GAIN,

@@ -584,6 +584,8 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
             ("NZ".into(), qp.nz, " NZ = N·NU + N_SLACK: decision variables.".into()),
             ("NC".into(), qp.nc(), " NC: general constraint rows of G.".into()),
             ("N_EQ".into(), qp.n_eq, " Leading equality rows of G.".into()),
+            ("MIRROR_PAIRS".into(), qp.mirror.pairs, " P: the last P rows of G mirror the P before them (`qp::Mirror`): g_{NC−P+k} = −g_{NC−2P+k} + MIRROR_COEF·e_{MIRROR_VAR}.".into()),
+            ("MIRROR_VAR".into(), qp.mirror.var, " j: the variable of the mirrored pairs' shared term (their slack; 0 without pairs).".into()),
             ("MAX_DELAY_SAMPLES".into(), disc.max_delay_samples, " d_max: oldest measurement compensated, samples.".into()),
             ("CONTROL_DELAY_SAMPLES".into(), disc.control_delay_samples, " c: control-signal delay, samples.".into()),
             ("NP".into(), np, " NP = d_max + c + 1: delay-table entries and input-record length.".into()),
@@ -597,6 +599,7 @@ fn emit_input(d: &Design, cap: &IterationCap, grid_text: &str, options: &Options
         ],
         scalars: vec![
             ("DT_S".into(), disc.dt_s, " T: sample time, s.".into()),
+            ("MIRROR_COEF".into(), qp.mirror.coef, " κ: the shared variable's coefficient in g_{NC−P+k} + g_{NC−2P+k} (`qp::Mirror`).".into()),
             ("ANGLE_PLAUSIBLE_RAD".into(), ANGLE_PLAUSIBLE_RAD, " Largest accepted |θ − θ_ss| of a measurement, rad, before the reduction by whole turns (f32 resolves 1e-3 rad there).".into()),
             ("SPEED_PLAUSIBLE_RAD_S".into(), SPEED_PLAUSIBLE_PU * d.grid.omega_s(), " Largest plausible |θ̇| of a measurement, rad/s (0.1 pu of ω_s).".into()),
         ],

@@ -209,6 +209,11 @@ pub fn build_sized<
             n_eq: qp.n_eq,
             // The emitted controller's `CONSTRAINT_GRAM` (same stage, same rounding).
             gram: Some(gram::<T>(&qp.r_inv, &qp.m, scalar, NZ, NC)?),
+            mirror: generated::qp::Mirror {
+                pairs: qp.mirror.pairs,
+                var: qp.mirror.var,
+                coef: T::from_f64(qp.mirror.coef),
+            },
         },
         fast: FastLaw {
             gain: matrix::<T, NX, NZ>(&law.gain.transpose(), "K^T")?,

@@ -618,6 +618,7 @@ fn qp_failures_fall_back_to_the_plan_then_to_steady_state() {
         m,
         n_eq: 2,
         gram: None,
+        mirror: qp::Mirror::NONE,
     };
     data.w0 = w0;
     data.s = s;

@@ -156,6 +156,7 @@ fn gen_solve<const NZ: usize, const NC: usize>(
         m: &fixed.m,
         n_eq,
         gram: None,
+        mirror: qp::Mirror::NONE,
     };
     let info = qp::solve(
         &data,

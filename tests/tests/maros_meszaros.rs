@@ -339,6 +339,7 @@ fn run_padded<const N: usize, const M: usize>(mm: &Mm, mode: Mode) -> Outcome {
         m: &m_rows,
         n_eq: mm.n_eq,
         gram: None,
+        mirror: qp::Mirror::NONE,
     };
     // primal_tol is absolute in the units of the constraints: scale the default 1e-9 by
     // the magnitude of the problem's finite bounds and right-hand sides.
