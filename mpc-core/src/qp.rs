@@ -1504,10 +1504,13 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
     /// wᵢ + `primal_tol` holds exactly. A non-finite value proves nothing (the
     /// comparison fails) and the row is evaluated from its row.
     ///
-    /// With `formed`, `gz` already holds ĝ at this u, summed in another order (the passes
-    /// of [`Self::gram_values`], groups of four rows): the bound above is the one of any order of
-    /// summation of the |W| + 1 terms (every term passes through at most |W| additions), so
-    /// the same δᵢ proves the row; only S is formed here (|W| multiply-adds).
+    /// The values are summed by the passes of [`Self::gram_values`] (groups of four
+    /// rows): the bound above is the one of any order of summation of the |W| + 1 terms
+    /// (every term passes through at most |W| additions), so the same δᵢ proves the row.
+    /// With `formed`, `gz` already holds ĝ at this u from [`Self::gram_values`], except
+    /// for the mirrored rows ([`Mirror`]), whose values there came from their partners:
+    /// only those are formed here from the table (P·|W| multiply-adds), and S
+    /// (|W| multiply-adds).
     #[inline(never)]
     fn rows_proven_by_gram(
         &self,
@@ -1519,17 +1522,22 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let (Some(g), Some(proof), true) = (p.data.gram, p.proof, p.pv_kept) else {
             return proven;
         };
-        let width = N.saturating_add(M);
         let n = self.active_len();
-        // With `formed`, the mirrored rows' values in `gz` came from their partners
-        // ([`Mirror`]), not from the table: those are formed from the table here.
+        // Without `formed`, every row's Gram value is formed here; with it, only the
+        // mirrored rows' (their values in `gz` came from their partners, [`Mirror`]).
         let from = if formed {
             M.saturating_sub(p.data.mirror.pairs)
         } else {
             0
         };
-        for i in from..M {
-            gz[i] = -p.pv_g[i];
+        if from < M {
+            let mut unused_zb = [T::ZERO; N];
+            if self
+                .gram_passes(p, g, &mut unused_zb, 0, gz, from, M)
+                .is_err()
+            {
+                return proven;
+            }
         }
         let mut s = T::ZERO;
         for w in 0..N {
@@ -1545,19 +1553,6 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             };
             let Some(norm) = norm else { return proven };
             s += c.abs() * *norm;
-            if from >= M {
-                continue;
-            }
-            let start = col.saturating_mul(width).saturating_add(N);
-            let (Some(row_g), Some(gz_from)) = (
-                g.get(start.saturating_add(from)..start.saturating_add(M)),
-                gz.get_mut(from..),
-            ) else {
-                return proven;
-            };
-            for (gi, gk) in gz_from.iter_mut().zip(row_g.iter()) {
-                *gi -= c * *gk;
-            }
         }
         let two_eps = T::from_f64(2.0) * T::EPS;
         let n_t = T::from_usize(n);
@@ -1621,6 +1616,25 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         zb: &mut [T; N],
         gz: &mut [T; M],
     ) -> Result<(), ()> {
+        let rows = M.saturating_sub(p.data.mirror.pairs);
+        self.gram_passes(p, g, zb, N, gz, 0, rows)?;
+        mirror_values(&p.data.mirror, zb, gz);
+        Ok(())
+    }
+
+    /// The passes of [`Self::gram_values`] over the first `bounds` values of `zb` and the
+    /// values `rows_from..rows_to` of `gz` (the others are left as they are).
+    #[allow(clippy::too_many_arguments)]
+    fn gram_passes(
+        &self,
+        p: &Problem<'_, T, N, M>,
+        g: &[T],
+        zb: &mut [T; N],
+        bounds: usize,
+        gz: &mut [T; M],
+        rows_from: usize,
+        rows_to: usize,
+    ) -> Result<(), ()> {
         let n = self.active_len().min(N);
         let (quads, rest) = (n / 4, n % 4);
         let mut pass = GramPass {
@@ -1631,7 +1645,8 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             placeholder: (p.pv_b, p.pv_g),
             zb,
             gz,
-            rows_len: M.saturating_sub(p.data.mirror.pairs),
+            bounds,
+            rows: (rows_from, rows_to),
         };
         let mut left = quads;
         while left >= 2 {
@@ -1649,9 +1664,7 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             // Nothing left; without any row (n = 0) the values are −A v.
             _ if pass.base.is_some() => pass.run::<0, 0>(),
             _ => Ok(()),
-        }?;
-        mirror_values(&p.data.mirror, zb, gz);
-        Ok(())
+        }
     }
 
     /// The most violated constraint outside W given the bounds' values `zb` (z) and the
@@ -2255,8 +2268,11 @@ struct GramPass<'a, 'p, T, const N: usize, const M: usize> {
     placeholder: (&'p [T; N], &'p [T; M]),
     zb: &'a mut [T; N],
     gz: &'a mut [T; M],
-    /// The rows formed from the table: the first M − P (the mirrored P follow them).
-    rows_len: usize,
+    /// The bounds' values formed: the first `bounds` (N, or 0 for none).
+    bounds: usize,
+    /// The rows' values formed: `rows.0..rows.1` (all but the mirrored ones, or only
+    /// those).
+    rows: (usize, usize),
 }
 
 impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N, M> {
@@ -2303,7 +2319,7 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
         let base = self.base.take();
         sub_rows(
             self.zb,
-            N,
+            (0, self.bounds),
             base.map(|b| b.0),
             &quads_b,
             &quads_c,
@@ -2312,7 +2328,7 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
         );
         sub_rows(
             self.gz,
-            self.rows_len,
+            self.rows,
             base.map(|b| b.1),
             &quads_g,
             &quads_c,
@@ -2323,7 +2339,7 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
     }
 }
 
-/// One pass of the Gram scan over the first `len` of `L` values: outᵢ ← xᵢ − t₀ − t₁ − … (left to right)
+/// One pass of the Gram scan over the values `from..to` of `L`: outᵢ ← xᵢ − t₀ − t₁ − … (left to right)
 /// with xᵢ = −baseᵢ (with a `base`) or outᵢ, one term (c₀r₀ᵢ + c₁r₁ᵢ) + (c₂r₂ᵢ + c₃r₃ᵢ)
 /// per group of `quads` (coefficients `quads_c`), then one term c rᵢ per entry of
 /// `singles` (coefficients `singles_c`): the same operations
@@ -2332,14 +2348,14 @@ impl<'a, 'p: 'a, T: Real, const N: usize, const M: usize> GramPass<'a, 'p, T, N,
 #[inline]
 fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
     out: &mut [T; L],
-    len: usize,
+    (from, to): (usize, usize),
     base: Option<&[T; L]>,
     quads: &[[&[T; L]; 4]; Q],
     quads_c: &[[T; 4]; Q],
     singles: &[&[T; L]; S],
     singles_c: &[T; S],
 ) {
-    let len = len.min(L);
+    let to = to.min(L);
     let terms = |i: usize, mut x: T| -> T {
         for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads.iter().zip(quads_c) {
             x -= (*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]);
@@ -2351,12 +2367,12 @@ fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
     };
     match base {
         Some(b) => {
-            for i in 0..len {
+            for i in from..to {
                 out[i] = terms(i, -b[i]);
             }
         }
         None => {
-            for i in 0..len {
+            for i in from..to {
                 out[i] = terms(i, out[i]);
             }
         }

@@ -197,7 +197,7 @@ pub fn daqp<const N: usize, const M: usize>(
         m: &m,
         n_eq: qp.n_eq,
         gram: None,
-        mirror: generated::qp::Mirror::NONE,
+        mirror: generator::qp::Mirror::NONE,
     };
     let settings = Settings {
         inf_bound: NO_BOUND,
