@@ -174,16 +174,7 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
         // Exact row of padded row i: the padded rows sit before the mirrored pairs.
         let pairs = qp.mirror.pairs;
         let pad_rows_at = nc.checked_sub(2 * pairs)?;
-        let pad_rows = M - nc;
-        let row = |i: usize| {
-            if i < pad_rows_at {
-                Some(i)
-            } else if i < pad_rows_at + pad_rows {
-                None
-            } else {
-                Some(i - pad_rows).filter(|k| *k < nc)
-            }
-        };
+        let row = |i: usize| exact_row(i, nc, M - nc, pad_rows_at);
         let mirror = if pairs == 0 {
             Mirror::NONE
         } else {
@@ -387,18 +378,6 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
         }
     }
 
-    /// The exact row of padded row `i` (None: a padded one; see [`Self::new`]).
-    fn exact_row(&self, i: usize) -> Option<usize> {
-        let pad_rows = M - self.nc;
-        if i < self.pad_rows_at {
-            Some(i)
-        } else if i < self.pad_rows_at + pad_rows {
-            None
-        } else {
-            Some(i - pad_rows).filter(|k| *k < self.nc)
-        }
-    }
-
     /// z of the exact QP (NZ) from the workspace.
     pub(crate) fn z(&self, ws: &Workspace<f64, N, M>) -> DVector<f64> {
         let pad = N - self.nz;
@@ -422,11 +401,25 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
                 let index = if a.index < N {
                     self.exact_var(a.index)
                 } else {
-                    self.exact_row(a.index - N).map(|i| self.nz + i)
+                    exact_row(a.index - N, self.nc, M - self.nc, self.pad_rows_at)
+                        .map(|i| self.nz + i)
                 };
                 (index.unwrap_or(usize::MAX), a.upper)
             })
             .collect()
+    }
+}
+
+/// The exact row of padded row `i` of a QP with `nc` rows padded by `pad_rows` zero rows
+/// placed at `pad_rows_at` (before the mirrored pairs, see the module docs); `None` for a
+/// padded row.
+fn exact_row(i: usize, nc: usize, pad_rows: usize, pad_rows_at: usize) -> Option<usize> {
+    if i < pad_rows_at {
+        Some(i)
+    } else if i < pad_rows_at + pad_rows {
+        None
+    } else {
+        Some(i - pad_rows).filter(|k| *k < nc)
     }
 }
 
