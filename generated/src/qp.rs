@@ -652,9 +652,9 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             return false;
         }
         let n = self.active_len();
-        // Branch-free probes (see `all_finite`), all of them: the common case is a sane
-        // workspace, where an early exit saves nothing.
-        let mut ok = true;
+        // One branch-free probe (see `FiniteProbe`) over all of them, tested once: the
+        // common case is a sane workspace, where an early exit saves nothing.
+        let mut probe = FiniteProbe::<T>::new();
         for a in [
             &self.d,
             &self.dw,
@@ -667,12 +667,12 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
             &self.u,
             &self.z,
         ] {
-            ok &= all_finite(a);
+            probe.feed(a);
         }
         for (k, row) in self.l.iter().enumerate().take(n) {
-            ok &= row.get(..k).is_some_and(all_finite);
+            probe.feed(row.get(..k).unwrap_or(&[T::NAN]));
         }
-        ok
+        probe.all_finite()
     }
 
     /// Is W's structure plausible (|W| ≤ N, indices in range and pairwise distinct)? The
@@ -1271,7 +1271,10 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         gz: &[T; M],
     ) -> bool {
         let tol = p.set.primal_tol;
-        let mut bad = !(all_finite(zb) & all_finite(gz));
+        let mut probe = FiniteProbe::<T>::new();
+        probe.feed(zb);
+        probe.feed(gz);
+        let mut bad = !probe.all_finite();
         for (((zi, lo), hi), member) in zb
             .iter()
             .zip(sides.lo_b.iter())
@@ -1885,8 +1888,12 @@ impl<'p, T: Real, const N: usize, const M: usize> Problem<'p, T, N, M> {
         }
         // Every test of every entry, combined without a branch per entry (the inputs are
         // valid in the common case, where an early exit saves nothing): the loops vectorise.
-        let mut ok = all_finite(self.f) & all_finite(self.w) & all_finite(self.lb);
-        ok &= all_finite(self.ub);
+        let mut probe = FiniteProbe::<T>::new();
+        for x in [self.f, self.lb, self.ub] {
+            probe.feed(x);
+        }
+        probe.feed(self.w);
+        let mut ok = probe.all_finite();
         for (lo, hi) in self.lb.iter().zip(self.ub.iter()) {
             let (lo, hi) = (*lo, *hi);
             ok &= (lo <= hi) & (lo < inf) & (hi > -inf);
@@ -2020,6 +2027,45 @@ fn back_solve_rows<T: Real, const N: usize>(l: &[[T; N]; N], n: usize, x: &mut [
             *xj -= *pa * a;
         }
         k -= 1;
+    }
+}
+
+/// [`all_finite`] over several slices with one final test: the four partial sums of xᵢ·0
+/// run on from slice to slice (order does not matter: every finite term is ±0, and a NaN
+/// stays NaN), so that the slices cost no reduction and no test each.
+struct FiniteProbe<T> {
+    sums: [T; 4],
+}
+
+impl<T: Real> FiniteProbe<T> {
+    fn new() -> Self {
+        Self { sums: [T::ZERO; 4] }
+    }
+
+    /// Add xᵢ·0 of every entry of `x` to the partial sums (entry i to sum i mod 4 of the
+    /// groups of four, the rest to the first ones).
+    #[inline(always)]
+    fn feed(&mut self, x: &[T]) {
+        let chunks = x.chunks_exact(4);
+        let rest = chunks.remainder();
+        let [s0, s1, s2, s3] = &mut self.sums;
+        for q in chunks {
+            if let [a, b, c, d] = q {
+                *s0 += *a * T::ZERO;
+                *s1 += *b * T::ZERO;
+                *s2 += *c * T::ZERO;
+                *s3 += *d * T::ZERO;
+            }
+        }
+        for (s, a) in [s0, s1, s2].into_iter().zip(rest) {
+            *s += *a * T::ZERO;
+        }
+    }
+
+    /// Whether every entry fed so far is finite (the sums are exactly zero).
+    fn all_finite(&self) -> bool {
+        let [s0, s1, s2, s3] = self.sums;
+        (s0 + s1) + (s2 + s3) == T::ZERO
     }
 }
 
@@ -4350,6 +4396,118 @@ mod tests {
             assert!(info.status.is_solved(), "{info:?}");
             assert!(close(ws.z(), &[0.5, 0.5], 1e-14));
             check_kkt(&p, &ws, 1e-12);
+        }
+    }
+
+    /// [`FiniteProbe`] over several slices of every length 0 … 9 (each remainder of its
+    /// groups of four) is `x.iter().all(is_finite)` of all of them together: one NaN, +∞ or
+    /// −∞ at any position of any slice (also next to a −0 or huge finite values, whose
+    /// products with 0 are ±0), and none.
+    #[test]
+    fn finite_probe_over_several_slices_is_every_value_finite() {
+        let mut rng = XorShift(0xf1a1_7e00);
+        let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        let (mut clean, mut caught) = (0, 0);
+        for case in 0..3000 {
+            let lens: Vec<usize> = (0..1 + case % 3)
+                .map(|_| (rng.next() % 10) as usize)
+                .collect();
+            let mut slices: Vec<Vec<f64>> = lens
+                .iter()
+                .map(|&n| {
+                    (0..n)
+                        .map(|_| match rng.next() % 6 {
+                            0 => -0.0,
+                            1 => f64::MAX,
+                            2 => -f64::MAX,
+                            _ => rng.uniform(-1e3, 1e3),
+                        })
+                        .collect()
+                })
+                .collect();
+            let total: usize = lens.iter().sum();
+            if total > 0 && rng.chance(0.6) {
+                let mut at = (rng.next() as usize) % total;
+                for sl in slices.iter_mut() {
+                    if at < sl.len() {
+                        sl[at] = bad[(rng.next() % 3) as usize];
+                        break;
+                    }
+                    at -= sl.len();
+                }
+            }
+            let want = slices.iter().flatten().all(|x| x.is_finite());
+            let mut probe = FiniteProbe::<f64>::new();
+            for sl in &slices {
+                probe.feed(sl);
+            }
+            assert_eq!(probe.all_finite(), want, "case {case}: {slices:?}");
+            // The same in f32 (f64::MAX scaled to 1.8e38, still finite).
+            let as32: Vec<Vec<f32>> = slices
+                .iter()
+                .map(|sl| sl.iter().map(|x| (*x * 1e-270) as f32).collect())
+                .collect();
+            let mut probe32 = FiniteProbe::<f32>::new();
+            for sl in &as32 {
+                probe32.feed(sl);
+            }
+            assert_eq!(probe32.all_finite(), want, "case {case} (f32)");
+            if want { clean += 1 } else { caught += 1 }
+        }
+        assert!(
+            clean > 500 && caught > 500,
+            "{clean} clean, {caught} caught"
+        );
+    }
+
+    /// `is_sane` (one [`FiniteProbe`] over every array and the read part of L) fails on a
+    /// NaN or ∞ at every position of each of its ten arrays and of L's strict lower
+    /// triangle of the first |W| rows, and only there (L's other entries are scratch).
+    #[test]
+    fn is_sane_sees_each_value_it_checks_and_no_other() {
+        // A solved workspace with |W| ≥ 3 (so L has a strict lower triangle to read).
+        let mut rng = XorShift(0x5a4e_0001);
+        let mut ws = Workspace::<f64, 6, 8>::new();
+        for _ in 0..200 {
+            let p = random_problem::<6, 8>(&mut rng, false);
+            ws = Workspace::new();
+            let info = solve_f64(&p, &Settings::default(), &mut ws);
+            if info.status.is_solved() && (3..6).contains(&ws.active_len()) {
+                break;
+            }
+        }
+        let n = ws.active_len();
+        assert!((3..6).contains(&n), "|W| = {n}");
+        assert!(ws.is_sane());
+        type Field = fn(&mut Workspace<f64, 6, 8>) -> &mut [f64; 6];
+        let fields: [Field; 10] = [
+            |w| &mut w.d,
+            |w| &mut w.dw,
+            |w| &mut w.lam,
+            |w| &mut w.lam_star,
+            |w| &mut w.fwd,
+            |w| &mut w.t1,
+            |w| &mut w.t2,
+            |w| &mut w.v,
+            |w| &mut w.u,
+            |w| &mut w.z,
+        ];
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for (f, field) in fields.iter().enumerate() {
+                for i in 0..6 {
+                    let mut w = ws.clone();
+                    field(&mut w)[i] = bad;
+                    assert!(!w.is_sane(), "field {f}, entry {i}, {bad}");
+                }
+            }
+            for k in 0..6 {
+                for j in 0..6 {
+                    let mut w = ws.clone();
+                    w.l[k][j] = bad;
+                    let read = k < n && j < k;
+                    assert_eq!(w.is_sane(), !read, "l[{k}][{j}] = {bad}, |W| = {n}");
+                }
+            }
         }
     }
 
