@@ -2600,7 +2600,7 @@ pub fn solve_with_setup<T: Real, const N: usize, const M: usize>(
             ws.reset();
         }
         (Status::MaxIterations, _) => {
-            if !ws.z.iter().all(|x| x.is_finite()) {
+            if !all_finite(&ws.z) {
                 ws.reset();
             }
         }
@@ -2693,14 +2693,13 @@ fn checked_objective<T: Real, const N: usize, const M: usize>(
     if !moved {
         // z was formed at this very u before the final scan (u is unchanged since).
         let objective = ws.objective_at_z(p);
-        let ok = objective.is_finite() && ws.z.iter().all(|x| x.is_finite());
+        let ok = objective.is_finite() && all_finite(&ws.z);
         return ok.then_some(objective);
     }
     let mut mag = [T::ZERO; N];
     let objective = ws.primal_z_with_magnitudes(p, &mut mag);
-    let ok = objective.is_finite()
-        && ws.z.iter().all(|x| x.is_finite())
-        && ws.max_violation(p, &mag) <= p.set.primal_tol;
+    let ok =
+        objective.is_finite() && all_finite(&ws.z) && ws.max_violation(p, &mag) <= p.set.primal_tol;
     ok.then_some(objective)
 }
 
@@ -2987,7 +2986,7 @@ fn iterate<T: Real, const N: usize, const M: usize>(
                 }
                 z_stale = false;
                 let _ = ws.primal_z(p);
-                if !ws.z.iter().all(|x| x.is_finite()) {
+                if !all_finite(&ws.z) {
                     return (Status::NumericalError, iter, true);
                 }
                 match ws.most_violated(p, &sides, have_gram_values.then_some(&gram_values)) {
