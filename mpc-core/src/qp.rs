@@ -1631,20 +1631,38 @@ impl<T: Real, const N: usize, const M: usize> Workspace<T, N, M> {
         let mut best = Choice::<T>::new(tol);
         // The bounds (both sides), one branch each: at an iterate far from the optimum
         // many are violated (about a quarter on the shipped design's hard instances),
-        // so a screen of groups of them saves nothing.
-        for i in 0..N {
-            let zi = zb[i];
-            let (up, lo) = (zi - sides.hi_b[i], sides.lo_b[i] - zi);
+        // so a screen of groups of them saves nothing. Four bounds per loop step (the
+        // same order): the loop's own instructions are a quarter of a bound's test.
+        let bound = |best: &mut Choice<T>, i: usize| -> Result<(), ()> {
+            let (Some(&zi), Some(&hi), Some(&lo)) =
+                (zb.get(i), sides.hi_b.get(i), sides.lo_b.get(i))
+            else {
+                return Err(());
+            };
+            let (up, lo) = (zi - hi, lo - zi);
             if !(holds(up, tol) & holds(lo, tol)) {
                 if !zi.is_finite() {
                     return Err(());
                 }
-                if !self.in_b[i] {
-                    let weight = self.bound_weight[i];
+                if !self.in_b.get(i).copied().unwrap_or(true) {
+                    let weight = self.bound_weight.get(i).copied().unwrap_or(T::NAN);
                     best.take(i, true, up, weight);
                     best.take(i, false, lo, weight);
                 }
             }
+            Ok(())
+        };
+        let mut i = 0;
+        while i + 4 <= N {
+            bound(&mut best, i)?;
+            bound(&mut best, i + 1)?;
+            bound(&mut best, i + 2)?;
+            bound(&mut best, i + 3)?;
+            i += 4;
+        }
+        while i < N {
+            bound(&mut best, i)?;
+            i += 1;
         }
         let n_eq = p.data.n_eq.min(M);
         for i in 0..n_eq {
@@ -4897,6 +4915,11 @@ mod tests {
             pick_matches_rule::<f64, 9, 43>(0x5ca7_0005, 3000, true),
             pick_matches_rule::<f32, 5, 35>(0x5ca7_0006, 3000, true),
             pick_matches_rule::<f64, 41, 80>(0x5ca7_0007, 1000, true),
+            // Every remainder of the bounds' groups of four (N mod 4 = 0, 1, 2, 3 above
+            // and here: 8, 1/5/9/13/41, 6, 7).
+            pick_matches_rule::<f64, 8, 9>(0x5ca7_0008, 2000, false),
+            pick_matches_rule::<f32, 6, 9>(0x5ca7_0009, 2000, false),
+            pick_matches_rule::<f64, 4, 3>(0x5ca7_000a, 2000, false),
         ] {
             // Both outcomes and the error path are exercised, not only "nothing to add".
             assert!(picked > scans / 3 && picked < scans, "{picked} of {scans}");
