@@ -7,7 +7,7 @@
 //!
 //! Iteration cap `MAX_ITERATIONS` = 104: sampling certificate: n = 100000 QPs (50000 independent), none above 104 iterations: P(iterations > 104) ≤ ε = 1.38e-4 with confidence 1 − (1 − ε)ⁿ = 0.999999 (ε = 2.76e-4 over the independent samples alone); sampled by `generator/src/cap.rs` with the embedded solver on the host (cold in the region ×1.5 and on its boundary, every measurement age up to d_max with lost samples, closed-loop sequences from the boundary with warm starts).
 //!
-//! Certified worst case on the Cortex-M4F (f32): 104 iterations with |W| ≤ 41 after a seed of ≤ 35 entries: 2.195e6 instructions (a + b·it + c·it·|W| + d·s² + e·s³, a = 37185, b = 1563, c = 393.2, d = 260.35, e = 0.000 (d, e ≥ 0); `generator/data/m4f_cost.json`) ≈ 2.195e6 cycles at 1 cycle/instruction = 13.07 ms at 168 MHz, 0.65 × the budget 20.00 ms, 13.1 × 1 ms.
+//! Certified worst case on the Cortex-M4F (f32): 104 iterations with |W| ≤ 41 after a seed of ≤ 35 entries: 1.960e6 instructions (a + b·it + c·it·|W| + d·s² + e·s³, a = 37301, b = 1674, c = 337.3, d = 253.39, e = 0.000 (d, e ≥ 0); `generator/data/m4f_cost.json`) ≈ 1.960e6 cycles at 1 cycle/instruction = 11.67 ms at 168 MHz, 0.58 × the budget 20.00 ms, 11.7 × 1 ms.
 use crate::fast::{FastLaw, SetupMaps};
 use crate::estimator::{self, EstimatorData, EstimatorOutput, Frame};
 use crate::mpc::{self, ControllerData, Output};
