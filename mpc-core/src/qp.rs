@@ -2420,12 +2420,16 @@ fn sub_rows<T: Real, const L: usize, const Q: usize, const S: usize>(
     singles_c: &[T; S],
 ) {
     let to = to.min(L);
+    // Entry i of a row, NaN outside it (never: every row has L > i entries). Where the
+    // closure is inlined into the loops below, which bound i by `to` ≤ L, the test folds
+    // away; where it is not (thumbv7em keeps it out of line), it is a test, not a panic.
+    let at = |r: &[T; L], i: usize| r.get(i).copied().unwrap_or(T::NAN);
     let terms = |i: usize, mut x: T| -> T {
         for ([r0, r1, r2, r3], [c0, c1, c2, c3]) in quads.iter().zip(quads_c) {
-            x -= (*c0 * r0[i] + *c1 * r1[i]) + (*c2 * r2[i] + *c3 * r3[i]);
+            x -= (*c0 * at(r0, i) + *c1 * at(r1, i)) + (*c2 * at(r2, i) + *c3 * at(r3, i));
         }
         for (r, c) in singles.iter().zip(singles_c) {
-            x -= *c * r[i];
+            x -= *c * at(r, i);
         }
         x
     };
