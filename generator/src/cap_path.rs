@@ -180,11 +180,9 @@ impl<const N: usize, const M: usize, const X: usize> ControllerQp<N, M, X> {
         } else {
             // The shared variable is a slack (at or after `pinned_first`) or not.
             let var = qp.mirror.var;
-            let padded_var = if var < pinned_first { var } else { var + pad };
             Mirror {
-                pairs,
-                var: padded_var,
-                coef: qp.mirror.coef,
+                var: if var < pinned_first { var } else { var + pad },
+                ..qp.mirror
             }
         };
         let par = |c: usize| (c < nx).then_some(c);

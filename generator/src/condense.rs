@@ -21,6 +21,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::error::GenError;
 use crate::linalg;
 use crate::mpc::{FamilyKind, MpcProblem};
+use crate::qp::Mirror;
 
 /// Where a row of G came from.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -64,8 +65,10 @@ pub struct CondensedQp {
     pub n_eq: usize,
     /// Origin of each row of G.
     pub row_origin: Vec<RowOrigin>,
-    /// The mirrored pairs among the last rows of G ([`RowMirror`]).
-    pub mirror: RowMirror,
+    /// The mirrored pairs among the last rows of G, as the embedded solver takes them
+    /// (`qp::Mirror`: with P pairs and NC rows, row NC − P + k is −g_{NC−2P+k} + κ e_j,
+    /// exactly, in f64 and so in any rounding of G; [`find_pairs`]).
+    pub mirror: Mirror<f64>,
     /// z_lo, NZ (±NO_BOUND where unbounded).
     pub z_lower: DVector<f64>,
     /// z_hi, NZ.
@@ -101,31 +104,6 @@ impl CondensedQp {
     }
 }
 
-/// Mirrored row pairs of G, which the embedded solver's Gram scan forms from their
-/// partners (`qp::Mirror` of the emitted crate): with P = `pairs` and NC rows, row
-/// NC − P + k is gᵀ = −g_{NC−2P+k}ᵀ + κ e_j (k < P; κ = `coef`, j = `var`), exactly, in
-/// f64 and so in any rounding of G. The soft pairs of a family with a shared slack s
-/// (rows e z − s ≤ δ and −e z − s ≤ δ, such as the angle bound (36)) are such pairs,
-/// with κ = −2 and j the slack's column.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RowMirror {
-    /// P, the number of pairs (0: none).
-    pub pairs: usize,
-    /// j, the column of the shared variable (0 when `pairs` is 0).
-    pub var: usize,
-    /// κ, the shared variable's coefficient in g_b + g_a (dimensionless).
-    pub coef: f64,
-}
-
-impl RowMirror {
-    /// No pairs.
-    pub const NONE: Self = Self {
-        pairs: 0,
-        var: 0,
-        coef: 0.0,
-    };
-}
-
 /// A row before sorting: (is equality, G row, w₀, S row, origin).
 type PendingRow = (bool, DVector<f64>, f64, DVector<f64>, RowOrigin);
 
@@ -139,12 +117,14 @@ enum RowClass {
     PairSecond,
 }
 
-/// The mirrored pairs among the inequality rows (see [`RowMirror`]): each row is paired
+/// The mirrored pairs among the inequality rows (`qp::Mirror`): the soft pairs of a
+/// family with a shared slack s (rows e z − s ≤ δ and −e z − s ≤ δ, such as the angle
+/// bound (36)), with κ = −2 and j the slack's column. Each row is paired
 /// with the first earlier unpaired inequality whose negation it equals outside the slack
 /// columns `nuz..` and with which its slack entries sum to κ e_j for one column j; the
 /// (j, κ) of the most pairs is kept (ties: the first found). Returns the class of every
 /// row, the partner (later row) of each first row, and the mirror with P pairs.
-fn find_pairs(rows: &[PendingRow], nuz: usize) -> (Vec<RowClass>, Vec<Option<usize>>, RowMirror) {
+fn find_pairs(rows: &[PendingRow], nuz: usize) -> (Vec<RowClass>, Vec<Option<usize>>, Mirror<f64>) {
     use std::collections::BTreeMap;
     let n = rows.len();
     let key = |g: &DVector<f64>, negate: bool| -> Vec<u64> {
@@ -225,7 +205,7 @@ fn find_pairs(rows: &[PendingRow], nuz: usize) -> (Vec<RowClass>, Vec<Option<usi
         .collect();
     let mut partner = vec![None; n];
     let Some(((var, coef_bits), pairs)) = best else {
-        return (class, partner, RowMirror::NONE);
+        return (class, partner, Mirror::NONE);
     };
     for &(a, b, j, c) in &found {
         if (j, c) == (var, coef_bits) {
@@ -234,7 +214,7 @@ fn find_pairs(rows: &[PendingRow], nuz: usize) -> (Vec<RowClass>, Vec<Option<usi
             partner[a] = Some(b);
         }
     }
-    let mirror = RowMirror {
+    let mirror = Mirror {
         pairs,
         var,
         coef: f64::from_bits(coef_bits),
@@ -346,7 +326,7 @@ pub fn condense(problem: &MpcProblem) -> Result<CondensedQp, GenError> {
         }
     }
     // Equalities first, then the unpaired inequalities, then the mirrored pairs (first
-    // rows, then their partners in the same order): see [`RowMirror`].
+    // rows, then their partners in the same order): see [`find_pairs`].
     let (class, partner, mirror) = find_pairs(&rows_g, nuz);
     let mut order: Vec<usize> = (0..rows_g.len())
         .filter(|&i| class.get(i) != Some(&RowClass::PairSecond))

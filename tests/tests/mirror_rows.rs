@@ -1,4 +1,4 @@
-//! The mirrored row pairs of the condensed QP (`condense::RowMirror`, `qp::Mirror`): which
+//! The mirrored row pairs of the condensed QP (`condense::find_pairs`, `qp::Mirror`): which
 //! rows the generator pairs, where it puts them, and that the emitted controllers'
 //! declaration is true of their emitted rows bit for bit (the Gram scan forms the last P
 //! rows' values from their partners on the strength of it).
@@ -10,8 +10,9 @@ mod common_design;
 
 use common_design::{design_of, shipped_design, with_controller};
 use generated::{controller_f32 as c32, controller_f64 as c64};
-use generator::condense::{CondensedQp, RowMirror};
+use generator::condense::CondensedQp;
 use generator::design::Design;
+use generator::qp::Mirror;
 
 /// g_b = −g_a + κ e_j for every declared pair (a = NC − 2P + k, b = NC − P + k), entry by
 /// entry in the rows' own type: the value, not only to rounding.
@@ -105,7 +106,7 @@ fn rows_without_a_shared_slack_are_not_paired_and_keep_their_order() {
         c["constraints"]["dc_power_balance"] = true.into();
     }));
     let qp = &d.qp;
-    assert_eq!(qp.mirror, RowMirror::NONE);
+    assert_eq!(qp.mirror, Mirror::NONE);
     assert!(qp.n_eq > 0 && qp.nc() > qp.n_eq);
     let key = |i: usize| {
         let o = &qp.row_origin[i];
